@@ -1,0 +1,59 @@
+"""Repository-wide pytest set-up: isolate every test run's ROS 2 traffic.
+
+Before anything imports rclpy, each pytest run claims a ROS domain id that no other run on
+this machine holds (an exclusive lock file per id), restricts discovery to localhost, uses
+UDP only (Fast DDS shared-memory segments would outlive a killed process) and logs to a
+temporary directory. Subprocesses started by the tests inherit all of it.
+"""
+
+from __future__ import annotations
+
+import fcntl
+import os
+import tempfile
+from pathlib import Path
+
+import pytest
+
+_LOCK_DIR = Path(tempfile.gettempdir()) / "geosync-ros-domains"
+_DOMAIN_IDS = range(1, 200)
+
+
+def _claim_domain_id() -> tuple[int, object]:
+    """Return a domain id and the open lock file that reserves it for this process."""
+    _LOCK_DIR.mkdir(exist_ok=True)
+    for domain_id in _DOMAIN_IDS:
+        handle = open(_LOCK_DIR / f"{domain_id}.lock", "w")  # noqa: SIM115 - held for the run
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            handle.close()
+            continue
+        return domain_id, handle
+    raise RuntimeError(f"no free ROS domain id in {_DOMAIN_IDS}")
+
+
+_DOMAIN_ID, _DOMAIN_LOCK = _claim_domain_id()
+os.environ["ROS_DOMAIN_ID"] = str(_DOMAIN_ID)
+os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+os.environ["FASTDDS_BUILTIN_TRANSPORTS"] = "UDPv4"
+os.environ["ROS_LOG_DIR"] = tempfile.mkdtemp(prefix="geosync-roslog-")
+os.environ.pop("ROS_LOCALHOST_ONLY", None)
+
+
+def pytest_report_header() -> str:
+    """Name the isolation settings in pytest's header."""
+    return (f"ROS_DOMAIN_ID={_DOMAIN_ID}, discovery LOCALHOST, UDPv4, "
+            f"ROS_LOG_DIR={os.environ['ROS_LOG_DIR']}")
+
+
+@pytest.fixture
+def ros_context():
+    """Yield a fresh rclpy context for one in-process test; shut it down afterwards."""
+    import rclpy
+    from rclpy.context import Context
+
+    context = Context()
+    rclpy.init(context=context)
+    yield context
+    rclpy.try_shutdown(context=context)

@@ -1,0 +1,1 @@
+"""Pure numeric core of geosync_estimator (no rclpy, no message packages)."""

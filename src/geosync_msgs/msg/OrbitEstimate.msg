@@ -1,0 +1,46 @@
+# Result of one batch least-squares orbit fit of one object over a window of observations.
+# A fit that did not converge is published with converged = false and status != STATUS_OK;
+# its states are the last iterate and must not be used as an orbit.
+#
+# header.stamp    estimation epoch, UTC (the epoch of both state representations).
+# header.frame_id "gcrf".
+std_msgs/Header header
+
+uint8 STATUS_OK = 0              # converged
+uint8 STATUS_MAX_ITERATIONS = 1  # iteration limit reached before convergence
+uint8 STATUS_DIVERGED = 2        # residual RMS grew / state correction exploded
+uint8 STATUS_SINGULAR = 3        # normal matrix singular or ill-conditioned (unobservable)
+uint8 STATUS_INSUFFICIENT_DATA = 4  # too few usable observations, or no geometry
+
+string object_id
+# "hybrid" or "cartesian": the state space in which the fit was solved.
+string method
+
+# The estimate at header.stamp in both representations.
+HybridElements hybrid
+CartesianState cartesian
+
+# Covariance of [lambda, delta_a, ex, ey, q1, q2], row-major 6x6.
+# Units: rad^2 for lambda-lambda, dimensionless products otherwise (rad x 1 off-diagonal).
+float64[36] covariance_hybrid
+# Covariance of [x, y, z, vx, vy, vz] in GCRF, row-major 6x6.
+# Units: m^2 (position block), m^2/s (cross block), m^2/s^2 (velocity block).
+float64[36] covariance_cartesian
+
+uint32 observations_used
+# Observations edited out (k-sigma outliers or rejected as invalid) in this window.
+uint32 observations_rejected
+uint32 iterations
+bool converged
+uint8 status
+# rad, weighted-residual root mean square of the accepted observations (angles).
+float64 residual_rms
+# dimensionless, 2-norm condition number of the final normal matrix.
+float64 condition_number
+
+# UTC, first and last observation epoch of the window that was fitted.
+builtin_interfaces/Time window_start
+builtin_interfaces/Time window_end
+
+# Human-readable status, e.g. "converged in 4 iterations" or the reason of a failure.
+string message

@@ -1,0 +1,1 @@
+"""geosync_propagator package."""

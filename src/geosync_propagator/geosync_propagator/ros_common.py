@@ -1,0 +1,73 @@
+"""What every geosync node shares: topic names, QoS profiles and the Jazzy ``main`` skeleton.
+
+Topics (all in the node's namespace, so a remap or ``__ns`` moves them together):
+
+==================  ===========================  =========================================
+topic               type                         QoS
+==================  ===========================  =========================================
+``observations``    geosync_msgs/AngularObservation  reliable, volatile, keep last 1000
+``sensor_sites``    geosync_msgs/SensorSite      reliable, transient local, keep last 100
+``orbit_estimates`` geosync_msgs/OrbitEstimate   reliable, transient local, keep last 100
+``/diagnostics``    diagnostic_msgs/DiagnosticArray  default (reliable, keep last 10)
+==================  ===========================  =========================================
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import rclpy
+from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+OBSERVATIONS_TOPIC = "observations"
+SENSOR_SITES_TOPIC = "sensor_sites"
+ORBIT_ESTIMATES_TOPIC = "orbit_estimates"
+
+#: Observations: reliable and deep, so that a burst (bag replay, as fast as possible) is not
+#: dropped by a subscriber that is briefly busy.
+OBSERVATION_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=1000,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+)
+
+#: Latched descriptions (sites, latest estimates): late joiners receive the last ones.
+LATCHED_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=100,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
+)
+
+
+def run_node(
+    make_node: Callable[[], Node],
+    args: list[str] | None = None,
+    executor_factory: Callable[[], Executor] = SingleThreadedExecutor,
+) -> int:
+    """Initialise rclpy, spin the node made by ``make_node`` and shut down cleanly.
+
+    The Jazzy idiom: SIGINT and SIGTERM make ``spin`` raise ``KeyboardInterrupt`` or
+    ``ExternalShutdownException``; both end the process with exit code 0. A node whose
+    constructor rejects its parameters (``ValueError``) is reported and exits with code 2.
+    """
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = make_node()
+        executor = executor_factory()
+        executor.add_node(node)
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except ValueError as error:
+        rclpy.logging.get_logger("geosync").fatal(f"invalid configuration: {error}")
+        return 2
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0

@@ -1,0 +1,1 @@
+"""geosync_sim_sensor package."""

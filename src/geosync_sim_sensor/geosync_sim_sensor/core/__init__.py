@@ -1,0 +1,1 @@
+"""Pure numeric core of geosync_sim_sensor (no rclpy, no message packages)."""

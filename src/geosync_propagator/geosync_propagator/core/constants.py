@@ -22,8 +22,9 @@ GM_DEFAULT = GM_EGM96  # m^3/s^2, used consistently for central term and convers
 # --- Geosynchronous reference values (the paper, Sec. II.A) ------------------------------
 A_GEO = 42_164.2e3  # m, nominal geosynchronous semimajor axis A
 OMEGA_EARTH = 7.2921158553e-5  # rad/s, mean Earth (sidereal) rotation rate, Vallado 4th ed
-OMEGA_EARTH_ERA = 7.292115146706979e-5  # rad/s per UT1 s, d(ERA)/dt = 2pi*1.00273781191135448/86400,
-#   IERS Conventions (2010) eq. 5.15; the rate of the CIRS->TIRS rotation (frames.py)
+# rad/s of UT1: d(ERA)/dt = 2 pi 1.00273781191135448 / 86400 s, IERS Conventions (2010)
+# eq. 5.15; the rate of the CIRS -> TIRS rotation (frames.py)
+OMEGA_EARTH_ERA = 7.292115146706979e-5
 
 # --- WGS84 ellipsoid (NIMA TR8350.2) -----------------------------------------------------
 WGS84_A = 6378137.0  # m, semimajor axis

@@ -1,0 +1,416 @@
+"""Time scales and Earth orientation parameters (EOP).
+
+An :class:`Epoch` is an immutable instant stored as a two-part Julian date in TT
+(``jd1 + jd2``, normalised so that ``jd1`` is integral and ``0 <= jd2 < 1``), which
+resolves about 1e-11 s over the whole ERFA range. UTC, TAI, UT1 and TDB are derived on
+demand through pyerfa; leap seconds (TAI-UTC) come from ERFA's built-in table
+(``erfa.dat``), so a pyerfa release older than the last leap second announcement gives
+``ErfaWarning: dubious year`` for epochs more than five years after its release.
+
+UT1-UTC, polar motion (xp, yp), length of day and the celestial pole offsets (dX, dY)
+come from the IERS ``finals2000A.all`` table shipped by ``astropy-iers-data``, parsed once
+lazily. Bulletin B values are used where the table has them, Bulletin A (including its
+one-year prediction) elsewhere. Values are linearly interpolated between the daily rows;
+UT1 is interpolated as UT1-TAI, which is continuous across leap seconds.
+
+Source: IERS Conventions (2010), ch. 5; SOFA "Time scales and calendar tools" cookbook.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+import threading
+import warnings
+from dataclasses import dataclass
+from typing import Literal
+
+import erfa
+import numpy as np
+from astropy_iers_data import IERS_A_FILE
+from numpy.typing import NDArray
+
+from geosync_propagator.core.constants import SECONDS_PER_DAY
+
+__all__ = [
+    "EopPolicy",
+    "EopRangeError",
+    "EopTable",
+    "EopValues",
+    "Epoch",
+    "EpochValueError",
+]
+
+EopPolicy = Literal["raise", "zero"]
+
+_ARCSEC_TO_RAD = math.pi / (180.0 * 3600.0)
+_MJD_ZERO = 2_400_000.5  # JD of MJD 0
+_POSIX_EPOCH_JD = 2_440_587.5  # JD (UTC) of 1970-01-01T00:00:00
+_NANO = 1_000_000_000
+_ISO_RE = re.compile(
+    r"^(\d{4})-(\d{2})-(\d{2})[T ](\d{2}):(\d{2}):(\d{2}(?:\.\d+)?)(Z|\+00:00)?$"
+)
+
+
+class EpochValueError(ValueError):
+    """An epoch could not be built from the given value (carried as ``value``)."""
+
+    def __init__(self, message: str, value: object) -> None:
+        super().__init__(f"{message}: {value!r}")
+        self.value = value
+
+
+class EopRangeError(ValueError):
+    """An epoch lies outside the span of the EOP table.
+
+    Attributes
+    ----------
+    mjd_utc : float
+        The offending epoch, MJD (UTC).
+    table_start_mjd, table_end_mjd : float
+        First and last MJD (UTC) of the table rows holding polar motion and UT1-UTC.
+
+    """
+
+    def __init__(self, mjd_utc: float, table_start_mjd: float, table_end_mjd: float) -> None:
+        super().__init__(
+            f"epoch MJD(UTC) {mjd_utc:.6f} is outside the EOP table span "
+            f"MJD {table_start_mjd:.1f} .. {table_end_mjd:.1f}; pass eop_policy='zero' to "
+            "use dUT1 = xp = yp = 0 instead"
+        )
+        self.mjd_utc = mjd_utc
+        self.table_start_mjd = table_start_mjd
+        self.table_end_mjd = table_end_mjd
+
+
+@dataclass(frozen=True)
+class EopValues:
+    """Earth orientation parameters at one epoch.
+
+    Attributes
+    ----------
+    dut1 : float
+        UT1 - UTC, s.
+    xp, yp : float
+        Polar motion coordinates of the CIP in the ITRS, rad.
+    lod : float
+        Excess length of day, s (0 where the table does not give it).
+    dx, dy : float
+        Celestial pole offsets dX, dY w.r.t. IAU 2006/2000A, rad.
+
+    """
+
+    dut1: float = 0.0
+    xp: float = 0.0
+    yp: float = 0.0
+    lod: float = 0.0
+    dx: float = 0.0
+    dy: float = 0.0
+
+
+def _field(line: str, start: int, stop: int) -> float:
+    """Fixed-column float (1-based inclusive columns as in the IERS ReadMe); NaN if blank."""
+    text = line[start - 1:stop].strip()
+    return float(text) if text else math.nan
+
+
+class EopTable:
+    """Daily EOP rows from an IERS ``finals2000A`` file, linearly interpolated.
+
+    Parameters
+    ----------
+    path : str
+        Path of a ``finals2000A.all`` / ``.data`` / ``.daily`` file (format in the IERS
+        ``ReadMe.finals2000A``). Rows without both polar motion and UT1-UTC are dropped.
+
+    """
+
+    _default: EopTable | None = None
+    _default_lock = threading.Lock()
+
+    def __init__(self, path: str) -> None:
+        rows = []
+        with open(path, encoding="ascii") as handle:
+            for line in handle:
+                mjd = _field(line, 8, 15)
+                xp_b, yp_b, dut1_b = _field(line, 135, 144), _field(line, 145, 154), _field(
+                    line, 155, 165
+                )
+                xp, yp, dut1 = (
+                    (xp_b, yp_b, dut1_b)
+                    if not math.isnan(dut1_b)
+                    else (_field(line, 19, 27), _field(line, 38, 46), _field(line, 59, 68))
+                )
+                dx_b, dy_b = _field(line, 166, 175), _field(line, 176, 185)
+                dx, dy = (
+                    (dx_b, dy_b)
+                    if not math.isnan(dx_b)
+                    else (_field(line, 98, 106), _field(line, 117, 125))
+                )
+                lod = _field(line, 80, 86)
+                if math.isnan(mjd) or math.isnan(xp) or math.isnan(yp) or math.isnan(dut1):
+                    continue
+                rows.append((mjd, xp, yp, dut1, lod, dx, dy))
+        if len(rows) < 2:
+            raise EpochValueError("EOP file has fewer than two usable rows", path)
+        table = np.array(rows, dtype=np.float64)
+        self.path = path
+        self.mjd: NDArray[np.float64] = table[:, 0]
+        # TAI-UTC at 0h UTC of each row, to interpolate the continuous UT1-TAI.
+        day = self.mjd.astype(np.int64)
+        year, month, dom, _ = erfa.jd2cal(_MJD_ZERO, day.astype(np.float64))
+        tai_utc = erfa.dat(year, month, dom, 0.0)
+        self._ut1_tai = table[:, 3] - tai_utc
+        self._xp = table[:, 1] * _ARCSEC_TO_RAD
+        self._yp = table[:, 2] * _ARCSEC_TO_RAD
+        self._lod = np.nan_to_num(table[:, 4]) * 1e-3
+        self._dx = np.nan_to_num(table[:, 5]) * 1e-3 * _ARCSEC_TO_RAD
+        self._dy = np.nan_to_num(table[:, 6]) * 1e-3 * _ARCSEC_TO_RAD
+
+    @classmethod
+    def default(cls) -> EopTable:
+        """Return the table shipped by astropy-iers-data (``IERS_A_FILE``), loaded once."""
+        with cls._default_lock:
+            if cls._default is None:
+                cls._default = cls(IERS_A_FILE)
+            return cls._default
+
+    @property
+    def span_mjd(self) -> tuple[float, float]:
+        """First and last MJD (UTC) covered by the table."""
+        return float(self.mjd[0]), float(self.mjd[-1])
+
+    def at(self, mjd_utc: float, tai_minus_utc: float) -> EopValues:
+        """Interpolated EOP at ``mjd_utc``.
+
+        Parameters
+        ----------
+        mjd_utc : float
+            Epoch, MJD (UTC).
+        tai_minus_utc : float
+            TAI - UTC at the epoch, s (converts the interpolated UT1-TAI to UT1-UTC).
+
+        Raises
+        ------
+        EopRangeError
+            If ``mjd_utc`` is outside the table.
+
+        """
+        start, end = self.span_mjd
+        if not start <= mjd_utc <= end:
+            raise EopRangeError(mjd_utc, start, end)
+        i = min(int(np.searchsorted(self.mjd, mjd_utc, side="right")) - 1, self.mjd.size - 2)
+        w = (mjd_utc - self.mjd[i]) / (self.mjd[i + 1] - self.mjd[i])
+
+        def lerp(values: NDArray[np.float64]) -> float:
+            return float(values[i] + w * (values[i + 1] - values[i]))
+
+        return EopValues(
+            dut1=lerp(self._ut1_tai) + tai_minus_utc,
+            xp=lerp(self._xp),
+            yp=lerp(self._yp),
+            lod=lerp(self._lod),
+            dx=lerp(self._dx),
+            dy=lerp(self._dy),
+        )
+
+
+def _normalise(jd1: float, jd2: float) -> tuple[float, float]:
+    """Split ``jd1 + jd2`` into an integral part and a fraction in [0, 1), exactly."""
+    i1, i2 = math.floor(jd1), math.floor(jd2)
+    frac = (jd1 - i1) + (jd2 - i2)
+    whole = i1 + i2
+    carry = math.floor(frac)
+    return float(whole + carry), frac - carry
+
+
+@dataclass(frozen=True)
+class Epoch:
+    """An instant, stored as TT two-part Julian date (use the constructors).
+
+    ``epoch + seconds`` and ``epoch - seconds`` shift by SI seconds (TT/TAI);
+    ``epoch_a - epoch_b`` is the elapsed time in SI seconds. Equality is identity of the
+    normalised representation.
+    """
+
+    tt1: float
+    tt2: float
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.tt1) and math.isfinite(self.tt2)):
+            raise EpochValueError("TT Julian date must be finite", (self.tt1, self.tt2))
+        jd1, jd2 = _normalise(self.tt1, self.tt2)
+        object.__setattr__(self, "tt1", jd1)
+        object.__setattr__(self, "tt2", jd2)
+
+    # --- constructors -------------------------------------------------------------------
+    @classmethod
+    def from_tt_jd(cls, jd1: float, jd2: float = 0.0) -> Epoch:
+        """Epoch from a TT Julian date ``jd1 + jd2`` (days)."""
+        return cls(float(jd1), float(jd2))
+
+    @classmethod
+    def from_utc_jd(cls, jd1: float, jd2: float = 0.0) -> Epoch:
+        """Epoch from an ERFA UTC quasi-Julian date (``jd1`` = date part, days)."""
+        tai1, tai2 = erfa.utctai(jd1, jd2)
+        tt1, tt2 = erfa.taitt(tai1, tai2)
+        return cls(float(tt1), float(tt2))
+
+    @classmethod
+    def from_utc_calendar(
+        cls, year: int, month: int, day: int, hour: int, minute: int, second: float
+    ) -> Epoch:
+        """Epoch from a UTC calendar date and time (``second`` may be 60.x on a leap day)."""
+        try:
+            jd1, jd2 = erfa.dtf2d("UTC", year, month, day, hour, minute, second)
+        except ValueError as err:
+            raise EpochValueError(
+                "invalid UTC calendar date", (year, month, day, hour, minute, second)
+            ) from err
+        return cls.from_utc_jd(float(jd1), float(jd2))
+
+    @classmethod
+    def from_utc_iso(cls, text: str) -> Epoch:
+        """Epoch from ``YYYY-MM-DDTHH:MM:SS[.fff...][Z]`` (UTC; 'Z', '+00:00' or none)."""
+        match = _ISO_RE.match(text.strip())
+        if match is None:
+            raise EpochValueError("not a UTC ISO-8601 timestamp", text)
+        y, mo, d, h, mi = (int(g) for g in match.groups()[:5])
+        return cls.from_utc_calendar(y, mo, d, h, mi, float(match.group(6)))
+
+    @classmethod
+    def from_utc_posix(cls, sec: int, nanosec: int = 0) -> Epoch:
+        """Epoch from POSIX UTC time (a ROS ``builtin_interfaces/Time``).
+
+        Parameters
+        ----------
+        sec : int
+            Seconds since 1970-01-01T00:00:00 UTC, leap seconds not counted (POSIX).
+        nanosec : int
+            Nanoseconds, ``0 <= nanosec < 1e9``.
+
+        """
+        if int(nanosec) != nanosec or not 0 <= nanosec < _NANO:
+            raise EpochValueError("nanosec must be an integer in [0, 1e9)", nanosec)
+        if int(sec) != sec:
+            raise EpochValueError("sec must be an integer", sec)
+        days, sod = divmod(int(sec), 86_400)
+        year, month, day, _ = erfa.jd2cal(_POSIX_EPOCH_JD, float(days))
+        hour, rem = divmod(sod, 3600)
+        minute, second = divmod(rem, 60)
+        return cls.from_utc_calendar(
+            int(year), int(month), int(day), hour, minute, second + int(nanosec) * 1e-9
+        )
+
+    # --- accessors ----------------------------------------------------------------------
+    def tt_jd(self) -> tuple[float, float]:
+        """TT two-part Julian date (days)."""
+        return self.tt1, self.tt2
+
+    def tai_jd(self) -> tuple[float, float]:
+        """TAI two-part Julian date (days)."""
+        tai1, tai2 = erfa.tttai(self.tt1, self.tt2)
+        return float(tai1), float(tai2)
+
+    def utc_jd(self) -> tuple[float, float]:
+        """UTC two-part quasi-Julian date in ERFA's convention (days)."""
+        utc1, utc2 = erfa.taiutc(*self.tai_jd())
+        return float(utc1), float(utc2)
+
+    def mjd_utc(self) -> float:
+        """UTC as a Modified Julian Date (days; resolution ~1 us, for table look-ups)."""
+        utc1, utc2 = self.utc_jd()
+        return (utc1 - _MJD_ZERO) + utc2
+
+    def tai_minus_utc(self) -> float:
+        """TAI - UTC at this epoch, s (ERFA leap-second table, ``erfa.dat``)."""
+        year, month, day, fraction = erfa.jd2cal(*self.utc_jd())
+        return float(erfa.dat(year, month, day, fraction))
+
+    def eop(
+        self, eop_policy: EopPolicy = "raise", table: EopTable | None = None
+    ) -> EopValues:
+        """Earth orientation parameters at this epoch.
+
+        Parameters
+        ----------
+        eop_policy : {"raise", "zero"}
+            What to do outside the table: raise :class:`EopRangeError` (default) or
+            return all-zero EOP (dUT1 = xp = yp = 0; about 1 s / 10 m at the surface)
+            with a ``UserWarning``.
+        table : EopTable, optional
+            Table to use; default :meth:`EopTable.default`.
+
+        """
+        if eop_policy not in ("raise", "zero"):
+            raise EpochValueError("eop_policy must be 'raise' or 'zero'", eop_policy)
+        table = EopTable.default() if table is None else table
+        try:
+            return table.at(self.mjd_utc(), self.tai_minus_utc())
+        except EopRangeError as err:
+            if eop_policy == "raise":
+                raise
+            warnings.warn(
+                f"{err}; using zero EOP (eop_policy='zero')", UserWarning, stacklevel=2
+            )
+            return EopValues()
+
+    def ut1_jd(self, eop: EopValues | None = None, eop_policy: EopPolicy = "raise") -> tuple[
+        float, float
+    ]:
+        """UT1 two-part Julian date (days), with ``eop`` or the table's dUT1."""
+        dut1 = (self.eop(eop_policy) if eop is None else eop).dut1
+        ut1, ut2 = erfa.utcut1(*self.utc_jd(), dut1)
+        return float(ut1), float(ut2)
+
+    def tdb_jd(self) -> tuple[float, float]:
+        """TDB two-part Julian date at the geocentre (days).
+
+        TDB - TT (< 1.7 ms) from ``erfa.dtdb`` with the observer at the geocentre; the
+        UT fraction it needs is approximated by the TT fraction (effect < 1 ns).
+        """
+        ut_fraction = (self.tt2 + 0.5) % 1.0
+        dtr = erfa.dtdb(self.tt1, self.tt2, ut_fraction, 0.0, 0.0, 0.0)
+        return self.tt1, self.tt2 + float(dtr) / SECONDS_PER_DAY
+
+    def utc_iso(self, decimals: int = 6) -> str:
+        """UTC as ``YYYY-MM-DDTHH:MM:SS.ffffffZ`` with ``decimals`` fractional digits."""
+        (year, month, day, ihmsf) = erfa.d2dtf("UTC", decimals, *self.utc_jd())
+        hour, minute, sec, frac = (int(v) for v in ihmsf)
+        text = f"{int(year):04d}-{int(month):02d}-{int(day):02d}T{hour:02d}:{minute:02d}:{sec:02d}"
+        return f"{text}.{frac:0{decimals}d}Z" if decimals > 0 else f"{text}Z"
+
+    def posix_utc(self) -> tuple[int, int]:
+        """POSIX UTC time ``(sec, nanosec)``, rounded to the nearest nanosecond.
+
+        During a positive leap second (23:59:60.x) POSIX has no representation; the
+        result then repeats the first second of the next day, as POSIX clocks do.
+        """
+        (year, month, day, ihmsf) = erfa.d2dtf("UTC", 9, *self.utc_jd())
+        hour, minute, sec, nanosec = (int(v) for v in ihmsf)
+        day_jd = sum(erfa.cal2jd(int(year), int(month), int(day)))
+        days = round(day_jd - _POSIX_EPOCH_JD)
+        return days * 86_400 + hour * 3600 + minute * 60 + sec, nanosec
+
+    # --- arithmetic ---------------------------------------------------------------------
+    def __add__(self, seconds: float) -> Epoch:
+        if isinstance(seconds, Epoch):
+            return NotImplemented
+        return Epoch(self.tt1, self.tt2 + float(seconds) / SECONDS_PER_DAY)
+
+    def __radd__(self, seconds: float) -> Epoch:
+        return self.__add__(seconds)
+
+    def __sub__(self, other: Epoch | float) -> Epoch | float:
+        if isinstance(other, Epoch):
+            return ((self.tt1 - other.tt1) + (self.tt2 - other.tt2)) * SECONDS_PER_DAY
+        return self.__add__(-float(other))
+
+    def __lt__(self, other: Epoch) -> bool:
+        return (self.tt1, self.tt2) < (other.tt1, other.tt2)
+
+    def __le__(self, other: Epoch) -> bool:
+        return (self.tt1, self.tt2) <= (other.tt1, other.tt2)
+
+    def __repr__(self) -> str:
+        return f"Epoch.from_utc_iso({self.utc_iso(9)!r})"

@@ -1,0 +1,8 @@
+"""Make this directory's ``propagator_support`` helper importable (pytest importlib mode)."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))

@@ -1,0 +1,98 @@
+"""ForceModel assembly, memoisation and spec parsing (geosync_propagator.core.forces)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from geosync_propagator.core.constants import GM_DEFAULT, MU_PAPER
+from geosync_propagator.core.forces import ForceModel, ForceModelError, ForceSpecError
+from geosync_propagator.core.timescales import Epoch
+
+EPOCH0 = Epoch.from_utc_iso("2005-07-02T00:00:00Z")  # paper Table 1
+SPACECRAFT = {"mass": 1733.4973, "area": 65.65, "cr": 1.38251}  # paper Table 1
+R = np.array([-4.19e6, -4.19e7, 1.9e6])  # a GEO position, m, GCRF
+V = np.array([3057.0, -306.0, 130.0])  # m/s
+
+
+def test_full_model_is_sum_of_parts() -> None:
+    full = ForceModel.from_spec(EPOCH0, "twobody,gravity4x4,sun,moon,srp", **SPACECRAFT)
+    parts = [
+        ForceModel.from_spec(EPOCH0, spec, **SPACECRAFT)
+        for spec in ("gravity4x4", "sun", "moon", "srp")
+    ]
+    t = 3600.0
+    total = full.perturbation(t, R, V)
+    pieces = [p.perturbation(t, R, V) for p in parts]
+    assert np.abs(total - sum(pieces)).max() < 1e-18  # rounding of a ~1e-5 m/s^2 sum
+    # magnitudes at GEO (M&G Fig. 3.1): J2-dominated ~8e-6,
+    # Moon ~7e-6, Sun ~3.5e-6, SRP ~2.4e-7 m/s^2 (paper spacecraft)
+    mags = [np.linalg.norm(p) for p in pieces]
+    assert 1e-6 < mags[0] < 1e-5
+    assert 1e-6 < mags[1] < 1e-5
+    assert 3e-6 < mags[2] < 2e-5
+    assert mags[3] == pytest.approx(2.3875e-7, rel=0.05)  # (AU/d)^2 varies +-3.4 %/yr
+
+
+def test_twobody_alone_is_point_mass() -> None:
+    model = ForceModel.from_spec(EPOCH0, "twobody")
+    assert np.all(model.perturbation(0.0, R, V) == 0.0)
+    rn = np.linalg.norm(R)
+    assert np.allclose(model.acceleration(0.0, R, V), -GM_DEFAULT * R / rn**3, rtol=1e-15,
+                       atol=0.0)
+    assert ForceModel.from_spec(EPOCH0, "twobody", mu=MU_PAPER).mu == MU_PAPER
+
+
+def test_memoisation_returns_identical_results() -> None:
+    model = ForceModel.from_spec(EPOCH0, "gravity4x4,sun,moon,srp", cache_size=4,
+                                 **SPACECRAFT)
+    first = model.perturbation(120.0, R, V)
+    assert model.environment(120.0) is model.environment(120.0)
+    assert np.array_equal(model.perturbation(120.0, R, V), first)
+    for t in (1.0, 2.0, 3.0, 4.0, 5.0):  # evict t = 120 from the bounded cache
+        model.perturbation(t, R, V)
+    assert len(model._cache) == 4
+    assert np.array_equal(model.perturbation(120.0, R, V), first)  # recomputed, same value
+    other = ForceModel.from_spec(EPOCH0, "gravity4x4,sun,moon,srp", **SPACECRAFT)
+    assert np.array_equal(other.perturbation(120.0, R, V), first)
+
+
+def test_ric_constant_acceleration() -> None:
+    a_c = 1e-7
+    model = ForceModel(EPOCH0, ric_acceleration=[0.0, 0.0, a_c])
+    h = np.cross(R, V)
+    assert np.allclose(model.perturbation(0.0, R, V), a_c * h / np.linalg.norm(h), rtol=0,
+                       atol=1e-22)
+    radial = ForceModel(EPOCH0, ric_acceleration=[a_c, 0.0, 0.0]).perturbation(0.0, R, V)
+    assert np.allclose(radial, a_c * R / np.linalg.norm(R), rtol=0, atol=1e-22)
+
+
+def test_gravity_spec_degree_and_order() -> None:
+    model = ForceModel.from_spec(EPOCH0, "twobody, Gravity8x5 ,sun")
+    assert (model.gravity.degree, model.gravity.order) == (8, 5)
+    assert model.sun and not model.moon and not model.srp
+    assert ForceModel.from_spec(EPOCH0, "gravity0x0").perturbation(0.0, R, V) @ R == 0.0
+
+
+@pytest.mark.parametrize(
+    ("spec", "token"),
+    [("twobody,sunn", "sunn"), ("gravity4x4,gravity8x8", "gravity8x8"), ("sun,,moon", ""),
+     ("gravity4", "gravity4"), ("twobody,drag", "drag")],
+)
+def test_spec_errors_name_the_token(spec: str, token: str) -> None:
+    with pytest.raises(ForceSpecError) as info:
+        ForceModel.from_spec(EPOCH0, spec)
+    assert info.value.value == token
+    assert repr(token) in str(info.value)
+
+
+def test_parameter_errors() -> None:
+    with pytest.raises(ForceModelError) as info:
+        ForceModel.from_spec(EPOCH0, "srp", mass=1000.0, area=10.0)
+    assert info.value.value is None
+    with pytest.raises(ForceModelError):
+        ForceModel.from_spec(EPOCH0, "srp", mass=-1.0, area=10.0, cr=1.2)
+    with pytest.raises(ForceModelError):
+        ForceModel(EPOCH0, mu=-1.0)
+    with pytest.raises(ValueError):
+        ForceModel.from_spec(EPOCH0, "gravity4x5")

@@ -1,0 +1,147 @@
+"""Time scales, leap seconds and EOP (geosync_propagator.core.timescales)."""
+
+from __future__ import annotations
+
+import math
+import warnings
+
+import erfa
+import pytest
+
+from geosync_propagator.core.timescales import (
+    EopRangeError,
+    EopTable,
+    EopValues,
+    Epoch,
+    EpochValueError,
+)
+
+ARCSEC = math.pi / (180.0 * 3600.0)
+# Internal resolution: TT is a two-part JD, fraction in [0, 1): 2**-53 day = 1e-11 s;
+# conversions through ERFA add a few such roundings.
+TIME_TOL_S = 1e-9
+
+# finals2000A.all rows for 2005-07-02 and 2005-07-03 (astropy-iers-data 0.2026.12.7),
+# Bulletin B columns 135-165: PM-x ("), PM-y ("), UT1-UTC (s).
+FINALS_ROWS = (
+    " 5 7 2 53553.00 I -0.039414 0.000063  0.398012 0.000044  I-0.6151027 0.0000080 -0.5018"
+    " 0.0053  I    -0.020    0.143    -0.050    0.198  -.039250   .397730  -.6150990     0.147"
+    "    -0.334  ",
+    " 5 7 3 53554.00 I -0.038522 0.000070  0.398984 0.000043  I-0.6144473 0.0000081 -0.8017"
+    " 0.0048  I    -0.013    0.145    -0.071    0.194  -.038440   .398700  -.6144680     0.189"
+    "    -0.544  ",
+)
+
+
+@pytest.mark.parametrize(
+    ("iso", "tai_utc"),
+    [
+        ("2005-07-02T00:00:00Z", 32.0),  # paper's epoch; 32 s from 1999-01-01 to 2005-12-31
+        ("2005-12-31T23:59:59.5Z", 32.0),
+        ("2005-12-31T23:59:60.5Z", 32.0),  # inside the leap second itself
+        ("2006-01-01T00:00:00Z", 33.0),
+        ("2020-06-15T12:00:00", 37.0),  # 37 s since 2017-01-01
+    ],
+)
+def test_leap_seconds(iso: str, tai_utc: float) -> None:
+    epoch = Epoch.from_utc_iso(iso)
+    assert epoch.tai_minus_utc() == pytest.approx(tai_utc, abs=1e-12)
+    tai1, tai2 = epoch.tai_jd()
+    tt1, tt2 = epoch.tt_jd()
+    assert ((tt1 - tai1) + (tt2 - tai2)) * 86400.0 == pytest.approx(32.184, abs=TIME_TOL_S)
+
+
+def test_leap_second_counts_as_elapsed_time() -> None:
+    before = Epoch.from_utc_iso("2016-12-31T23:59:59Z")
+    after = Epoch.from_utc_iso("2017-01-01T00:00:00Z")
+    assert after - before == pytest.approx(2.0, abs=TIME_TOL_S)
+
+
+def test_utc_tt_round_trip_and_iso() -> None:
+    epoch = Epoch.from_utc_iso("2004-04-06T07:51:28.386009Z")
+    assert epoch.utc_iso(6) == "2004-04-06T07:51:28.386009Z"
+    again = Epoch.from_tt_jd(*epoch.tt_jd())
+    assert abs(again - epoch) < TIME_TOL_S
+    assert Epoch.from_utc_jd(*epoch.utc_jd()) - epoch == pytest.approx(0.0, abs=TIME_TOL_S)
+    # TT - UTC = 32 s + 32.184 s on that date (Vallado 4th ed. Example 3-14)
+    utc1, utc2 = epoch.utc_jd()
+    tt1, tt2 = epoch.tt_jd()
+    assert ((tt1 - utc1) + (tt2 - utc2)) * 86400.0 == pytest.approx(64.184, abs=TIME_TOL_S)
+
+
+@pytest.mark.parametrize(
+    ("sec", "nanosec"),
+    [(1_120_262_400, 0), (1_600_000_000, 123_456_789), (1_483_228_799, 999_999_999), (0, 1)],
+)
+def test_posix_round_trip_to_the_nanosecond(sec: int, nanosec: int) -> None:
+    assert Epoch.from_utc_posix(sec, nanosec).posix_utc() == (sec, nanosec)
+
+
+def test_posix_matches_iso() -> None:
+    # 2005-07-02T00:00:00Z is POSIX 1120262400
+    iso = Epoch.from_utc_iso("2005-07-02T00:00:00Z")
+    assert Epoch.from_utc_posix(1_120_262_400, 0) - iso == pytest.approx(0.0, abs=TIME_TOL_S)
+
+
+def test_arithmetic() -> None:
+    epoch = Epoch.from_utc_iso("2005-07-02T00:00:00Z")
+    later = epoch + 2.5 * 86400.0 + 0.25
+    assert later - epoch == pytest.approx(2.5 * 86400.0 + 0.25, abs=TIME_TOL_S)
+    assert (later - 0.25) - epoch == pytest.approx(2.5 * 86400.0, abs=TIME_TOL_S)
+    assert epoch < later
+
+
+@pytest.mark.parametrize("bad", ["2005-07-02", "2005-13-02T00:00:00Z", "yesterday"])
+def test_bad_iso_raises(bad: str) -> None:
+    with pytest.raises(EpochValueError) as info:
+        Epoch.from_utc_iso(bad)
+    assert info.value.value is not None
+
+
+def test_bad_nanosec_raises() -> None:
+    with pytest.raises(EpochValueError) as info:
+        Epoch.from_utc_posix(0, 1_000_000_000)
+    assert info.value.value == 1_000_000_000
+
+
+def _row_values(row: str) -> tuple[float, float, float]:
+    return float(row[134:144]) * ARCSEC, float(row[144:154]) * ARCSEC, float(row[154:165])
+
+
+def test_eop_against_table_text() -> None:
+    xp0, yp0, dut0 = _row_values(FINALS_ROWS[0])
+    xp1, yp1, dut1 = _row_values(FINALS_ROWS[1])
+    at_row = Epoch.from_utc_iso("2005-07-02T00:00:00Z").eop()
+    assert at_row.dut1 == pytest.approx(dut0, abs=1e-9)
+    assert at_row.xp == pytest.approx(xp0, abs=1e-15)
+    assert at_row.yp == pytest.approx(yp0, abs=1e-15)
+    midday = Epoch.from_utc_iso("2005-07-02T12:00:00Z").eop()
+    assert midday.dut1 == pytest.approx(0.5 * (dut0 + dut1), abs=1e-9)
+    assert midday.xp == pytest.approx(0.5 * (xp0 + xp1), abs=1e-15)
+
+
+def test_eop_interpolation_is_continuous_across_leap_second() -> None:
+    # UT1-UTC jumps by +1 s at 2006-01-01; UT1 itself must not.
+    before = Epoch.from_utc_iso("2005-12-31T23:59:59Z")
+    after = Epoch.from_utc_iso("2006-01-01T00:00:00Z")
+    ut1_elapsed = (after.ut1_jd()[0] - before.ut1_jd()[0]) + (
+        after.ut1_jd()[1] - before.ut1_jd()[1]
+    )
+    assert ut1_elapsed * 86400.0 == pytest.approx(2.0, abs=1e-5)  # |LOD| ~ 1e-3 s/day
+
+
+def test_eop_range_error_and_zero_fallback() -> None:
+    start, end = EopTable.default().span_mjd
+    outside = Epoch.from_utc_jd(2_400_000.5, end + 10.0)
+    with pytest.raises(EopRangeError) as info:
+        outside.eop()
+    assert info.value.table_end_mjd == end
+    assert info.value.table_start_mjd == start
+    assert info.value.mjd_utc == pytest.approx(end + 10.0, abs=1e-6)
+    assert f"{end:.1f}" in str(info.value)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", erfa.ErfaWarning)
+        with pytest.warns(UserWarning, match="zero EOP"):
+            assert outside.eop(eop_policy="zero") == EopValues()
+    with pytest.raises(EopRangeError):
+        Epoch.from_utc_jd(2_400_000.5, start - 1.0).eop()

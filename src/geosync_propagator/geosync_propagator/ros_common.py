@@ -17,6 +17,7 @@ from __future__ import annotations
 from collections.abc import Callable
 
 import rclpy
+from rclpy.exceptions import ParameterException
 from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -52,7 +53,8 @@ def run_node(
 
     The Jazzy idiom: SIGINT and SIGTERM make ``spin`` raise ``KeyboardInterrupt`` or
     ``ExternalShutdownException``; both end the process with exit code 0. A node whose
-    constructor rejects its parameters (``ValueError``) is reported and exits with code 2.
+    constructor rejects its parameters (``ValueError``, or rclpy's ``ParameterException``
+    for a value outside its declared range) is reported and exits with code 2.
     """
     rclpy.init(args=args)
     node = None
@@ -63,7 +65,7 @@ def run_node(
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except ValueError as error:
+    except (ValueError, ParameterException) as error:
         rclpy.logging.get_logger("geosync").fatal(f"invalid configuration: {error}")
         return 2
     finally:

@@ -1,0 +1,85 @@
+"""Analytic hybrid <-> Cartesian Jacobians vs finite differences, and their inverse property."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from propagator_support import keplerian_state, table1_cartesian
+
+from geosync_propagator.core.constants import A_GEO
+from geosync_propagator.core.elements import convert
+from geosync_propagator.core.jacobians import cartesian_wrt_hybrid, hybrid_wrt_cartesian
+
+G = 2.1  # rad
+STATES = {
+    "table1": table1_cartesian(),
+    "circular_equatorial": keplerian_state(A_GEO, 0.0, 0.0, 0.0, 0.0, 250.0),
+    "i_2.65_e_1e-3": keplerian_state(42_100e3, 1e-3, 2.65, 300.0, 200.0, 359.0),
+    "i_60_e_0.2": keplerian_state(30_000e3, 0.2, 60.0, 20.0, 30.0, 40.0),
+}
+
+
+def _fd(fun, x0, steps):
+    """Fourth-order central differences, columns = d fun / d x_j."""
+    cols = []
+    for j, h in enumerate(steps):
+        d = np.zeros(6)
+        d[j] = h
+        cols.append((8 * (fun(x0 + d) - fun(x0 - d)) - (fun(x0 + 2 * d) - fun(x0 - 2 * d)))
+                    / (12 * h))  # fmt: skip
+    return np.array(cols).T
+
+
+def _wrap(y):
+    y = np.array(y)
+    y[0] = math.remainder(y[0], 2 * math.pi)
+    return y
+
+
+@pytest.mark.parametrize("name", STATES)
+def test_hybrid_wrt_cartesian_vs_finite_differences(name):
+    x = STATES[name]
+    jac = hybrid_wrt_cartesian(x)
+    fd = _fd(lambda z: _wrap(convert(z, "cartesian", "hybrid", g=G)), x, [10.0] * 3 + [1e-3] * 3)
+    # per row: error relative to the row's largest entry times column scales
+    scale = np.abs(jac) @ np.diag([10.0] * 3 + [1e-3] * 3)
+    err = np.abs(fd - jac) @ np.diag([10.0] * 3 + [1e-3] * 3)
+    assert np.all(err.max(axis=1) <= 1e-7 * scale.max(axis=1))
+
+
+@pytest.mark.parametrize("name", STATES)
+def test_cartesian_wrt_hybrid_vs_finite_differences(name):
+    x = STATES[name]
+    y = convert(x, "cartesian", "hybrid", g=G)
+    jac = cartesian_wrt_hybrid(y, G)
+    steps = [1e-6] * 6
+    fd = _fd(lambda z: convert(z, "hybrid", "cartesian", g=G), y, steps)
+    err = np.abs(fd - jac).max(axis=1)
+    assert np.all(err <= 1e-9 * np.abs(jac).max(axis=1))
+
+
+@pytest.mark.parametrize("name", STATES)
+def test_jacobians_are_inverses(name):
+    x = STATES[name]
+    y = convert(x, "cartesian", "hybrid", g=G)
+    jxy, jyx = cartesian_wrt_hybrid(y, G), hybrid_wrt_cartesian(x)
+    for prod, a, b in ((jxy @ jyx, jxy, jyx), (jyx @ jxy, jyx, jxy)):
+        assert np.all(np.abs(prod - np.eye(6)) <= 1e-13 * (np.abs(a) @ np.abs(b)))
+
+
+def test_position_rows_are_eq12_derivative():
+    """Top rows of d(cart)/d(hybrid) = dR_ECI/dX of the corrected Eq. (12)."""
+    y = convert(STATES["table1"], "cartesian", "hybrid", g=G)
+    s, q1, q2 = y[0] + G, y[4], y[5]
+    x = convert(y, "hybrid", "cartesian", g=G)
+    r = np.linalg.norm(x[:3])
+    eq12 = r / (1 + q1**2 + q2**2) * np.array([
+        (1 - q1**2 + q2**2) * math.cos(s) + 2 * q1 * q2 * math.sin(s),
+        (1 + q1**2 - q2**2) * math.sin(s) + 2 * q1 * q2 * math.cos(s),
+        2 * (q2 * math.sin(s) - q1 * math.cos(s)),
+    ])  # fmt: skip
+    np.testing.assert_allclose(eq12, x[:3], rtol=1e-15, atol=1e-8)
+    printed_first = r / (1 + q1**2 + q2**2) * (math.cos(s) + 2 * q1 * q2 * math.sin(s))
+    assert abs(printed_first - x[0]) > 1e3  # the printed (1 + Q1^2 - Q1^2) is km off (6 km)

@@ -8,6 +8,7 @@ temporary directory. Subprocesses started by the tests inherit all of it.
 
 from __future__ import annotations
 
+import atexit
 import fcntl
 import os
 import tempfile
@@ -34,6 +35,7 @@ def _claim_domain_id() -> tuple[int, object]:
 
 
 _DOMAIN_ID, _DOMAIN_LOCK = _claim_domain_id()
+atexit.register(_DOMAIN_LOCK.close)
 os.environ["ROS_DOMAIN_ID"] = str(_DOMAIN_ID)
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 os.environ["FASTDDS_BUILTIN_TRANSPORTS"] = "UDPv4"

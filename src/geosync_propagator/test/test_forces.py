@@ -96,3 +96,94 @@ def test_parameter_errors() -> None:
         ForceModel(EPOCH0, mu=-1.0)
     with pytest.raises(ValueError):
         ForceModel.from_spec(EPOCH0, "gravity4x5")
+
+
+# --- vectorised environment (ForceModel.prepare) and the RK5 stage-time hook ---------------
+
+FULL = "gravity4x4,sun,moon,srp"
+
+
+class _Unprepared:
+    """A ForceModel seen without its ``prepare``: the integrator falls back to misses."""
+
+    def __init__(self, model: ForceModel) -> None:
+        self.mu = model.mu
+        self.perturbation = model.perturbation
+
+
+def _scalar_route(t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Environment through the scalar Epoch API (the pre-``prepare`` implementation)."""
+    from geosync_propagator.core.frames import gcrf_to_itrf_matrix
+    from geosync_propagator.core.third_body import SunMoonEphemeris
+
+    epoch = EPOCH0 + t
+    r_sun, r_moon = SunMoonEphemeris().sun_moon(*epoch.tdb_jd())
+    return gcrf_to_itrf_matrix(epoch), r_sun, r_moon
+
+
+@pytest.mark.parametrize("t0", [0.0, 15_811_200.0 - 3_000.0])  # Table 1; 2005-12-31T23:10Z
+def test_prepared_environment_equals_scalar(t0: float) -> None:
+    # ERFA broadcasts its C functions element by element and jplephem's Chebyshev sums run
+    # per date along the same axis, so the vectorised pass must reproduce the scalar one
+    # bit for bit (tolerance 0). The second grid crosses the 2005-12-31 leap second
+    # (UTC, UT1 and EOP interpolation along a discontinuity of TAI-UTC).
+    times = t0 + np.arange(0.0, 6_000.0, 37.3)
+    grid = ForceModel.from_spec(EPOCH0, FULL, **SPACECRAFT)
+    assert grid.prepare(np.concatenate((times, times[:5]))) == times.size  # dups skipped
+    single = ForceModel.from_spec(EPOCH0, FULL, **SPACECRAFT)
+    for t in times.tolist():
+        env = single.environment(t)
+        prepared = grid.environment(t)
+        assert prepared.matrix == env.matrix
+        assert prepared.sun == env.sun and prepared.moon == env.moon
+        m, r_sun, r_moon = _scalar_route(t)
+        np.testing.assert_array_equal(prepared.gcrf_to_itrf, m)
+        np.testing.assert_array_equal(prepared.r_sun, r_sun)
+        np.testing.assert_array_equal(prepared.r_moon, r_moon)
+    assert grid.misses == 0 and single.misses == times.size
+
+
+def test_prepare_respects_the_cache_bound() -> None:
+    model = ForceModel.from_spec(EPOCH0, "gravity4x4,moon", cache_size=10)
+    assert model.prepare(np.arange(25.0)) == 10
+    assert len(model._cache) == 10 and 9.0 in model._cache and 10.0 not in model._cache
+    assert model.prepare(np.arange(5.0)) == 0  # all memoised already
+    assert model.environment(3.0).sun is None  # Sun not needed without sun/srp
+
+
+def test_rk5_stage_times_are_the_loop_times() -> None:
+    from geosync_propagator.core.integrators import rk5_fixed, rk5_stage_times
+
+    for t0, step in ((0.0, 600.0), (123.456, 60.0), (-77.7, -37.1)):
+        seen: list[float] = []
+
+        def f(t: float, y: np.ndarray, seen: list[float] = seen) -> np.ndarray:
+            seen.append(float(t))
+            return np.zeros_like(y)
+
+        given: list[np.ndarray] = []
+        rk5_fixed(f, t0, [1.0], step, 50, prepare=given.append)
+        assert np.array_equal(given[0].reshape(-1), np.array(seen))  # bit for bit
+        assert np.array_equal(rk5_stage_times(t0, step, 50), given[0])
+
+
+def test_propagation_is_prepared_and_unchanged() -> None:
+    from propagator_support import G0_TABLE1, table1_cartesian
+
+    from geosync_propagator.core.dynamics import SiderealClock, make_model
+    from geosync_propagator.core.integrators import propagate
+
+    t_out = np.arange(0.0, 43_200.0 + 1.0, 600.0)
+    prepared = ForceModel.from_spec(EPOCH0, FULL, **SPACECRAFT)
+    plain = ForceModel.from_spec(EPOCH0, FULL, **SPACECRAFT)
+    model = make_model("hybrid", SiderealClock(G0_TABLE1), prepared.mu)
+    x0 = table1_cartesian()
+    out = propagate(model, prepared, x0, t_out, step=600.0)
+    assert prepared.misses == 0  # every stage time was computed by prepare
+    assert len(prepared._cache) == 5 * (t_out.size - 1) + 1  # c = 0 and c = 1 stages shared
+    ref = propagate(model, _Unprepared(plain), x0, t_out, step=600.0)
+    assert plain.misses == len(plain._cache) == len(prepared._cache)
+    np.testing.assert_array_equal(out, ref)
+    again = propagate(model, prepared, x0, t_out, step=600.0)  # a repeated propagation
+    assert prepared.misses == 0
+    np.testing.assert_array_equal(again, out)

@@ -9,8 +9,16 @@ State-independent quantities (GCRF -> ITRF rotation, Sun and Moon positions) are
 memoised per ``t`` in a bounded insertion-ordered dict: a Runge-Kutta step evaluates
 several states at the same stage times (and a fixed-step grid revisits them when the
 caller integrates several states or finite-difference Jacobians), so repeated ``t`` cost
-only the state-dependent arithmetic. Values are computed exactly at each ``t``; there is
-no interpolation error.
+only the state-dependent arithmetic. ``ForceModel.prepare(times)`` fills the memo for a
+whole grid of stage times in one vectorised pass (ERFA and DE421 over arrays; the
+fixed-step integrator calls it), about 6x cheaper per ``t`` than one-at-a-time misses.
+Values are computed exactly at each ``t``, by the same code for one ``t`` or many; there
+is no interpolation error.
+
+Cost (full 4x4 + Sun + Moon + SRP, one core): a memo hit ~15 us per call; computing the
+environment ~45 us per ``t`` vectorised (of which ~33 us is the IAU 2006/2000A series of
+``erfa.xys06a`` and ~11 us ``erfa.dtdb``), ~300 us one at a time. See
+``bench/bench_force_model.py``.
 """
 
 from __future__ import annotations
@@ -30,11 +38,17 @@ from geosync_propagator.core.gravity import (
     egm96_path,
     load_gfc,
 )
-from geosync_propagator.core.srp import ShadowModel, srp_acceleration
-from geosync_propagator.core.third_body import SunMoonEphemeris, point_mass_perturbation
-from geosync_propagator.core.timescales import EopPolicy, Epoch
+from geosync_propagator.core.srp import ShadowModel, srp_acceleration_xyz
+from geosync_propagator.core.third_body import SunMoonEphemeris, point_mass_perturbation_xyz
+from geosync_propagator.core.timescales import EopPolicy, Epoch, EpochArray
 
-__all__ = ["ForceModel", "ForceModelError", "ForceSpecError"]
+__all__ = ["DEFAULT_CACHE_SIZE", "ForceModel", "ForceModelError", "ForceSpecError"]
+
+# Default memo bound: 131072 distinct t, enough for the 6 stage times per step of a 7-day
+# grid at 60 s (60480) twice over. Each entry holds 9 + 3 + 3 Python floats, about 0.75 kB,
+# so a full memo is about 100 MB.
+DEFAULT_CACHE_SIZE = 131_072
+_PREPARE_CHUNK = 4096  # t per vectorised batch in ``prepare`` (bounds temporary arrays)
 
 _GRAVITY_TOKEN = re.compile(r"^gravity(\d+)x(\d+)$")
 _SPEC_TOKENS = ("twobody", "gravityNxM", "sun", "moon", "srp")
@@ -52,13 +66,33 @@ class ForceSpecError(ForceModelError):
     """Unknown or repeated token in a force-model spec string; ``value`` is the token."""
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class _Environment:
-    """State-independent quantities at one t (None where not needed)."""
+    """State-independent quantities at one t, as plain floats (None where not needed).
 
-    gcrf_to_itrf: NDArray[np.float64] | None
-    r_sun: NDArray[np.float64] | None
-    r_moon: NDArray[np.float64] | None
+    ``matrix`` is GCRF -> ITRF row-major (9 values); ``sun``, ``moon`` are geocentric
+    positions, m, GCRF. Floats, not arrays: the hot path does scalar arithmetic on them
+    (NumPy scalars would be 2-3x slower there) and they take less memory.
+    """
+
+    matrix: tuple[float, ...] | None
+    sun: tuple[float, ...] | None
+    moon: tuple[float, ...] | None
+
+    @property
+    def gcrf_to_itrf(self) -> NDArray[np.float64] | None:
+        """GCRF -> ITRF rotation (3, 3), or None."""
+        return None if self.matrix is None else np.array(self.matrix).reshape(3, 3)
+
+    @property
+    def r_sun(self) -> NDArray[np.float64] | None:
+        """Geocentric Sun (3,), m, GCRF, or None."""
+        return None if self.sun is None else np.array(self.sun)
+
+    @property
+    def r_moon(self) -> NDArray[np.float64] | None:
+        """Geocentric Moon (3,), m, GCRF, or None."""
+        return None if self.moon is None else np.array(self.moon)
 
 
 class ForceModel:
@@ -91,7 +125,14 @@ class ForceModel:
     eop_policy : {"raise", "zero"}
         EOP behaviour outside the IERS table (see ``Epoch.eop``).
     cache_size : int
-        Number of distinct ``t`` whose environment is memoised.
+        Number of distinct ``t`` whose environment is memoised (default
+        ``DEFAULT_CACHE_SIZE`` = 131072, about 100 MB when full); the oldest entry is
+        dropped first.
+
+    Attributes
+    ----------
+    misses : int
+        Environments computed one ``t`` at a time (memo misses, not counting ``prepare``).
 
     """
 
@@ -111,7 +152,7 @@ class ForceModel:
         ric_acceleration: ArrayLike | None = None,
         gravity_field: GravityField | None = None,
         eop_policy: EopPolicy = "raise",
-        cache_size: int = 64,
+        cache_size: int = DEFAULT_CACHE_SIZE,
     ) -> None:
         if not isinstance(epoch0, Epoch):
             raise ForceModelError("epoch0 must be an Epoch", epoch0)
@@ -130,6 +171,7 @@ class ForceModel:
         self.eop_policy: EopPolicy = eop_policy
         self._cache_size = int(cache_size)
         self._cache: dict[float, _Environment] = {}
+        self.misses = 0
 
         self.gravity: SphericalHarmonicGravity | None = None
         if gravity_degree > 0:
@@ -152,6 +194,10 @@ class ForceModel:
             self.ric_acceleration = a_ric
 
         self._ephemeris = SunMoonEphemeris() if (self.sun or self.moon or self.srp) else None
+        # the harmonics need the rotation only from degree 2 (degree 1 is zero)
+        self._harmonics = (
+            self.gravity if self.gravity is not None and self.gravity.degree >= 2 else None
+        )
 
     @classmethod
     def from_spec(
@@ -202,24 +248,67 @@ class ForceModel:
         env = self._cache.get(t)
         if env is not None:
             return env
-        epoch = self.epoch0 + t
-        matrix = (
-            gcrf_to_itrf_matrix(epoch, eop_policy=self.eop_policy)
-            if self.gravity is not None and self.gravity.degree >= 2
-            else None
-        )
-        r_sun = r_moon = None
-        if self._ephemeris is not None:
-            jd1, jd2 = epoch.tdb_jd()
-            if self.sun or self.srp:
-                r_sun, r_moon = self._ephemeris.sun_moon(jd1, jd2)
-            else:
-                r_moon = self._ephemeris.moon(jd1, jd2)
-        env = _Environment(matrix, r_sun, r_moon)
+        self.misses += 1
+        env = self._environments(np.array([t], dtype=np.float64))[0]
+        self._store(t, env)
+        return env
+
+    def prepare(self, times: ArrayLike) -> int:
+        """Compute and memoise the environment at every ``t`` in ``times``, vectorised.
+
+        Call it with the exact float values that ``perturbation`` will receive (the memo
+        is keyed by the float): the fixed-step integrator passes its stage times. ``t``
+        already memoised are skipped; if more new ``t`` than the memo bound are given, only
+        the first ``cache_size`` are computed (the rest would be evicted before use).
+
+        Parameters
+        ----------
+        times : array_like
+            SI seconds since ``epoch0`` (any shape; duplicates allowed).
+
+        Returns
+        -------
+        int
+            Number of environments computed.
+
+        """
+        cache = self._cache
+        flat = np.asarray(times, dtype=np.float64).reshape(-1).tolist()
+        new = [t for t in dict.fromkeys(flat) if t not in cache][: self._cache_size]
+        for start in range(0, len(new), _PREPARE_CHUNK):
+            chunk = new[start:start + _PREPARE_CHUNK]
+            for t, env in zip(chunk, self._environments(np.array(chunk)), strict=True):
+                self._store(t, env)
+        return len(new)
+
+    def _store(self, t: float, env: _Environment) -> None:
         if len(self._cache) >= self._cache_size:
             del self._cache[next(iter(self._cache))]
         self._cache[t] = env
-        return env
+
+    def _environments(self, ts: NDArray[np.float64]) -> list[_Environment]:
+        """Environment at each t of ``ts`` (N,), one vectorised ERFA / DE421 pass.
+
+        The same code serves one ``t`` (a miss) and a grid (``prepare``), so both give the
+        same bits; ``EpochArray`` repeats ``Epoch``'s arithmetic element by element.
+        """
+        n = ts.size
+        epochs = EpochArray.after(self.epoch0, ts)
+        none: list[tuple[float, ...] | None] = [None] * n
+        matrices, suns, moons = none, none, none
+        if self._harmonics is not None:
+            rot = gcrf_to_itrf_matrix(epochs, eop_policy=self.eop_policy)
+            matrices = list(map(tuple, rot.reshape(n, 9).tolist()))
+        if self._ephemeris is not None:
+            jd1, jd2 = epochs.tdb_jd()
+            if self.sun or self.srp:
+                r_sun, r_moon = self._ephemeris.sun_moon(jd1, jd2)
+                suns = list(map(tuple, r_sun.tolist()))
+            else:
+                r_moon = self._ephemeris.moon(jd1, jd2)
+            if self.moon:
+                moons = list(map(tuple, r_moon.tolist()))
+        return [_Environment(*e) for e in zip(matrices, suns, moons, strict=True)]
 
     def perturbation(
         self, t: float, r: NDArray[np.float64], v: NDArray[np.float64]
@@ -234,18 +323,30 @@ class ForceModel:
             GCRF position (m) and velocity (m/s); ``v`` is used only by the RIC term.
 
         """
-        env = self.environment(float(t))
-        acc = np.zeros(3)
-        if env.gcrf_to_itrf is not None:
-            m = env.gcrf_to_itrf
-            x, y, z = m @ r
-            acc += m.T @ np.array(self.gravity.acceleration_xyz(x, y, z))  # type: ignore[union-attr]
+        t = float(t)
+        env = self._cache.get(t)
+        if env is None:
+            env = self.environment(t)
+        x, y, z = np.asarray(r, dtype=np.float64).tolist()
+        ax = ay = az = 0.0
+        if self._harmonics is not None:
+            m0, m1, m2, m3, m4, m5, m6, m7, m8 = env.matrix  # type: ignore[misc]
+            gx, gy, gz = self._harmonics.acceleration_xyz(
+                m0 * x + m1 * y + m2 * z, m3 * x + m4 * y + m5 * z, m6 * x + m7 * y + m8 * z
+            )
+            ax, ay, az = m0 * gx + m3 * gy + m6 * gz, m1 * gx + m4 * gy + m7 * gz, (
+                m2 * gx + m5 * gy + m8 * gz
+            )
         if self.sun:
-            acc += point_mass_perturbation(r, env.r_sun, GM_SUN)  # type: ignore[arg-type]
+            bx, by, bz = point_mass_perturbation_xyz(x, y, z, *env.sun, GM_SUN)  # type: ignore[misc]
+            ax, ay, az = ax + bx, ay + by, az + bz
         if self.moon:
-            acc += point_mass_perturbation(r, env.r_moon, GM_MOON)  # type: ignore[arg-type]
+            bx, by, bz = point_mass_perturbation_xyz(x, y, z, *env.moon, GM_MOON)  # type: ignore[misc]
+            ax, ay, az = ax + bx, ay + by, az + bz
         if self.srp:
-            acc += srp_acceleration(r, env.r_sun, self._cr_a_m, self.shadow)  # type: ignore[arg-type]
+            bx, by, bz = srp_acceleration_xyz(x, y, z, *env.sun, self._cr_a_m, self.shadow)  # type: ignore[misc]
+            ax, ay, az = ax + bx, ay + by, az + bz
+        acc = np.array((ax, ay, az))
         if self.ric_acceleration is not None:
             acc += ric_matrix(r, v).T @ self.ric_acceleration
         return acc

@@ -37,7 +37,7 @@ from geosync_propagator.core.constants import (
     WGS84_A,
     WGS84_F,
 )
-from geosync_propagator.core.timescales import EopPolicy, EopValues, Epoch
+from geosync_propagator.core.timescales import EopPolicy, EopValues, Epoch, EpochArray
 
 __all__ = [
     "EarthRotation",
@@ -98,7 +98,7 @@ def _epoch_arrays(
 
 
 def earth_rotation(
-    epoch: Epoch | Sequence[Epoch],
+    epoch: Epoch | Sequence[Epoch] | EpochArray,
     eop: EopValues | Sequence[EopValues] | None = None,
     eop_policy: EopPolicy = "raise",
 ) -> EarthRotation:
@@ -106,8 +106,9 @@ def earth_rotation(
 
     Parameters
     ----------
-    epoch : Epoch or sequence of Epoch
-        Instant(s); a sequence is evaluated in one vectorised ERFA call.
+    epoch : Epoch, sequence of Epoch, or EpochArray
+        Instant(s); a sequence or an ``EpochArray`` is evaluated in one vectorised ERFA
+        call (an ``EpochArray`` also builds its time scales and EOP vectorised).
     eop : EopValues or sequence of them, optional
         Explicit EOP (e.g. a published example's values); default: the IERS table.
     eop_policy : {"raise", "zero"}
@@ -119,6 +120,16 @@ def earth_rotation(
         Scalar-shaped for one epoch, stacked for a sequence.
 
     """
+    if isinstance(epoch, EpochArray):
+        if eop is None:
+            dut1, xp, yp, lod, dx, dy = epoch.eop(eop_policy)
+        else:
+            eops = [eop] * len(epoch) if isinstance(eop, EopValues) else list(eop)
+            dut1, xp, yp, lod, dx, dy = np.array(
+                [(p.dut1, p.xp, p.yp, p.lod, p.dx, p.dy) for p in eops]
+            ).T
+        ut11, ut12 = epoch.ut1_jd(dut1)
+        return _rotation(epoch.tt1, epoch.tt2, ut11, ut12, xp, yp, lod, dx, dy)
     single = isinstance(epoch, Epoch)
     epochs = [epoch] if single else list(epoch)
     if eop is None:
@@ -127,20 +138,36 @@ def earth_rotation(
         eops = [eop] * len(epochs)
     else:
         eops = list(eop)
-    tt1, tt2, ut11, ut12, xp, yp, lod, dx, dy = _epoch_arrays(epochs, eops)
+    rot = _rotation(*_epoch_arrays(epochs, eops))
+    if not single:
+        return rot
+    era, omega = np.asarray(rot.era), np.asarray(rot.omega)
+    return EarthRotation(rot.c2i[0], float(era[0]), rot.pom[0], float(omega[0]), rot.matrix[0])
+
+
+def _rotation(
+    tt1: NDArray[np.float64],
+    tt2: NDArray[np.float64],
+    ut11: NDArray[np.float64],
+    ut12: NDArray[np.float64],
+    xp: NDArray[np.float64],
+    yp: NDArray[np.float64],
+    lod: NDArray[np.float64],
+    dx: NDArray[np.float64],
+    dy: NDArray[np.float64],
+) -> EarthRotation:
+    """Stacked rotation factors from TT, UT1 (two-part JD) and EOP arrays (N,)."""
     x, y, s = erfa.xys06a(tt1, tt2)
     c2i = erfa.c2ixys(x + dx, y + dy, s)
     era = erfa.era00(ut11, ut12)
     pom = erfa.pom00(xp, yp, erfa.sp00(tt1, tt2))
     matrix = erfa.c2tcio(c2i, era, pom)
     omega = OMEGA_EARTH_ERA * (1.0 - lod / SECONDS_PER_DAY)
-    if single:
-        return EarthRotation(c2i[0], float(era[0]), pom[0], float(omega[0]), matrix[0])
     return EarthRotation(c2i, era, pom, omega, matrix)
 
 
 def gcrf_to_itrf_matrix(
-    epoch: Epoch | Sequence[Epoch],
+    epoch: Epoch | Sequence[Epoch] | EpochArray,
     eop: EopValues | Sequence[EopValues] | None = None,
     eop_policy: EopPolicy = "raise",
 ) -> NDArray[np.float64]:

@@ -42,9 +42,19 @@ RTOL_REFERENCE = 3e-14  # -, DOP853 relative tolerance (scipy floors rtol at 100
 ATOL_REFERENCE_M = 1e-9  # m, DOP853 absolute tolerance (position-equivalent)
 
 
+def rk5_stage_times(t0: float, step: float, n_steps: int) -> NDArray[np.float64]:
+    """Return the times (n_steps, 6), s, at which ``rk5_fixed`` evaluates ``f``, exactly.
+
+    Row j-1 is step j: ``t0 + (j-1) h + c_i h``, computed with the loop's expressions.
+    """
+    h = float(step)
+    return (t0 + np.arange(n_steps) * h)[:, None] + (_C * h)[None, :]
+
+
 def rk5_fixed(
-    f: RHS, t0: float, y0: ArrayLike, step: float, n_steps: int, every: int = 1
-) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    f: RHS, t0: float, y0: ArrayLike, step: float, n_steps: int, every: int = 1,
+    prepare: Callable[[NDArray[np.float64]], object] | None = None,
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:  # fmt: skip
     """Fixed-step Dormand-Prince fifth-order integration.
 
     Parameters
@@ -61,6 +71,9 @@ def rk5_fixed(
         Number of steps (span = n_steps * step).
     every : int
         Output every ``every`` steps (the initial state is always output).
+    prepare : callable, optional
+        Called once before the loop with ``rk5_stage_times(t0, step, n_steps)``, e.g.
+        ``ForceModel.prepare`` to compute the state-independent forces for all stages.
 
     Returns
     -------
@@ -80,6 +93,8 @@ def rk5_fixed(
     ch = _C * h
     a = [row * h for row in _A]
     b = _B * h
+    if prepare is not None:
+        prepare(rk5_stage_times(t0, h, n_steps))
     for j in range(1, n_steps + 1):
         t = t0 + (j - 1) * h
         k[0] = f(t, y)
@@ -101,11 +116,13 @@ def integrate(
     step: float = 60.0,
     atol: ArrayLike = 1e-6,
     rtol: float = RTOL_REFERENCE,
+    prepare: Callable[[NDArray[np.float64]], object] | None = None,
 ) -> NDArray[np.float64]:
     """States (len(t_out), n) of ``dy/dt = f(t, y)``, ``y(t0) = y0``, at times ``t_out`` (s).
 
     For ``rk5`` every ``t_out - t0`` must be a whole number of steps, all on one side of t0.
     For ``dop853`` ``t_out`` must be monotonic from t0; ``atol`` is per component.
+    ``prepare`` (``rk5`` only) is passed to :func:`rk5_fixed`.
     """
     times = np.asarray(t_out, dtype=np.float64).reshape(-1)
     y0 = np.asarray(y0, dtype=np.float64)
@@ -121,7 +138,8 @@ def integrate(
         if np.any(bad):
             raise ValueError(f"t_out {times[bad][0]!r} is not t0 + a whole number of steps")
         idx = np.abs(kk).astype(int)
-        _, states = rk5_fixed(f, t0, y0, direction * step, int(idx.max(initial=0)))
+        _, states = rk5_fixed(f, t0, y0, direction * step, int(idx.max(initial=0)),
+                              prepare=prepare)  # fmt: skip
         return states[idx]
     if integrator == "dop853":
         t_end = float(times[np.argmax(np.abs(dt))]) if times.size else t0
@@ -195,7 +213,8 @@ def propagate(
 
     times = np.asarray(t_out, dtype=np.float64).reshape(-1)
     ys = integrate(f, y0, times, t0=t0, integrator=integrator, step=step,
-                   atol=atol_m / model.atol_scale, rtol=rtol)  # fmt: skip
+                   atol=atol_m / model.atol_scale, rtol=rtol,
+                   prepare=getattr(force, "prepare", None))  # fmt: skip
     to_cart = model.to_cartesian
     return np.array([to_cart(t, y) for t, y in zip(times.tolist(), ys, strict=True)]).reshape(
         -1, 6

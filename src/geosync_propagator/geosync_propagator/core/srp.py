@@ -31,13 +31,14 @@ __all__ = [
     "shadow_fraction_conical",
     "shadow_fraction_cylindrical",
     "srp_acceleration",
+    "srp_acceleration_xyz",
 ]
 
 ShadowModel = Literal["conical", "cylindrical"]
 
 
-def _norm(a: NDArray[np.float64]) -> float:
-    return math.sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2])
+def _floats(a: NDArray[np.float64]) -> list[float]:
+    return np.asarray(a, dtype=np.float64).tolist()
 
 
 def shadow_fraction_cylindrical(r: NDArray[np.float64], r_sun: NDArray[np.float64]) -> float:
@@ -49,12 +50,18 @@ def shadow_fraction_cylindrical(r: NDArray[np.float64], r_sun: NDArray[np.float6
         Geocentric satellite and Sun positions, m, GCRF.
 
     """
-    u = r_sun / _norm(r_sun)
-    along = float(r @ u)
+    return _cylindrical(*_floats(r), *_floats(r_sun))
+
+
+def _cylindrical(x: float, y: float, z: float, sx: float, sy: float, sz: float) -> float:
+    """:func:`shadow_fraction_cylindrical` on plain floats."""
+    sn = math.sqrt(sx * sx + sy * sy + sz * sz)
+    ux, uy, uz = sx / sn, sy / sn, sz / sn
+    along = x * ux + y * uy + z * uz
     if along >= 0.0:
         return 1.0
-    perp = r - along * u
-    return 0.0 if _norm(perp) < R_EARTH_SHADOW else 1.0
+    px, py, pz = x - along * ux, y - along * uy, z - along * uz
+    return 0.0 if math.sqrt(px * px + py * py + pz * pz) < R_EARTH_SHADOW else 1.0
 
 
 def shadow_fraction_conical(r: NDArray[np.float64], r_sun: NDArray[np.float64]) -> float:
@@ -66,11 +73,17 @@ def shadow_fraction_conical(r: NDArray[np.float64], r_sun: NDArray[np.float64]) 
         Geocentric satellite and Sun positions, m, GCRF.
 
     """
-    to_sun = r_sun - r
-    d_sun, d_earth = _norm(to_sun), _norm(r)
+    return _conical(*_floats(r), *_floats(r_sun))
+
+
+def _conical(x: float, y: float, z: float, sx: float, sy: float, sz: float) -> float:
+    """:func:`shadow_fraction_conical` on plain floats."""
+    tx, ty, tz = sx - x, sy - y, sz - z  # satellite -> Sun
+    d_sun = math.sqrt(tx * tx + ty * ty + tz * tz)
+    d_earth = math.sqrt(x * x + y * y + z * z)
     a = math.asin(min(1.0, R_SUN / d_sun))  # apparent solar radius
     b = math.asin(min(1.0, R_EARTH_SHADOW / d_earth))  # apparent Earth radius
-    cos_c = -float(r @ to_sun) / (d_earth * d_sun)
+    cos_c = -(x * tx + y * ty + z * tz) / (d_earth * d_sun)
     c = math.acos(max(-1.0, min(1.0, cos_c)))  # Sun-Earth angular separation
     if c >= a + b:
         return 1.0
@@ -78,25 +91,26 @@ def shadow_fraction_conical(r: NDArray[np.float64], r_sun: NDArray[np.float64]) 
         return 0.0
     if c <= a - b:  # annular: Earth disc entirely inside the solar disc
         return 1.0 - (b * b) / (a * a)
-    x = (c * c + a * a - b * b) / (2.0 * c)
-    y = math.sqrt(max(0.0, a * a - x * x))
+    u = (c * c + a * a - b * b) / (2.0 * c)
+    v = math.sqrt(max(0.0, a * a - u * u))
     area = (
-        a * a * math.acos(max(-1.0, min(1.0, x / a)))
-        + b * b * math.acos(max(-1.0, min(1.0, (c - x) / b)))
-        - c * y
+        a * a * math.acos(max(-1.0, min(1.0, u / a)))
+        + b * b * math.acos(max(-1.0, min(1.0, (c - u) / b)))
+        - c * v
     )
     return 1.0 - area / (math.pi * a * a)
+
+
+_SHADOW = {"conical": _conical, "cylindrical": _cylindrical}
 
 
 def shadow_fraction(
     r: NDArray[np.float64], r_sun: NDArray[np.float64], model: ShadowModel = "conical"
 ) -> float:
     """Illuminated fraction with the selected shadow model (see module docstring)."""
-    if model == "conical":
-        return shadow_fraction_conical(r, r_sun)
-    if model == "cylindrical":
-        return shadow_fraction_cylindrical(r, r_sun)
-    raise ValueError(f"unknown shadow model {model!r}; use 'conical' or 'cylindrical'")
+    if model not in _SHADOW:
+        raise ValueError(f"unknown shadow model {model!r}; use 'conical' or 'cylindrical'")
+    return _SHADOW[model](*_floats(r), *_floats(r_sun))
 
 
 def srp_acceleration(
@@ -122,9 +136,24 @@ def srp_acceleration(
         Acceleration, m/s^2, GCRF, pointing away from the Sun.
 
     """
-    nu = shadow_fraction(r, r_sun, model)
+    if model not in _SHADOW:
+        raise ValueError(f"unknown shadow model {model!r}; use 'conical' or 'cylindrical'")
+    return np.array(srp_acceleration_xyz(*_floats(r), *_floats(r_sun), cr_area_over_mass, model))
+
+
+def srp_acceleration_xyz(
+    x: float, y: float, z: float, sx: float, sy: float, sz: float,
+    cr_area_over_mass: float, model: ShadowModel = "conical",
+) -> tuple[float, float, float]:  # fmt: skip
+    """:func:`srp_acceleration` on plain floats (the force model's hot path).
+
+    ``(x, y, z)`` satellite and ``(sx, sy, sz)`` Sun position, m, GCRF; returns m/s^2.
+    ``model`` must be a valid :data:`ShadowModel` (not re-checked here).
+    """
+    nu = _SHADOW[model](x, y, z, sx, sy, sz)
     if nu <= 0.0:
-        return np.zeros(3)
-    d = r - r_sun
-    dn = _norm(d)
-    return d * (nu * SOLAR_PRESSURE_1AU * cr_area_over_mass * AU * AU / (dn * dn * dn))
+        return 0.0, 0.0, 0.0
+    dx, dy, dz = x - sx, y - sy, z - sz
+    dn = math.sqrt(dx * dx + dy * dy + dz * dz)
+    k = nu * SOLAR_PRESSURE_1AU * cr_area_over_mass * AU * AU / (dn * dn * dn)
+    return dx * k, dy * k, dz * k

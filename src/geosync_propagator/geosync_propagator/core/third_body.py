@@ -21,7 +21,12 @@ import numpy as np
 from jplephem.ephem import DateError, Ephemeris
 from numpy.typing import NDArray
 
-__all__ = ["EphemerisRangeError", "SunMoonEphemeris", "point_mass_perturbation"]
+__all__ = [
+    "EphemerisRangeError",
+    "SunMoonEphemeris",
+    "point_mass_perturbation",
+    "point_mass_perturbation_xyz",
+]
 
 _KM = 1000.0
 
@@ -55,25 +60,41 @@ class SunMoonEphemeris:
         self._eph = SunMoonEphemeris._shared
         self._earth_share = 1.0 / (1.0 + float(self._eph.EMRAT))
 
-    def _position_km(self, name: str, jd1: float, jd2: float) -> NDArray[np.float64]:
+    def _position_km(
+        self, name: str, jd1: float | NDArray[np.float64], jd2: float | NDArray[np.float64]
+    ) -> NDArray[np.float64]:
+        """Position of a DE421 series, km: (3,) for scalar dates, (3, N) for arrays."""
         try:
-            return self._eph.position(name, jd1, jd2)[:, 0]
+            km = self._eph.position(name, jd1, jd2)
         except DateError as err:
+            jd = np.asarray(jd1) + np.asarray(jd2)
+            inside = (jd >= self._eph.jalpha) & (jd <= self._eph.jomega)
             raise EphemerisRangeError(
-                jd1 + jd2, float(self._eph.jalpha), float(self._eph.jomega)
-            ) from err
+                float(jd.flat[np.argmin(inside)]), float(self._eph.jalpha),
+                float(self._eph.jomega),
+            ) from err  # fmt: skip
+        return km[:, 0] if np.ndim(jd1) == 0 and np.ndim(jd2) == 0 else km
 
-    def moon(self, jd1_tdb: float, jd2_tdb: float = 0.0) -> NDArray[np.float64]:
-        """Geocentric Moon position (3,), m, GCRF, at TDB JD ``jd1 + jd2``."""
-        return self._position_km("moon", jd1_tdb, jd2_tdb) * _KM
+    def moon(
+        self, jd1_tdb: float | NDArray[np.float64], jd2_tdb: float | NDArray[np.float64] = 0.0
+    ) -> NDArray[np.float64]:
+        """Geocentric Moon position, m, GCRF, at TDB JD ``jd1 + jd2``.
+
+        Shape (3,) for scalar dates; (N, 3) for date arrays (one vectorised DE421 call,
+        element k equal to the scalar result at date k).
+        """
+        km = self._position_km("moon", jd1_tdb, jd2_tdb)
+        return km.T * _KM if km.ndim == 2 else km * _KM
 
     def sun_moon(
-        self, jd1_tdb: float, jd2_tdb: float = 0.0
+        self, jd1_tdb: float | NDArray[np.float64], jd2_tdb: float | NDArray[np.float64] = 0.0
     ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """Geocentric Sun and Moon positions ((3,), (3,)), m, GCRF, at TDB JD."""
+        """Geocentric Sun and Moon positions, m, GCRF, at TDB JD; shapes as :meth:`moon`."""
         moon = self._position_km("moon", jd1_tdb, jd2_tdb)
         earth = self._position_km("earthmoon", jd1_tdb, jd2_tdb) - moon * self._earth_share
         sun = self._position_km("sun", jd1_tdb, jd2_tdb) - earth
+        if moon.ndim == 2:
+            return sun.T * _KM, moon.T * _KM
         return sun * _KM, moon * _KM
 
 
@@ -99,7 +120,21 @@ def point_mass_perturbation(
         Acceleration relative to the Earth's centre, m/s^2, GCRF.
 
     """
-    d = s - r
-    dn = math.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
-    sn = math.sqrt(s[0] * s[0] + s[1] * s[1] + s[2] * s[2])
-    return gm * (d / (dn * dn * dn) - s / (sn * sn * sn))
+    rx, ry, rz = np.asarray(r, dtype=np.float64).tolist()
+    sx, sy, sz = np.asarray(s, dtype=np.float64).tolist()
+    return np.array(point_mass_perturbation_xyz(rx, ry, rz, sx, sy, sz, gm))
+
+
+def point_mass_perturbation_xyz(
+    x: float, y: float, z: float, sx: float, sy: float, sz: float, gm: float
+) -> tuple[float, float, float]:
+    """:func:`point_mass_perturbation` on plain floats (the force model's hot path).
+
+    ``(x, y, z)`` satellite and ``(sx, sy, sz)`` body position, m, GCRF; returns m/s^2.
+    """
+    dx, dy, dz = sx - x, sy - y, sz - z
+    dn = math.sqrt(dx * dx + dy * dy + dz * dz)
+    sn = math.sqrt(sx * sx + sy * sy + sz * sz)
+    kd = dn * dn * dn
+    ks = sn * sn * sn
+    return gm * (dx / kd - sx / ks), gm * (dy / kd - sy / ks), gm * (dz / kd - sz / ks)

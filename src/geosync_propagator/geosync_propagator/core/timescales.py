@@ -38,6 +38,7 @@ __all__ = [
     "EopTable",
     "EopValues",
     "Epoch",
+    "EpochArray",
     "EpochValueError",
 ]
 
@@ -196,22 +197,50 @@ class EopTable:
             If ``mjd_utc`` is outside the table.
 
         """
+        values = self.at_many(np.array([mjd_utc]), np.array([tai_minus_utc]))
+        return EopValues(*(float(column[0]) for column in values))
+
+    def at_many(
+        self, mjd_utc: NDArray[np.float64], tai_minus_utc: NDArray[np.float64]
+    ) -> tuple[NDArray[np.float64], ...]:
+        """Interpolated EOP at N epochs, vectorised (the arithmetic of :meth:`at`).
+
+        Parameters
+        ----------
+        mjd_utc : ndarray (N,)
+            Epochs, MJD (UTC).
+        tai_minus_utc : ndarray (N,)
+            TAI - UTC at each epoch, s.
+
+        Returns
+        -------
+        tuple of ndarray (N,)
+            ``dut1`` (s), ``xp``, ``yp`` (rad), ``lod`` (s), ``dx``, ``dy`` (rad), the
+            fields of :class:`EopValues` in order.
+
+        Raises
+        ------
+        EopRangeError
+            For the first epoch outside the table.
+
+        """
         start, end = self.span_mjd
-        if not start <= mjd_utc <= end:
-            raise EopRangeError(mjd_utc, start, end)
-        i = min(int(np.searchsorted(self.mjd, mjd_utc, side="right")) - 1, self.mjd.size - 2)
+        outside = ~((start <= mjd_utc) & (mjd_utc <= end))
+        if np.any(outside):
+            raise EopRangeError(float(mjd_utc[np.argmax(outside)]), start, end)
+        i = np.minimum(np.searchsorted(self.mjd, mjd_utc, side="right") - 1, self.mjd.size - 2)
         w = (mjd_utc - self.mjd[i]) / (self.mjd[i + 1] - self.mjd[i])
 
-        def lerp(values: NDArray[np.float64]) -> float:
-            return float(values[i] + w * (values[i + 1] - values[i]))
+        def lerp(values: NDArray[np.float64]) -> NDArray[np.float64]:
+            return values[i] + w * (values[i + 1] - values[i])
 
-        return EopValues(
-            dut1=lerp(self._ut1_tai) + tai_minus_utc,
-            xp=lerp(self._xp),
-            yp=lerp(self._yp),
-            lod=lerp(self._lod),
-            dx=lerp(self._dx),
-            dy=lerp(self._dy),
+        return (
+            lerp(self._ut1_tai) + tai_minus_utc,
+            lerp(self._xp),
+            lerp(self._yp),
+            lerp(self._lod),
+            lerp(self._dx),
+            lerp(self._dy),
         )
 
 
@@ -414,3 +443,81 @@ class Epoch:
 
     def __repr__(self) -> str:
         return f"Epoch.from_utc_iso({self.utc_iso(9)!r})"
+
+
+@dataclass(frozen=True, eq=False)
+class EpochArray:
+    """N instants as TT two-part Julian date arrays: the vectorised :class:`Epoch`.
+
+    Every method performs the arithmetic of the :class:`Epoch` method of the same name,
+    element by element, through the same ERFA functions (which broadcast over arrays),
+    so element ``k`` equals the scalar result for ``epoch0 + seconds[k]`` bit for bit.
+    Build with :meth:`after`.
+
+    Attributes
+    ----------
+    tt1, tt2 : ndarray (N,)
+        Normalised TT Julian date (integral ``tt1``, ``0 <= tt2 < 1``), days.
+
+    """
+
+    tt1: NDArray[np.float64]
+    tt2: NDArray[np.float64]
+
+    @classmethod
+    def after(cls, epoch0: Epoch, seconds: NDArray[np.float64]) -> EpochArray:
+        """``epoch0 + seconds[k]`` for each k (SI seconds, TT), as ``Epoch.__add__``."""
+        jd1 = np.full(np.shape(seconds), epoch0.tt1)
+        jd2 = epoch0.tt2 + np.asarray(seconds, dtype=np.float64) / SECONDS_PER_DAY
+        i1, i2 = np.floor(jd1), np.floor(jd2)  # _normalise, element by element
+        frac = (jd1 - i1) + (jd2 - i2)
+        carry = np.floor(frac)
+        return cls((i1 + i2) + carry, frac - carry)
+
+    def __len__(self) -> int:
+        return int(self.tt1.size)
+
+    def utc_jd(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """UTC two-part quasi-Julian dates (days), as :meth:`Epoch.utc_jd`."""
+        return erfa.taiutc(*erfa.tttai(self.tt1, self.tt2))
+
+    def eop(
+        self, eop_policy: EopPolicy = "raise", table: EopTable | None = None
+    ) -> tuple[NDArray[np.float64], ...]:
+        """EOP arrays ``(dut1, xp, yp, lod, dx, dy)`` (units of :class:`EopValues`).
+
+        ``eop_policy`` as :meth:`Epoch.eop`; with ``"zero"`` the epochs outside the
+        table get zero EOP and one ``UserWarning`` is issued for the batch.
+        """
+        if eop_policy not in ("raise", "zero"):
+            raise EpochValueError("eop_policy must be 'raise' or 'zero'", eop_policy)
+        table = EopTable.default() if table is None else table
+        utc1, utc2 = self.utc_jd()
+        mjd = (utc1 - _MJD_ZERO) + utc2
+        tai_utc = erfa.dat(*erfa.jd2cal(utc1, utc2))
+        start, end = table.span_mjd
+        inside = (start <= mjd) & (mjd <= end)
+        if eop_policy == "raise" or np.all(inside):
+            return table.at_many(mjd, tai_utc)
+        warnings.warn(
+            f"{EopRangeError(float(mjd[np.argmin(inside)]), start, end)}; using zero EOP "
+            f"for {int(np.sum(~inside))} epochs (eop_policy='zero')",
+            UserWarning,
+            stacklevel=2,
+        )
+        out = tuple(np.zeros(mjd.shape) for _ in range(6))
+        if np.any(inside):
+            for column, values in zip(out, table.at_many(mjd[inside], tai_utc[inside]),
+                                      strict=True):  # fmt: skip
+                column[inside] = values
+        return out
+
+    def ut1_jd(self, dut1: NDArray[np.float64]) -> tuple[NDArray[np.float64], ...]:
+        """UT1 two-part Julian dates (days) for UT1 - UTC = ``dut1`` (s)."""
+        return erfa.utcut1(*self.utc_jd(), dut1)
+
+    def tdb_jd(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """TDB two-part Julian dates at the geocentre (days), as :meth:`Epoch.tdb_jd`."""
+        ut_fraction = np.mod(self.tt2 + 0.5, 1.0)
+        dtr = erfa.dtdb(self.tt1, self.tt2, ut_fraction, 0.0, 0.0, 0.0)
+        return self.tt1, self.tt2 + dtr / SECONDS_PER_DAY

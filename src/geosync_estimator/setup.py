@@ -29,5 +29,8 @@ setup(
         "console_scripts": [
             "estimator_node = geosync_estimator.estimator_node:main",
         ],
+        "geosync.commands": [
+            "fit = geosync_estimator.cli_fit:register",
+        ],
     },
 )

@@ -1,0 +1,472 @@
+"""Weighted Gauss-Newton / Levenberg-Marquardt batch least squares, one loop for all spaces.
+
+Each iteration propagates the epoch state with its STM (``stm.propagate_trajectory``),
+predicts every observation with the shared model (``observation.ObservationGeometry``,
+light time included), forms the design matrix::
+
+    H_k = d(az, el)/d(r_transmit) . d(r)/d(y)(t_k - tau_k) . Phi(t_k - tau_k, t0)
+
+and solves the (Jacobi-scaled) normal equations ``(H^T W H + Lambda_0 [+ mu D]) dy = H^T W r
++ Lambda_0 (y_ap - y)``. Residuals are observed minus computed with the azimuth wrapped to
+(-pi, pi]. Optional solve-for parameters: a constant azimuth and elevation bias per site.
+
+Convergence (after evaluating the residuals at the current state): the last correction is
+below ``step_tol`` formal sigmas (``sqrt(dy^T N dy / n)``), the set of edited observations
+did not change, and either the weighted RMS changed by less than ``rms_rtol`` relative or
+it is below ``rms_floor`` (noise-free data). The reported state is the last evaluated one
+(its residuals and RMS are the reported ones). Status codes equal ``OrbitEstimate.msg``'s.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from geosync_propagator.core.dynamics import SiderealClock
+from geosync_propagator.core.elements import ElementError
+from geosync_propagator.core.frames import greenwich_sidereal_angle
+from geosync_propagator.core.observation import ObservationGeometry
+from geosync_propagator.core.timescales import Epoch
+
+from .measurements import ARCSEC, Observations, azel_wrt_position
+from .residuals import FLAG_OK, edit_outliers, residuals, weighted_rms
+from .state_space import StateSpace, make_space
+from .stm import STM_KINDS, map_covariance, propagate_trajectory
+
+__all__ = [
+    "STATUS_DIVERGED",
+    "STATUS_INSUFFICIENT_DATA",
+    "STATUS_MAX_ITERATIONS",
+    "STATUS_OK",
+    "STATUS_SINGULAR",
+    "BatchSettings",
+    "EstimationError",
+    "FitResult",
+    "InsufficientDataError",
+    "fit_batch",
+    "force_cache_size",
+]
+
+# Status codes: the OrbitEstimate.msg constants.
+STATUS_OK = 0
+STATUS_MAX_ITERATIONS = 1
+STATUS_DIVERGED = 2
+STATUS_SINGULAR = 3
+STATUS_INSUFFICIENT_DATA = 4
+STATUS_NAMES = {0: "OK", 1: "MAX_ITERATIONS", 2: "DIVERGED", 3: "SINGULAR",
+                4: "INSUFFICIENT_DATA"}  # fmt: skip
+MIN_OBSERVATIONS = 4  # 8 angles for 6 (+ biases) parameters, with margin
+MIN_SPAN_S = 60.0  # s, observations closer together than this are "one instant"
+
+
+class EstimationError(ValueError):
+    """Bad estimator input; ``value`` is the offending value, ``status`` a status code."""
+
+    status = STATUS_INSUFFICIENT_DATA
+
+    def __init__(self, message: str, value: object) -> None:
+        super().__init__(f"{message}: {value!r}")
+        self.value = value
+
+
+class InsufficientDataError(EstimationError):
+    """Too few observations, or all at (nearly) one instant: the orbit is not observable."""
+
+
+@dataclass(frozen=True)
+class BatchSettings:
+    """Options of :func:`fit_batch` (units in brackets).
+
+    Attributes
+    ----------
+    stm : {"two-body", "full"}
+        A matrix of the variational equation (``stm`` module).
+    step : float
+        Fixed RK5 step [s] (the paper: 60 s).
+    max_iterations : int
+        Iteration limit (each iteration is one propagation).
+    step_tol : float
+        Convergence: last correction below this many formal sigmas.
+    rms_rtol : float
+        Convergence: relative change of the weighted RMS below this ...
+    rms_floor : float
+        ... or weighted RMS below this (noise-free data).
+    divergence_factor : float
+        DIVERGED when the weighted RMS exceeds this factor times the best one so far.
+    levenberg_marquardt : bool
+        Damp the normal matrix; reject steps that raise the cost.
+    lm_initial, lm_max : float
+        Initial and largest damping factor (relative to the normal matrix diagonal).
+    k_sigma : float or None
+        k-sigma editing threshold (None: no editing).
+    edit_from_iteration : int
+        First iteration at which residuals are edited.
+    max_rejected_fraction : float
+        Cap on the edited fraction.
+    solve_biases : bool
+        Estimate a constant (azimuth, elevation) bias per site [rad].
+    aberration : bool
+        Model annual + diurnal aberration (``observation`` module).
+    condition_limit : float
+        SINGULAR when the scaled normal matrix's 2-norm condition number exceeds this.
+
+    """
+
+    stm: str = "two-body"
+    step: float = 60.0
+    max_iterations: int = 25
+    step_tol: float = 1e-3
+    rms_rtol: float = 1e-4
+    rms_floor: float = 1e-5
+    divergence_factor: float = 1e3
+    levenberg_marquardt: bool = False
+    lm_initial: float = 1e-3
+    lm_max: float = 1e8
+    k_sigma: float | None = 3.0
+    edit_from_iteration: int = 2
+    max_rejected_fraction: float = 0.2
+    solve_biases: bool = False
+    aberration: bool = False
+    condition_limit: float = 1e14
+
+    def __post_init__(self) -> None:
+        if self.stm not in STM_KINDS:
+            raise EstimationError(f"stm must be one of {STM_KINDS}", self.stm)
+        if not self.step > 0.0:
+            raise EstimationError("step must be positive", self.step)
+        if self.max_iterations < 1:
+            raise EstimationError("max_iterations must be >= 1", self.max_iterations)
+        if not 0.0 <= self.max_rejected_fraction < 1.0:
+            raise EstimationError("max_rejected_fraction must be in [0, 1)",
+                                  self.max_rejected_fraction)
+
+
+@dataclass
+class FitResult:
+    """Outcome of :func:`fit_batch` (states at ``epoch``; covariances 6x6, SI units).
+
+    ``residuals`` (N, 2) are observed minus computed at the reported state (rad, azimuth
+    wrapped), ``flags`` (N,) ``residuals.FLAG_*``; ``biases`` (n_sites, 2) rad.
+    ``rms_rad`` is the plain RMS of the used angles, ``weighted_rms`` the RMS of residuals
+    over sigmas. ``condition_number`` is that of the Jacobi-scaled normal matrix (the
+    unscaled one mixes units). ``history`` lists the weighted RMS of every evaluation.
+    """
+
+    status: int
+    message: str
+    method: str
+    epoch: Epoch
+    state: NDArray[np.float64]
+    cartesian: NDArray[np.float64]
+    hybrid: NDArray[np.float64]
+    covariance: NDArray[np.float64]
+    covariance_cartesian: NDArray[np.float64]
+    covariance_hybrid: NDArray[np.float64]
+    residuals: NDArray[np.float64]
+    flags: NDArray[np.int8]
+    biases: NDArray[np.float64]
+    iterations: int
+    rms_rad: float
+    weighted_rms: float
+    condition_number: float
+    fit_seconds: float
+    history: list[float] = field(default_factory=list)
+
+    @property
+    def converged(self) -> bool:
+        """True only for ``STATUS_OK``."""
+        return self.status == STATUS_OK
+
+    @property
+    def status_name(self) -> str:
+        """``"OK"``, ``"MAX_ITERATIONS"``, ... ."""
+        return STATUS_NAMES[self.status]
+
+    @property
+    def rms_arcsec(self) -> float:
+        """``rms_rad`` in arcseconds."""
+        return self.rms_rad / ARCSEC
+
+    @property
+    def observations_used(self) -> int:
+        """Number of observations with ``FLAG_OK``."""
+        return int(np.sum(self.flags == FLAG_OK))
+
+    @property
+    def observations_rejected(self) -> int:
+        """Number of edited observations."""
+        return int(np.sum(self.flags != FLAG_OK))
+
+
+def force_cache_size(span_s: float, step: float = 60.0) -> int:
+    """ForceModel ``cache_size`` that keeps every stage time of a fit's grid memoised.
+
+    Six RK5 stages per step plus the node itself; with it, iterations after the first
+    skip the Earth-rotation and ephemeris evaluations (about 80 % of a propagation).
+    """
+    return 7 * (math.ceil(abs(span_s) / step) + 4)
+
+
+@dataclass
+class _Evaluation:
+    """Residuals and design matrix at one state."""
+
+    params: NDArray[np.float64]
+    normalised: NDArray[np.float64]  # (N, 2) residual / sigma
+    design: NDArray[np.float64]  # (N, 2, n_params) H / sigma
+    raw: NDArray[np.float64]  # (N, 2) residuals
+
+
+def _check_observations(obs: Observations) -> None:
+    if len(obs) < MIN_OBSERVATIONS:
+        raise InsufficientDataError(f"need at least {MIN_OBSERVATIONS} observations", len(obs))
+    t = np.array([e - obs.epochs[0] for e in obs.epochs])
+    span = float(t.max() - t.min())
+    if span < MIN_SPAN_S:
+        raise InsufficientDataError(
+            f"observations span {span:.3g} s (< {MIN_SPAN_S} s): all from one instant", span
+        )
+
+
+def fit_batch(
+    observations: Observations,
+    space_name: str,
+    force,
+    epoch: Epoch,
+    initial_cartesian: ArrayLike,
+    settings: BatchSettings | None = None,
+    apriori_covariance: ArrayLike | None = None,
+    apriori_cartesian: ArrayLike | None = None,
+) -> FitResult:
+    """Fit the orbit at ``epoch`` to angles-only observations.
+
+    Parameters
+    ----------
+    observations : Observations
+        Validated observations (any number of sites).
+    space_name : {"hybrid", "cartesian"}
+        State space solved in.
+    force : ForceModel
+        Full force model (its ``epoch0`` is the time origin; ``mu`` the central term).
+        Give it ``cache_size=force_cache_size(span)`` for fast iterations.
+    epoch : Epoch
+        Epoch of the estimate.
+    initial_cartesian : array_like (6,)
+        Starting GCRF state at ``epoch`` (m, m/s), e.g. from ``iod.circular_geo_iod``.
+    settings : BatchSettings, optional
+        Options.
+    apriori_covariance : array_like (6, 6), optional
+        A priori covariance of the state in ``space_name`` coordinates (adds information).
+    apriori_cartesian : array_like (6,), optional
+        A priori state (GCRF); default ``initial_cartesian``.
+
+    Raises
+    ------
+    InsufficientDataError
+        Fewer than ``MIN_OBSERVATIONS`` observations or all at one instant.
+    EstimationError
+        Non-finite or non-elliptic starting state, bad a priori covariance.
+
+    """
+    started = time.perf_counter()
+    settings = settings or BatchSettings()
+    _check_observations(observations)
+    x_start = np.asarray(initial_cartesian, dtype=np.float64)
+    if x_start.shape != (6,) or not np.all(np.isfinite(x_start)):
+        raise EstimationError("initial state must be 6 finite numbers", x_start)
+    epoch0 = force.epoch0
+    clock = SiderealClock(greenwich_sidereal_angle(epoch0, eop_policy=force.eop_policy))
+    space = make_space(space_name, clock, force.mu)
+    hybrid = make_space("hybrid", clock, force.mu)
+    t0 = epoch - epoch0
+    t_obs = np.array([e - epoch0 for e in observations.epochs])
+    try:
+        y_start = space.from_cartesian(t0, x_start)
+    except ElementError as err:
+        raise EstimationError("initial state outside the state space", x_start) from err
+    n_sites = len(observations.sites)
+    n_par = 6 + (2 * n_sites if settings.solve_biases else 0)
+    info0 = np.zeros((n_par, n_par))
+    y_ap = y_start
+    if apriori_covariance is not None:
+        p_ap = np.asarray(apriori_covariance, dtype=np.float64)
+        if p_ap.shape != (6, 6) or not np.all(np.isfinite(p_ap)):
+            raise EstimationError("a priori covariance must be a finite 6x6", p_ap.shape)
+        try:
+            info0[:6, :6] = np.linalg.inv(np.linalg.cholesky(p_ap)).T @ np.linalg.inv(
+                np.linalg.cholesky(p_ap))
+        except np.linalg.LinAlgError as err:
+            raise EstimationError("a priori covariance is not positive definite", p_ap) from err
+        if apriori_cartesian is not None:
+            y_ap = space.from_cartesian(t0, np.asarray(apriori_cartesian, dtype=np.float64))
+    geometry = ObservationGeometry(observations.site_list, observations.epochs,
+                                   force.eop_policy)  # fmt: skip
+    observed = observations.values()
+    sigma = observations.sigmas()
+    t_lo, t_hi = float(t_obs.min()) - 1.0, float(t_obs.max())
+
+    def evaluate(params: NDArray[np.float64]) -> _Evaluation:
+        traj = propagate_trajectory(space, force, epoch0, params[:6], t0, t_lo, t_hi,
+                                    stm=settings.stm, step=settings.step)  # fmt: skip
+        pred = geometry.predict(traj.provider, settings.aberration)
+        computed = np.stack([pred.azimuth, pred.elevation], axis=1)
+        design = np.zeros((len(observations), 2, n_par))
+        t_tr = t_obs - pred.light_time
+        phi = traj.stm_at(t_tr)
+        d_pos = azel_wrt_position(pred)
+        for k in range(len(observations)):
+            jac = space.cartesian_jacobian(
+                t_tr[k], space.from_cartesian(t_tr[k], pred.state_transmit[k]))
+            design[k, :, :6] = d_pos[k] @ jac[0:3] @ phi[k]
+        if settings.solve_biases:
+            bias = params[6:].reshape(n_sites, 2)[observations.site_index]
+            computed = computed + bias
+            for axis in (0, 1):
+                design[np.arange(len(observations)), axis,
+                       6 + 2 * observations.site_index + axis] = 1.0  # fmt: skip
+        raw = residuals(observed, computed)
+        return _Evaluation(params, raw / sigma, design / sigma[:, :, None], raw)
+
+    def cost(ev: _Evaluation, used: NDArray[np.bool_]) -> float:
+        dy = _difference(space, y_ap, ev.params)
+        return float(np.sum(ev.normalised[used] ** 2) + dy @ info0 @ dy)
+
+    params = np.concatenate([y_start, np.zeros(n_par - 6)])
+    flags = np.zeros(len(observations), dtype=np.int8)
+    history: list[float] = []
+    status, message = STATUS_MAX_ITERATIONS, "iteration limit reached"
+    mu_lm = settings.lm_initial if settings.levenberg_marquardt else 0.0
+    last_step_sigma = math.inf
+    flags_changed = True
+    best_rms = math.inf
+    ev: _Evaluation | None = None
+    normal = np.eye(n_par)
+    cond = math.nan
+    iterations = 0
+    try:
+        ev = evaluate(params)
+    except (ElementError, ValueError) as err:
+        raise EstimationError(f"cannot evaluate the starting state ({err})", x_start) from err
+    while True:
+        iterations += 1
+        used = flags == FLAG_OK
+        rms_w = weighted_rms(ev.normalised, used)
+        history.append(rms_w)
+        if not math.isfinite(rms_w) or rms_w > settings.divergence_factor * best_rms:
+            status, message = STATUS_DIVERGED, (
+                f"weighted RMS grew to {rms_w:.3g} (best {best_rms:.3g})")
+            break
+        best_rms = min(best_rms, rms_w)
+        if (settings.k_sigma is not None and iterations >= settings.edit_from_iteration):
+            new_flags = edit_outliers(ev.normalised, settings.k_sigma, rms_w,
+                                      settings.max_rejected_fraction)  # fmt: skip
+            flags_changed = bool(np.any(new_flags != flags))
+            flags = new_flags
+            used = flags == FLAG_OK
+        else:
+            flags_changed = False
+        a = ev.design[used].reshape(-1, n_par)
+        b = ev.normalised[used].reshape(-1)
+        normal = a.T @ a + info0
+        grad = a.T @ b + info0 @ _difference(space, y_ap, ev.params)
+        rel_change = (abs(rms_w - history[-2]) / max(rms_w, 1e-300) if len(history) > 1
+                      else math.inf)
+        if (last_step_sigma < settings.step_tol and not flags_changed
+                and (rel_change < settings.rms_rtol or rms_w < settings.rms_floor)):
+            status, message = STATUS_OK, f"converged in {iterations} iterations"
+            break
+        if iterations >= settings.max_iterations:
+            break
+        scale = np.sqrt(np.diag(normal))
+        if not np.all(scale > 0.0):
+            status, message = STATUS_SINGULAR, "a parameter has no information"
+            break
+        scaled = normal / np.outer(scale, scale)
+        cond = float(np.linalg.cond(scaled))
+        if not cond < settings.condition_limit:
+            status, message = STATUS_SINGULAR, f"normal matrix condition number {cond:.3g}"
+            break
+        accepted = False
+        cost_now = cost(ev, used)
+        while not accepted:
+            try:
+                step_scaled = np.linalg.solve(scaled + mu_lm * np.eye(n_par), grad / scale)
+            except np.linalg.LinAlgError:
+                status, message = STATUS_SINGULAR, "normal matrix is singular"
+                break
+            dy = step_scaled / scale
+            trial = np.concatenate([space.add(ev.params[:6], dy[:6]), ev.params[6:] + dy[6:]])
+            try:
+                trial_ev = evaluate(trial)
+                ok = True
+            except (ElementError, ValueError):
+                ok, trial_ev = False, None
+            if not settings.levenberg_marquardt:
+                if not ok:
+                    status, message = STATUS_DIVERGED, "correction left the state space"
+                break
+            if ok and cost(trial_ev, used) <= cost_now:
+                mu_lm = max(mu_lm / 10.0, 1e-12)
+                accepted = True
+            else:
+                mu_lm *= 10.0
+                if mu_lm > settings.lm_max:
+                    status, message = STATUS_DIVERGED, "no damped step decreases the cost"
+                    break
+        if status in (STATUS_SINGULAR, STATUS_DIVERGED):
+            break
+        last_step_sigma = float(math.sqrt(max(dy @ normal @ dy, 0.0) / n_par))
+        ev = trial_ev
+    return _result(status, message, space, hybrid, epoch, t0, ev, normal, flags, cond,
+                   iterations, history, sigma, started, settings, n_sites)  # fmt: skip
+
+
+def _difference(space: StateSpace, y_ref: NDArray[np.float64], params: NDArray) -> NDArray:
+    out = np.zeros(params.size)
+    out[:6] = space.difference(y_ref, params[:6])
+    out[6:] = -params[6:]
+    return out
+
+
+def _result(status, message, space, hybrid, epoch, t0, ev, normal, flags, cond, iterations,
+            history, sigma, started, settings, n_sites) -> FitResult:  # fmt: skip
+    y = ev.params[:6]
+    x = space.to_cartesian(t0, y)
+    try:
+        y_h = hybrid.from_cartesian(t0, x)
+    except ElementError:  # a diverged Cartesian iterate may be hyperbolic: no hybrid set
+        y_h = np.full(6, np.nan)
+    try:
+        cov_full = np.linalg.inv(normal)
+        cov = cov_full[:6, :6]
+    except np.linalg.LinAlgError:
+        cov_full = np.full_like(normal, np.nan)
+        cov = cov_full[:6, :6]
+    j_cart = space.cartesian_jacobian(t0, y)
+    cov_cart = map_covariance(j_cart, cov)
+    if space.name == "hybrid":
+        cov_hyb = cov
+    elif np.all(np.isfinite(y_h)):
+        cov_hyb = map_covariance(hybrid.state_jacobian(t0, x), cov_cart)
+    else:
+        cov_hyb = np.full((6, 6), np.nan)
+    used = flags == FLAG_OK
+    raw_used = ev.raw[used]
+    rms = float(np.sqrt(np.mean(raw_used**2))) if raw_used.size else math.nan
+    biases = (ev.params[6:].reshape(n_sites, 2) if settings.solve_biases
+              else np.zeros((n_sites, 2)))  # fmt: skip
+    if math.isnan(cond):
+        scale = np.sqrt(np.abs(np.diag(normal)))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            cond = float(np.linalg.cond(normal / np.outer(scale, scale)))
+    return FitResult(
+        status=status, message=message, method=space.name, epoch=epoch, state=y.copy(),
+        cartesian=x, hybrid=y_h, covariance=cov, covariance_cartesian=cov_cart,
+        covariance_hybrid=cov_hyb, residuals=ev.raw, flags=flags, biases=biases,
+        iterations=iterations, rms_rad=rms, weighted_rms=weighted_rms(ev.normalised, used),
+        condition_number=cond, fit_seconds=time.perf_counter() - started, history=history,
+    )

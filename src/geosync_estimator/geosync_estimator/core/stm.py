@@ -1,0 +1,273 @@
+"""Trajectory with state transition matrix, covariance mapping and unscented propagation.
+
+The batch propagates the epoch state in the state space's own model (hybrid Eqs. 8a-f or
+Cowell) with the fixed-step RK5 of ``integrators.rk5_fixed`` on the grid ``t0 + k step``,
+jointly with the variational equation (the paper's Eq. 9)::
+
+    dPhi/dt = A(t, y(t)) Phi,   Phi(t0, t0) = I
+
+``A`` is either
+
+* ``"two-body"``: the state space's two-body matrix along the propagated (perturbed)
+  trajectory, as in the paper (Eqs. 10b-e for the hybrid set), or
+* ``"full"``: ``d(rates)/d(state)`` of the full force model: the analytic two-body part at
+  every stage plus the perturbation part ``A_num - A_two_body``, where ``A_num`` are
+  forward differences of ``model.rates`` with the space's ``fd_steps``, evaluated at the
+  first stage of each step and held over the step. The perturbation part is ~1e-5 of A
+  and changes by ~n h = 4e-3 of itself over a 60 s step, so holding it costs ~4e-8
+  relative in A, and the full STM costs six extra rate evaluations per step, not per stage.
+
+Off the grid (observation and light-time transmit times) the GCRF state is a quintic
+Hermite interpolant of position, velocity and acceleration (``ephemeris._quintic_hermite``;
+error ~4e-11 m at GEO with 60 s steps) and Phi a cubic Hermite interpolant of Phi and
+``A Phi`` (error ~ h^4 n^4 / 384 ~ 1e-12 relative).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Literal
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from geosync_propagator.core.ephemeris import _grid, _quintic_hermite
+from geosync_propagator.core.integrators import propagate, rk5_fixed
+from geosync_propagator.core.timescales import Epoch
+
+from .state_space import StateSpace
+
+__all__ = [
+    "STM_KINDS",
+    "Trajectory",
+    "map_covariance",
+    "propagate_covariance",
+    "propagate_trajectory",
+    "unscented_covariance",
+]
+
+StmKind = Literal["two-body", "full"]
+STM_KINDS = ("two-body", "full")
+Vector = NDArray[np.float64]
+
+
+class Trajectory:
+    """States and Phi(t, t0) of one propagation, at grid nodes and interpolated.
+
+    Attributes
+    ----------
+    epoch0 : Epoch
+        Reference epoch of ``t`` (the force model's ``epoch0``).
+    t0 : float
+        Epoch of the propagated state (s since ``epoch0``).
+    nodes : ndarray (M,)
+        Grid times (s), increasing.
+    states : ndarray (M, 6)
+        GCRF states at the nodes.
+    elements : ndarray (M, 6)
+        States of the state space at the nodes.
+    phi : ndarray (M, 6, 6)
+        d(state(t_node))/d(state(t0)) in the state space.
+
+    """
+
+    def __init__(self, epoch0: Epoch, t0: float, step: float, nodes, states, accel, elements,
+                 phi, phi_dot) -> None:  # fmt: skip
+        self.epoch0 = epoch0
+        self.t0 = t0
+        self.step = step
+        self.nodes = nodes
+        self.states = states
+        self._accel = accel
+        self.elements = elements
+        self.phi = phi
+        self._phi_dot = phi_dot
+
+    def _locate(self, t: Vector) -> tuple[NDArray[np.intp], Vector]:
+        if np.any(t < self.nodes[0] - 1e-9) or np.any(t > self.nodes[-1] + 1e-9):
+            raise ValueError(
+                f"time outside the propagated span [{self.nodes[0]}, {self.nodes[-1]}] s"
+            )
+        idx = np.clip(((t - self.nodes[0]) // self.step).astype(int), 0, self.nodes.size - 2)
+        return idx, (t - self.nodes[idx]) / self.step
+
+    def state_at(self, t: ArrayLike) -> Vector:
+        """GCRF states (N, 6) at times t (s since ``epoch0``), quintic Hermite."""
+        t = np.asarray(t, dtype=np.float64).reshape(-1)
+        idx, s = self._locate(t)
+        left = (self.states[idx, :3], self.states[idx, 3:], self._accel[idx])
+        right = (self.states[idx + 1, :3], self.states[idx + 1, 3:], self._accel[idx + 1])
+        return _quintic_hermite(s, self.step, left, right)
+
+    def stm_at(self, t: ArrayLike) -> NDArray[np.float64]:
+        """Phi(t, t0) (N, 6, 6) in the state space, cubic Hermite."""
+        t = np.asarray(t, dtype=np.float64).reshape(-1)
+        idx, s = self._locate(t)
+        s = s[:, None, None]
+        h = self.step
+        h00 = (1 + 2 * s) * (1 - s) ** 2
+        h10 = s * (1 - s) ** 2
+        h01 = s * s * (3 - 2 * s)
+        h11 = s * s * (s - 1)
+        return (h00 * self.phi[idx] + h10 * h * self._phi_dot[idx]
+                + h01 * self.phi[idx + 1] + h11 * h * self._phi_dot[idx + 1])  # fmt: skip
+
+    def provider(self, epochs: Sequence[Epoch], offsets_s: Vector) -> Vector:
+        """``observation.StateProvider``: GCRF states at ``epochs[k] + offsets_s[k]``."""
+        t = np.array([e - self.epoch0 for e in epochs]) + offsets_s
+        return self.state_at(t)
+
+
+def _numerical_a(model, force, t: float, y: Vector, f0: Vector, steps: Vector) -> Vector:
+    """Forward-difference ``d(rates)/d(y)`` of the full model, (6, 6)."""
+    out = np.empty((6, 6))
+    for j in range(6):
+        yj = y.copy()
+        yj[j] += steps[j]
+        out[:, j] = (model.rates(t, yj, force) - f0) / steps[j]
+    return out
+
+
+def propagate_trajectory(
+    space: StateSpace,
+    force,
+    epoch0: Epoch,
+    y0: ArrayLike,
+    t0: float,
+    t_lo: float,
+    t_hi: float,
+    *,
+    stm: StmKind = "two-body",
+    step: float = 60.0,
+) -> Trajectory:
+    """Propagate ``y0`` (state space, at t0) over [t_lo, t_hi] with its STM.
+
+    Parameters
+    ----------
+    space : StateSpace
+        Parametrisation and model.
+    force : ForceModel
+        Perturbations (its ``mu`` must be the space's).
+    epoch0 : Epoch
+        The force model's reference epoch (``t`` = seconds since it).
+    y0 : array_like (6,)
+        State at t0 in the space.
+    t0, t_lo, t_hi : float
+        Epoch of y0 and span to cover (s); the grid extends one node beyond the span.
+    stm : {"two-body", "full"}
+        A matrix of the variational equation (module docstring).
+    step : float
+        Fixed RK5 step, s (the paper: 60 s).
+
+    """
+    if stm not in STM_KINDS:
+        raise ValueError(f"unknown STM kind {stm!r}; expected one of {STM_KINDS}")
+    model = space.model
+    y0 = np.asarray(y0, dtype=np.float64)
+    steps = space.fd_steps
+
+    held: dict[int, Vector] = {}
+
+    def a_matrix(t: float, y: Vector, f0: Vector) -> Vector:
+        a2b = space.two_body_a(t, y)
+        if stm == "two-body":
+            return a2b
+        key = math.floor(abs(t - t0) / step + 1e-9) * (1 if t >= t0 else -1)
+        if key not in held:
+            held.clear()
+            held[key] = _numerical_a(model, force, t, y, f0, steps) - a2b
+        return a2b + held[key]
+
+    def rhs(t: float, z: Vector) -> Vector:
+        y = z[:6]
+        f0 = model.rates(t, y, force)
+        out = np.empty(42)
+        out[:6] = f0
+        out[6:] = (a_matrix(t, y, f0) @ z[6:].reshape(6, 6)).reshape(36)
+        return out
+
+    nodes = _grid(t0, min(t0, t_lo) - step, max(t0, t_hi) + step, step)
+    z0 = np.concatenate([y0, np.eye(6).reshape(36)])
+    k0 = int(np.argmin(np.abs(nodes - t0)))
+    z = np.empty((nodes.size, 42))
+    _, back = rk5_fixed(rhs, t0, z0, -step, k0)
+    _, ahead = rk5_fixed(rhs, t0, z0, step, nodes.size - 1 - k0)
+    z[: k0 + 1] = back[::-1]
+    z[k0:] = ahead
+    elements = z[:, :6]
+    phi = z[:, 6:].reshape(-1, 6, 6)
+    states = np.empty((nodes.size, 6))
+    accel = np.empty((nodes.size, 3))
+    phi_dot = np.empty_like(phi)
+    for i, (t, y) in enumerate(zip(nodes.tolist(), elements, strict=True)):
+        x = space.to_cartesian(t, y)
+        states[i] = x
+        accel[i] = force.acceleration(t, x[:3], x[3:])
+        phi_dot[i] = a_matrix(t, y, model.rates(t, y, force)) @ phi[i]
+    return Trajectory(epoch0, t0, step, nodes, states, accel, elements, phi, phi_dot)
+
+
+def propagate_covariance(phi: NDArray[np.float64], covariance0: ArrayLike) -> Vector:
+    """``P_k = Phi P Phi^T`` (the paper's Eq. 11) for (6, 6) or (N, 6, 6) ``phi``."""
+    p0 = np.asarray(covariance0, dtype=np.float64)
+    p = phi @ p0 @ np.swapaxes(phi, -1, -2)
+    return 0.5 * (p + np.swapaxes(p, -1, -2))
+
+
+def map_covariance(jacobian: NDArray[np.float64], covariance: ArrayLike) -> Vector:
+    """``J P J^T`` (symmetrised): a covariance in another parametrisation."""
+    return propagate_covariance(jacobian, covariance)
+
+
+def unscented_covariance(
+    space: StateSpace,
+    force,
+    y0: ArrayLike,
+    covariance0: ArrayLike,
+    t0: float,
+    t1: float,
+    *,
+    step: float = 60.0,
+    alpha: float = 1.0,
+    beta: float = 2.0,
+    kappa: float = 0.0,
+) -> tuple[Vector, Vector]:
+    """Mean and covariance at t1 by the unscented transform through the full dynamics.
+
+    Sigma points ``y0 +/- sqrt((n + lam) P0)`` columns (Julier & Uhlmann; Wan & van der
+    Merwe's scaled form, ``lam = alpha^2 (n + kappa) - n``), each propagated with the full
+    nonlinear model of ``space`` (the paper's Table 2 comparison uses such a propagation).
+    Deviations are taken with ``space.difference`` (longitude wrap).
+
+    Returns
+    -------
+    mean : ndarray (6,)
+        Weighted mean state at t1 (in the space).
+    covariance : ndarray (6, 6)
+        Covariance at t1.
+
+    """
+    y0 = np.asarray(y0, dtype=np.float64)
+    p0 = np.asarray(covariance0, dtype=np.float64)
+    n = y0.size
+    lam = alpha * alpha * (n + kappa) - n
+    root = np.linalg.cholesky((n + lam) * p0)
+    points = [y0] + [space.add(y0, s * root[:, j]) for s in (1.0, -1.0) for j in range(n)]
+    n_steps = round((t1 - t0) / step)
+    if not math.isclose(n_steps * step, t1 - t0, rel_tol=0.0, abs_tol=1e-9):
+        raise ValueError(f"t1 - t0 = {t1 - t0} s is not a whole number of {step} s steps")
+    finals = []
+    for point in points:
+        x = propagate(space.model, force, point, [t1], initial="model", t0=t0, step=step)[0]
+        finals.append(space.from_cartesian(t1, x))
+    w_m = np.full(2 * n + 1, 0.5 / (n + lam))
+    w_c = w_m.copy()
+    w_m[0] = lam / (n + lam)
+    w_c[0] = w_m[0] + (1.0 - alpha * alpha + beta)
+    dev = np.array([space.difference(f, finals[0]) for f in finals])
+    mean_dev = w_m @ dev
+    mean = space.add(finals[0], mean_dev)
+    centred = dev - mean_dev
+    cov = (w_c[:, None] * centred).T @ centred
+    return mean, 0.5 * (cov + cov.T)

@@ -1,0 +1,198 @@
+"""Batch least squares: truth recovery, covariance realism, editing, bad input, IOD, CLI."""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+
+import numpy as np
+import pytest
+
+from geosync_estimator import cli_fit
+from geosync_estimator.core.batch import (
+    STATUS_DIVERGED,
+    STATUS_OK,
+    BatchSettings,
+    InsufficientDataError,
+    fit_batch,
+)
+from geosync_estimator.core.iod import circular_geo_iod
+from geosync_estimator.core.measurements import ARCSEC, ObservationError, Observations
+from geosync_estimator.core.residuals import FLAG_OUTLIER
+
+
+def _check_fit(result, truth, max_iter, pos_m, vel_ms, rms_arcsec):
+    assert result.status == STATUS_OK and result.converged, result.message
+    assert result.iterations <= max_iter
+    assert result.rms_arcsec < rms_arcsec
+    assert np.linalg.norm(result.cartesian[:3] - truth[:3]) < pos_m
+    assert np.linalg.norm(result.cartesian[3:] - truth[3:]) < vel_ms
+
+
+@pytest.mark.parametrize("method", ["hybrid", "cartesian"])
+def test_zero_noise_two_body_recovery(twobody_scenario, start_factory, method):
+    sc = twobody_scenario
+    start = start_factory(sc.truth)  # ~3 km, 0.2 m/s off
+    result = fit_batch(sc.observations, method, sc.force, sc.epoch, start)
+    # Zero noise, same dynamics: limited by the 60 s RK5 and interpolation (< 1 mm).
+    _check_fit(result, sc.truth, max_iter=6, pos_m=1e-3, vel_ms=1e-7, rms_arcsec=1e-4)
+    assert result.observations_rejected == 0
+    assert result.covariance_cartesian.shape == (6, 6) and result.covariance_hybrid.shape == (6, 6)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("method", ["hybrid", "cartesian"])
+def test_zero_noise_full_force_recovery(full_scenario, start_factory, method):
+    """The paper's TDRS 8 case, gravity 4x4 + Sun + Moon + SRP, sub-metre recovery."""
+    sc = full_scenario
+    result = fit_batch(sc.observations, method, sc.force, sc.epoch, start_factory(sc.truth))
+    # Truth from Cowell (propagate_states); the hybrid fit integrates Eqs. 8a-f: the two
+    # 60 s RK5 propagations agree to ~1e-5 m over two days (measured), bound 1 cm.
+    _check_fit(result, sc.truth, max_iter=6, pos_m=1e-2, vel_ms=1e-6, rms_arcsec=1e-3)
+
+
+def test_noisy_fit_consistent_with_covariance(twobody_noisy, start_factory):
+    """2" noise: the error's Mahalanobis distance is chi^2(6); P(d2 > 22.46) = 0.001."""
+    sc = twobody_noisy
+    result = fit_batch(sc.observations, "hybrid", sc.force, sc.epoch, start_factory(sc.truth))
+    assert result.converged
+    err = result.cartesian - sc.truth
+    d2 = float(err @ np.linalg.solve(result.covariance_cartesian, err))
+    assert d2 < 22.46
+    # weighted RMS of 2" noise with 2" sigmas: sqrt(chi2(2N - 6)/(2N)) ~ 1 +/- 0.05
+    assert 0.9 < result.weighted_rms < 1.1
+
+
+def test_parametrisation_independence(twobody_noisy, start_factory):
+    """With exact partials (two-body STM exact for two-body force) hybrid and Cartesian
+    WLS minima coincide: the difference is propagation-model noise (< 1 mm measured)."""
+    sc = twobody_noisy
+    start = start_factory(sc.truth)
+    settings = BatchSettings(step_tol=1e-5)
+    hyb = fit_batch(sc.observations, "hybrid", sc.force, sc.epoch, start, settings)
+    car = fit_batch(sc.observations, "cartesian", sc.force, sc.epoch, start, settings)
+    assert hyb.converged and car.converged
+    assert np.linalg.norm(hyb.cartesian[:3] - car.cartesian[:3]) < 5e-3
+    assert np.allclose(hyb.covariance_cartesian, car.covariance_cartesian, rtol=1e-3,
+                       atol=1e-6 * np.abs(car.covariance_cartesian).max())
+
+
+@pytest.mark.slow
+def test_two_body_vs_full_stm_millimetres(full_noisy, start_factory):
+    """The paper: solutions with the two-body and the full STM differ by millimetres."""
+    sc = full_noisy
+    start = start_factory(sc.truth)
+    fits = [fit_batch(sc.observations, "hybrid", sc.force, sc.epoch, start,
+                      BatchSettings(stm=kind, step_tol=1e-5)) for kind in ("two-body", "full")]
+    assert all(f.converged for f in fits)
+    dpos = np.linalg.norm(fits[0].cartesian[:3] - fits[1].cartesian[:3])
+    dvel = np.linalg.norm(fits[0].cartesian[3:] - fits[1].cartesian[3:])
+    print(f"two-body vs full STM: {dpos:.3e} m, {dvel:.3e} m/s")
+    assert dpos < 0.05 and dvel < 5e-6
+
+
+def test_k_sigma_editing_flags_outliers(twobody_scenario, start_factory):
+    sc = twobody_scenario
+    obs = sc.observations
+    bad = np.array([5, 50, 120, 200, 300])
+    az = obs.azimuth.copy()
+    az[bad] += 30 * ARCSEC
+    edited = Observations.build(obs.epochs, az, obs.elevation, obs.sigma_azimuth,
+                                obs.sigma_elevation, list(obs.site_list))
+    result = fit_batch(edited, "hybrid", sc.force, sc.epoch, start_factory(sc.truth))
+    assert result.converged
+    assert set(np.flatnonzero(result.flags == FLAG_OUTLIER)) == set(bad.tolist())
+    assert result.observations_used == len(obs) - bad.size
+    assert np.linalg.norm(result.cartesian[:3] - sc.truth[:3]) < 1e-2
+
+
+def test_site_bias_solve_for(twobody_scenario, start_factory):
+    sc = twobody_scenario
+    obs = sc.observations
+    biased = Observations.build(obs.epochs, obs.azimuth + 3 * ARCSEC, obs.elevation - ARCSEC,
+                                obs.sigma_azimuth, obs.sigma_elevation, list(obs.site_list))
+    result = fit_batch(biased, "hybrid", sc.force, sc.epoch, start_factory(sc.truth),
+                       BatchSettings(solve_biases=True))
+    assert result.converged
+    assert np.allclose(result.biases[0] / ARCSEC, [3.0, -1.0], atol=1e-3)
+
+
+def test_bad_inputs(twobody_scenario):
+    sc = twobody_scenario
+    obs = sc.observations
+    az = obs.azimuth.copy()
+    az[3] = np.nan
+    with pytest.raises(ObservationError) as info:
+        Observations.build(obs.epochs, az, obs.elevation, 1e-5, 1e-5, obs.sites[0])
+    assert info.value.value == 3
+    with pytest.raises(ObservationError):
+        Observations.build(obs.epochs, obs.azimuth, obs.elevation, 0.0, 1e-5, obs.sites[0])
+    few = Observations.build(obs.epochs[:3], obs.azimuth[:3], obs.elevation[:3], 1e-5, 1e-5,
+                             obs.sites[0])
+    with pytest.raises(InsufficientDataError):
+        fit_batch(few, "hybrid", sc.force, sc.epoch, sc.truth)
+    instant = Observations.build([obs.epochs[0]] * 10, obs.azimuth[:10], obs.elevation[:10],
+                                 1e-5, 1e-5, obs.sites[0])
+    with pytest.raises(InsufficientDataError, match="one instant"):
+        fit_batch(instant, "hybrid", sc.force, sc.epoch, sc.truth)
+
+
+def test_diverging_start_reported_as_diverged(twobody_scenario):
+    """Pure Gauss-Newton from a start 40 deg off in longitude does not converge."""
+    sc = twobody_scenario
+    c, s = math.cos(math.radians(40.0)), math.sin(math.radians(40.0))
+    rot = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1.0]])
+    start = np.concatenate([rot @ sc.truth[:3] * 1.02, rot @ sc.truth[3:]])
+    result = fit_batch(sc.observations, "cartesian", sc.force, sc.epoch, start,
+                       BatchSettings(max_iterations=8, k_sigma=None))
+    assert not result.converged
+    assert result.status == STATUS_DIVERGED, result.message
+
+
+@pytest.mark.parametrize("kepler_delta", [
+    (0.0, 0.0, 0.0), (60e3, 0.01, math.radians(10.0)), (-80e3, 0.005, math.radians(0.1))])
+def test_iod_then_fit_converges(scenario_factory, kepler_delta):
+    """Basin demonstration: a-offset up to 80 km (|delta_a| ~ 2e-3), e to 0.01, i 0.1-10 deg."""
+    from_conftest = scenario_factory.__globals__["TDRS8_KEPLER"]
+    da, e, inc = kepler_delta
+    kepler = list(from_conftest)
+    kepler[0] += da
+    kepler[1] = max(kepler[1], e)
+    if inc:
+        kepler[2] = inc
+    sc = scenario_factory("twobody", spacing_s=600.0, kepler=tuple(kepler))
+    iod = circular_geo_iod(sc.observations, sc.epoch, sc.force.mu)
+    result = fit_batch(sc.observations, "hybrid", sc.force, sc.epoch, iod.cartesian)
+    assert result.converged, result.message
+    assert np.linalg.norm(result.cartesian[:3] - sc.truth[:3]) < 1e-2
+
+
+def test_cli_prints_json(tmp_path, twobody_scenario, capsys):
+    sc = twobody_scenario
+    path = tmp_path / "obs.csv"
+    with open(path, "w", newline="") as handle:
+        writer = csv.writer(handle)
+        writer.writerow(["utc", "azimuth", "elevation"])
+        for e, az, el in zip(sc.observations.epochs, sc.observations.azimuth,
+                             sc.observations.elevation, strict=True):
+            writer.writerow([e.utc_iso(9), repr(float(az)), repr(float(el))])
+    parser = argparse.ArgumentParser()
+    cli_fit.register(parser.add_subparsers(dest="command"))
+    start = sc.truth + 1000.0 * np.r_[1, 1, 1, 0, 0, 0]
+    args = parser.parse_args(["fit", "--observations", str(path), "--site",
+                              "20.7083,-156.2567,3058", "--method", "hybrid", "--forces",
+                              "twobody", "--epoch", "2005-07-02T00:00:00", "--apriori",
+                              *[repr(float(v)) for v in start]])
+    code = args.func(args)
+    out = json.loads(capsys.readouterr().out)
+    assert code == 0
+    for key in ("converged", "status", "iterations", "rms_arcsec", "epoch", "cartesian",
+                "hybrid", "covariance_cartesian", "covariance_hybrid", "observations_used",
+                "observations_rejected", "fit_seconds"):
+        assert key in out
+    assert out["converged"] and out["status"] == "OK"
+    assert len(out["covariance_cartesian"]) == 36 and len(out["covariance_hybrid"]) == 36
+    assert set(out["hybrid"]) == {"lambda", "delta_a", "ex", "ey", "q1", "q2"}
+    assert abs(out["cartesian"]["x"] - sc.truth[0]) < 1e-2

@@ -1,0 +1,98 @@
+"""Topocentric az/el/range with light time (geosync_propagator.core.observation)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from geosync_propagator.core.constants import SPEED_OF_LIGHT
+from geosync_propagator.core.frames import gcrf_to_itrf_matrix
+from geosync_propagator.core.observation import (
+    ObservationValueError,
+    Site,
+    predict_azel,
+)
+from geosync_propagator.core.timescales import Epoch
+
+EPOCH = Epoch.from_utc_iso("2005-07-02T06:00:00")
+AMOS = Site.from_degrees(20.7083, -156.2567, 3058.0)
+ARCSEC = math.pi / 648_000.0
+
+
+def _static(r_gcrf):
+    def provider(epochs, offsets):
+        return np.tile(np.concatenate([r_gcrf, np.zeros(3)]), (len(epochs), 1))
+    return provider
+
+
+def _point_in_enu(site, enu_offset, epoch=EPOCH):
+    """GCRF position of site + enu_offset (m) at epoch."""
+    m = gcrf_to_itrf_matrix(epoch)
+    return m.T @ (site.itrf + site.enu.T @ np.asarray(enu_offset, dtype=np.float64))
+
+
+def test_straight_above_is_zenith():
+    pred = predict_azel(AMOS, EPOCH, _static(_point_in_enu(AMOS, [0.0, 0.0, 3.6e7])))
+    assert abs(pred.elevation[0] - 0.5 * math.pi) < 1e-12
+    assert abs(pred.range[0] - 3.6e7) < 1e-6
+
+
+@pytest.mark.parametrize(("enu", "az_deg"), [([0, 1e6, 0], 0.0), ([1e6, 0, 0], 90.0),
+                                             ([0, -1e6, 0], 180.0), ([-1e6, 0, 0], 270.0),
+                                             ([-1.0, 1e6, 0], 360.0)])
+def test_known_geometry_compass_points(enu, az_deg):
+    """Points in the horizontal plane: el = 0, azimuth from north toward east in [0, 2 pi)."""
+    pred = predict_azel(AMOS, EPOCH, _static(_point_in_enu(AMOS, enu)))
+    assert abs(pred.elevation[0]) < 1e-12
+    expected = math.radians(az_deg)
+    if az_deg == 360.0:
+        assert 2 * math.pi - 2e-6 < pred.azimuth[0] < 2 * math.pi
+    else:
+        diff = abs(pred.azimuth[0] - expected)
+        assert min(diff, 2 * math.pi - diff) < 1e-12
+
+
+def test_light_time_solves_its_equation_to_a_nanosecond():
+    """Satellite moving at 3.07 km/s: c tau = |r(t - tau) - site| to < 1 ns (brief: < 1 us)."""
+    r0 = _point_in_enu(AMOS, [1e7, 2e7, 3e7])
+    v = np.array([3070.0, -100.0, 50.0])
+
+    def moving(epochs, offsets):
+        t = np.array([e - EPOCH for e in epochs]) + offsets
+        return np.hstack([r0 + t[:, None] * v, np.tile(v, (t.size, 1))])
+
+    epochs = [EPOCH + dt for dt in (0.0, 100.0, 1000.0)]
+    pred = predict_azel(AMOS, epochs, moving)
+    site = np.array([gcrf_to_itrf_matrix(e).T @ AMOS.itrf for e in epochs])
+    t = np.array([e - EPOCH for e in epochs]) - pred.light_time
+    lhs = np.linalg.norm(r0 + t[:, None] * v - site, axis=1)
+    assert np.all(np.abs(lhs / SPEED_OF_LIGHT - pred.light_time) < 1e-9)
+    assert pred.iterations <= 4
+    # ignoring light time would move the satellite by |v| tau ~ 140 m
+    assert np.all(pred.light_time > 0.1)
+
+
+def test_aberration_bounded_by_annual_constant():
+    r = _point_in_enu(AMOS, [1e7, 2e7, 3e7])
+    off = predict_azel(AMOS, EPOCH, _static(r))
+    on = predict_azel(AMOS, EPOCH, _static(r), aberration=True)
+    u = [np.array([math.sin(p.azimuth[0]) * math.cos(p.elevation[0]),
+                   math.cos(p.azimuth[0]) * math.cos(p.elevation[0]),
+                   math.sin(p.elevation[0])]) for p in (off, on)]
+    angle = math.acos(min(1.0, float(u[0] @ u[1])))
+    assert 0.1 * ARCSEC < angle < 21.0 * ARCSEC  # 20.5" annual + 0.3" diurnal at most
+
+
+def test_bad_site_and_provider():
+    with pytest.raises(ObservationValueError):
+        Site(math.nan, 0.0, 0.0)
+    with pytest.raises(ObservationValueError):
+        Site(2.0, 0.0, 0.0)
+
+    def broken(epochs, offsets):
+        return np.full((len(epochs), 6), np.nan)
+
+    with pytest.raises(ObservationValueError):
+        predict_azel(AMOS, EPOCH, broken)

@@ -18,7 +18,7 @@ jointly with the variational equation (the paper's Eq. 9)::
   relative in A, and the full STM costs six extra rate evaluations per step, not per stage.
 
 Off the grid (observation and light-time transmit times) the GCRF state is a quintic
-Hermite interpolant of position, velocity and acceleration (``ephemeris._quintic_hermite``;
+Hermite interpolant of position, velocity and acceleration (``ephemeris.quintic_hermite``;
 error ~4e-11 m at GEO with 60 s steps) and Phi a cubic Hermite interpolant of Phi and
 ``A Phi`` (error ~ h^4 n^4 / 384 ~ 1e-12 relative).
 """
@@ -32,7 +32,7 @@ from typing import Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from geosync_propagator.core.ephemeris import _grid, _quintic_hermite
+from geosync_propagator.core.ephemeris import quintic_hermite, step_grid
 from geosync_propagator.core.integrators import propagate, rk5_fixed
 from geosync_propagator.core.timescales import Epoch
 
@@ -98,7 +98,7 @@ class Trajectory:
         idx, s = self._locate(t)
         left = (self.states[idx, :3], self.states[idx, 3:], self._accel[idx])
         right = (self.states[idx + 1, :3], self.states[idx + 1, 3:], self._accel[idx + 1])
-        return _quintic_hermite(s, self.step, left, right)
+        return quintic_hermite(s, self.step, left, right)
 
     def stm_at(self, t: ArrayLike) -> NDArray[np.float64]:
         """Phi(t, t0) (N, 6, 6) in the state space, cubic Hermite."""
@@ -187,7 +187,7 @@ def propagate_trajectory(
         out[6:] = (a_matrix(t, y, f0) @ z[6:].reshape(6, 6)).reshape(36)
         return out
 
-    nodes = _grid(t0, min(t0, t_lo) - step, max(t0, t_hi) + step, step)
+    nodes = step_grid(t0, min(t0, t_lo) - step, max(t0, t_hi) + step, step)
     z0 = np.concatenate([y0, np.eye(6).reshape(36)])
     k0 = int(np.argmin(np.abs(nodes - t0)))
     z = np.empty((nodes.size, 42))

@@ -26,14 +26,14 @@ from .integrators import propagate
 FD_DELTA = np.array([1.0, 1.0, 1.0, 1e-3, 1e-3, 1e-3])
 
 
-def _grid(t0: float, t_lo: float, t_hi: float, step: float) -> NDArray[np.float64]:
+def step_grid(t0: float, t_lo: float, t_hi: float, step: float) -> NDArray[np.float64]:
     """Nodes t0 + k*step covering [t_lo, t_hi] (t_lo <= t0 <= t_hi)."""
     k_lo = -math.ceil((t0 - t_lo) / step - 1e-12)
     k_hi = math.ceil((t_hi - t0) / step - 1e-12)
     return t0 + np.arange(k_lo, k_hi + 1) * step
 
 
-def _quintic_hermite(s: NDArray[np.float64], h: float, y0, y1) -> NDArray[np.float64]:
+def quintic_hermite(s: NDArray[np.float64], h: float, y0, y1) -> NDArray[np.float64]:
     """Position and velocity at fraction ``s`` of a step from (p, v, a) at both ends."""
     p0, v0, a0 = y0
     p1, v1, a1 = y1
@@ -88,7 +88,7 @@ class HermiteTrajectory:
         if not step > 0.0:
             raise ValueError(f"step must be positive, got {step}")
         self.step = float(step)
-        nodes = _grid(t0, min(t0, t_lo), max(t0, t_hi), step)
+        nodes = step_grid(t0, min(t0, t_lo), max(t0, t_hi), step)
         back, ahead = nodes[nodes <= t0][::-1], nodes[nodes >= t0]
         states = np.empty((nodes.size, 6))
         states[: back.size] = propagate(model, force, x0, back, t0=t0, step=step)[::-1]
@@ -112,7 +112,7 @@ class HermiteTrajectory:
         x, a = self.states, self.accelerations
         left = (x[idx, :3], x[idx, 3:], a[idx])
         right = (x[idx + 1, :3], x[idx + 1, 3:], a[idx + 1])
-        return _quintic_hermite(s, self.step, left, right)
+        return quintic_hermite(s, self.step, left, right)
 
 
 def propagate_states(

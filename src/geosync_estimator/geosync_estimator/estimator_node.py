@@ -1,0 +1,384 @@
+"""``estimator_node``: batch orbit fits of every tracked object, night by night.
+
+Subscribes to ``observations`` and ``sensor_sites``; validates each observation at the edge
+and keeps it in a :class:`~geosync_estimator.core.tracking.TrackingStore`. Each time a night
+of an object closes and its window (the last ``nights_per_window`` closed nights) is ready,
+the window is fitted by ``core.batch.fit_batch`` in one worker thread (callbacks keep
+receiving meanwhile) from the object's previous estimate propagated forward, or from
+``core.iod.circular_geo_iod`` when there is none (or the first attempt fails). Every fit,
+converged or not, is published on ``orbit_estimates`` (latched); ``/diagnostics`` carries the
+counters once per ``diagnostics_period``. The ``close_nights`` service (std_srvs/Trigger)
+closes every open night now (end of a replay).
+
+Parameters (SI units):
+  night_gap (s, 10800.0), nights_per_window (int, 2), max_future (s, 86400.0),
+  method ("hybrid" | "cartesian", "hybrid"), forces (str, "twobody,gravity4x4,sun,moon,srp"),
+  mass (kg, 1733.4973), area (m^2, 65.65), cr (1.38251), step (s, 60.0),
+  max_iterations (int, 25), shard_index (int, 0), shard_count (int, 1),
+  diagnostics_period (s, 1.0).
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+import zlib
+from concurrent.futures import Future, ThreadPoolExecutor
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import (
+    FloatingPointRange,
+    IntegerRange,
+    ParameterDescriptor,
+    SetParametersResult,
+)
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from std_srvs.srv import Trigger
+
+from geosync_msgs.msg import AngularObservation, OrbitEstimate, SensorSite
+from geosync_propagator.conversions import epoch_from_stamp, stamp_from_epoch
+from geosync_propagator.core.dynamics import SiderealClock, make_model
+from geosync_propagator.core.ephemeris import propagate_states
+from geosync_propagator.core.forces import ForceModel
+from geosync_propagator.core.frames import greenwich_sidereal_angle
+from geosync_propagator.core.observation import Site
+from geosync_propagator.core.prediction import PredictorConfig
+from geosync_propagator.core.timescales import Epoch
+from geosync_propagator.ros_common import (
+    LATCHED_QOS,
+    OBSERVATION_QOS,
+    OBSERVATIONS_TOPIC,
+    ORBIT_ESTIMATES_TOPIC,
+    SENSOR_SITES_TOPIC,
+    run_node,
+)
+
+from .core.batch import (
+    STATUS_DIVERGED,
+    STATUS_INSUFFICIENT_DATA,
+    STATUS_OK,
+    BatchSettings,
+    EstimationError,
+    FitResult,
+    InsufficientDataError,
+    fit_batch,
+    force_cache_size,
+)
+from .core.iod import circular_geo_iod
+from .core.measurements import Observations
+from .core.tracking import (
+    REASON_BAD_STAMP,
+    REASONS,
+    TrackedObservation,
+    TrackingConfig,
+    TrackingStore,
+    Window,
+)
+
+METHODS = ("hybrid", "cartesian")
+DIAGNOSTICS_TOPIC = "/diagnostics"
+CLOSE_NIGHTS_SERVICE = "close_nights"
+REJECTION_LOG_PERIOD_S = 5.0
+
+
+def shard_of(object_id: str, shard_count: int) -> int:
+    """Stable shard of ``object_id``: CRC-32 of its UTF-8 bytes modulo ``shard_count``."""
+    return zlib.crc32(object_id.encode("utf-8")) % shard_count
+
+
+class _Outcome:
+    """What one fit produced (the message and the numbers the diagnostics report)."""
+
+    def __init__(self, estimate: OrbitEstimate, result: FitResult | None, seconds: float):
+        self.estimate, self.result, self.seconds = estimate, result, seconds
+
+
+class EstimatorNode(Node):
+    """Tracks observations per object and publishes one batch fit per closed night."""
+
+    def __init__(self, **node_options) -> None:
+        super().__init__("estimator", **node_options)
+        positive = FloatingPointRange(from_value=1e-6, to_value=1e9)
+        self._tracking = TrackingConfig(
+            gap_s=self._declare("night_gap", 10_800.0,
+                                "s, a silence longer than this separates two nights", positive),
+            nights_per_window=self._declare_int("nights_per_window", 2,
+                                                "closed nights per fit window", 1, 1000),
+            max_future_s=self._declare("max_future", 86_400.0,
+                                       "s, reject stamps this far after the newest", positive),
+        )  # fmt: skip
+        self._method = self._declare("method", "hybrid", f"state space fitted, one of {METHODS}")
+        if self._method not in METHODS:
+            raise ValueError(f"method {self._method!r} is not one of {METHODS}")
+        self._forces = self._declare("forces", PredictorConfig.forces, "force-model list")
+        self._mass = self._declare("mass", PredictorConfig.mass, "kg, spacecraft mass", positive)
+        self._area = self._declare("area", PredictorConfig.area, "m^2, SRP area", positive)
+        self._cr = self._declare("cr", PredictorConfig.cr, "reflectivity coefficient C_r",
+                                 FloatingPointRange(from_value=0.0, to_value=2.0))
+        self._settings = BatchSettings(
+            step=self._declare("step", 60.0, "s, fixed RK5 step",
+                               FloatingPointRange(from_value=1.0, to_value=3600.0)),
+            max_iterations=self._declare_int("max_iterations", 25, "batch iteration limit",
+                                             1, 1000),
+        )  # fmt: skip
+        self._shard_index = self._declare_int("shard_index", 0, "this node's shard", 0, 65535)
+        self._shard_count = self._declare_int("shard_count", 1, "number of shards", 1, 65536)
+        if self._shard_index >= self._shard_count:
+            raise ValueError(f"shard_index {self._shard_index} must be < shard_count "
+                             f"{self._shard_count}")  # fmt: skip
+        period = self._declare("diagnostics_period", 1.0, "s, /diagnostics period",
+                               FloatingPointRange(from_value=0.01, to_value=3600.0))
+        # Refuse a bad force spec now, not at the first fit (ForceSpecError is a ValueError).
+        ForceModel.from_spec(Epoch.from_utc_iso("2005-07-02T00:00:00Z"), self._forces,
+                             mass=self._mass, area=self._area, cr=self._cr)  # fmt: skip
+
+        self._store = TrackingStore(self._tracking)
+        self._skipped_other_shard = 0
+        self._lock = threading.Lock()  # guards the fields below (written by the worker)
+        self._previous: dict[str, FitResult] = {}
+        self._fits_run = 0
+        self._fits_converged = 0
+        self._last_rms = float("nan")
+        self._last_fit_seconds = float("nan")
+        self._last_message = ""
+        self._pending: set[Future] = set()
+        self._closing = False
+        self._worker = ThreadPoolExecutor(max_workers=1, thread_name_prefix="estimator_fit")
+
+        self._estimates = self.create_publisher(OrbitEstimate, ORBIT_ESTIMATES_TOPIC,
+                                                LATCHED_QOS)  # fmt: skip
+        self._diagnostics = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
+        self.create_subscription(AngularObservation, OBSERVATIONS_TOPIC, self._on_observation,
+                                 OBSERVATION_QOS)  # fmt: skip
+        self.create_subscription(SensorSite, SENSOR_SITES_TOPIC, self._on_site, LATCHED_QOS)
+        self.create_service(Trigger, CLOSE_NIGHTS_SERVICE, self._on_close_nights)
+        self.create_timer(period, self._publish_diagnostics)
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+
+    # --- parameters ----------------------------------------------------------------------
+    def _declare(self, name: str, default, description: str,
+                 float_range: FloatingPointRange | None = None):
+        descriptor = ParameterDescriptor(description=description)
+        if float_range is not None:
+            descriptor.floating_point_range = [float_range]
+        return self.declare_parameter(name, default, descriptor).value
+
+    def _declare_int(self, name: str, default: int, description: str, low: int, high: int):
+        descriptor = ParameterDescriptor(
+            description=description,
+            integer_range=[IntegerRange(from_value=low, to_value=high)])
+        return self.declare_parameter(name, default, descriptor).value
+
+    def _on_set_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
+        names = ", ".join(p.name for p in parameters)
+        return SetParametersResult(
+            successful=False,
+            reason=f"{names}: estimator parameters are read at start-up; restart the node")
+
+    # --- callbacks (executor thread) -----------------------------------------------------
+    def _on_site(self, msg: SensorSite) -> None:
+        try:
+            self._store.set_site(msg.site_id, Site(msg.latitude, msg.longitude, msg.height,
+                                                   msg.site_id))  # fmt: skip
+        except ValueError as error:
+            self.get_logger().error(f"rejected site {msg.site_id!r}: {error}")
+
+    def _on_observation(self, msg: AngularObservation) -> None:
+        if shard_of(msg.object_id, self._shard_count) != self._shard_index:
+            self._skipped_other_shard += 1
+            return
+        try:
+            epoch = epoch_from_stamp(msg.header.stamp)
+        except ValueError:
+            verdict = self._store.count_rejection(REASON_BAD_STAMP)
+        else:
+            verdict = self._store.add(TrackedObservation(
+                msg.object_id, msg.site_id, epoch, msg.azimuth, msg.elevation,
+                msg.sigma_azimuth, msg.sigma_elevation))  # fmt: skip
+        if not verdict.accepted:
+            self.get_logger().warn(
+                f"rejected observation of {msg.object_id!r} from {msg.site_id!r}: "
+                f"{verdict.reason} ({sum(self._store.rejected.values())} rejected so far)",
+                throttle_duration_sec=REJECTION_LOG_PERIOD_S)
+        self._dispatch()
+
+    def _on_close_nights(self, request: Trigger.Request,
+                         response: Trigger.Response) -> Trigger.Response:
+        self._store.close_nights()
+        count = self._dispatch()
+        response.success = True
+        response.message = f"closed every open night; {count} window(s) queued for fitting"
+        return response
+
+    def _dispatch(self) -> int:
+        windows = self._store.pop_ready()
+        for window in windows:
+            if self._closing:
+                break
+            sites = [self._store.sites[o.site_id] for o in window.observations]
+            future = self._worker.submit(self._fit_and_publish, window, sites)
+            with self._lock:
+                self._pending.add(future)
+            future.add_done_callback(self._forget)
+        return len(windows)
+
+    def _forget(self, future: Future) -> None:
+        with self._lock:
+            self._pending.discard(future)
+
+    # --- fitting (worker thread) ---------------------------------------------------------
+    def _fit_and_publish(self, window: Window, sites: list[Site]) -> None:
+        started = time.perf_counter()
+        try:
+            estimate, result = self._fit(window, sites)
+        except Exception as error:  # noqa: BLE001 - the worker must survive any failure
+            estimate, result = self._failure(window, STATUS_DIVERGED,
+                                             f"internal error: {type(error).__name__}: "
+                                             f"{error}"), None  # fmt: skip
+        outcome = _Outcome(estimate, result, time.perf_counter() - started)
+        with self._lock:
+            self._fits_run += 1
+            self._last_fit_seconds = outcome.seconds
+            self._last_message = estimate.message
+            if result is not None:
+                self._last_rms = result.rms_rad
+                if result.converged:
+                    self._fits_converged += 1
+                    self._previous[window.object_id] = result
+        if self._closing:
+            return
+        self._estimates.publish(estimate)
+        log = self.get_logger().info if estimate.converged else self.get_logger().warn
+        log(f"{window.object_id}: window {window.sequence} ({len(window.observations)} obs): "
+            f"{estimate.message} [{outcome.seconds:.2f} s]")
+
+    def _fit(self, window: Window, sites: list[Site]) -> tuple[OrbitEstimate, FitResult | None]:
+        epoch = window.end
+        obs = window.observations
+        observations = Observations.build(
+            [o.epoch for o in obs], [o.azimuth for o in obs], [o.elevation for o in obs],
+            [o.sigma_azimuth for o in obs], [o.sigma_elevation for o in obs], sites)
+        with self._lock:
+            previous = self._previous.get(window.object_id)
+        span = window.end - window.start
+        if previous is not None:
+            span = max(span, epoch - previous.epoch)
+        force = ForceModel.from_spec(
+            epoch, self._forces, mass=self._mass, area=self._area, cr=self._cr,
+            cache_size=force_cache_size(span, self._settings.step))  # fmt: skip
+        try:
+            starts = []
+            if previous is not None:
+                starts.append(("previous estimate", lambda: self._propagated(previous, force)))
+            starts.append(("circular GEO IOD",
+                           lambda: circular_geo_iod(observations, epoch, force.mu).cartesian))
+            result = None
+            for name, start in starts:
+                result = fit_batch(observations, self._method, force, epoch, start(),
+                                   self._settings)  # fmt: skip
+                if result.converged:
+                    break
+                self.get_logger().warn(f"{window.object_id}: fit from {name} failed: "
+                                       f"{result.message}")  # fmt: skip
+        except InsufficientDataError as error:
+            return self._failure(window, STATUS_INSUFFICIENT_DATA, str(error)), None
+        except EstimationError as error:
+            return self._failure(window, STATUS_DIVERGED, str(error)), None
+        return self._estimate(window, result, force), result
+
+    def _propagated(self, previous: FitResult, force: ForceModel) -> np.ndarray:
+        """Return the previous estimate's state carried to ``force.epoch0`` (Cowell, GCRF)."""
+        cowell = make_model("cartesian", SiderealClock(0.0), force.mu)
+        return propagate_states(cowell, force, previous.cartesian, [0.0],
+                                t0=previous.epoch - force.epoch0,
+                                step=self._settings.step)[0]  # fmt: skip
+
+    # --- messages ------------------------------------------------------------------------
+    def _base(self, window: Window, epoch: Epoch) -> OrbitEstimate:
+        msg = OrbitEstimate()
+        msg.header.stamp = stamp_from_epoch(epoch)
+        msg.header.frame_id = "gcrf"
+        msg.object_id = window.object_id
+        msg.method = self._method
+        msg.window_start = stamp_from_epoch(window.start)
+        msg.window_end = stamp_from_epoch(window.end)
+        return msg
+
+    def _failure(self, window: Window, status: int, message: str) -> OrbitEstimate:
+        msg = self._base(window, window.end)
+        msg.status, msg.converged, msg.message = status, False, message
+        msg.observations_rejected = len(window.observations)
+        return msg
+
+    def _estimate(self, window: Window, result: FitResult, force: ForceModel) -> OrbitEstimate:
+        msg = self._base(window, result.epoch)
+        msg.hybrid.header = msg.header
+        y = [float(v) for v in result.hybrid]
+        (msg.hybrid.longitude, msg.hybrid.delta_a, msg.hybrid.ex, msg.hybrid.ey,
+         msg.hybrid.q1, msg.hybrid.q2) = y  # fmt: skip
+        msg.hybrid.greenwich_angle = float(
+            greenwich_sidereal_angle(result.epoch, eop_policy=force.eop_policy))
+        msg.hybrid.gm = float(force.mu)
+        msg.cartesian.header = msg.header
+        x = [float(v) for v in result.cartesian]
+        c = msg.cartesian
+        c.position.x, c.position.y, c.position.z = x[:3]
+        c.velocity.x, c.velocity.y, c.velocity.z = x[3:]
+        msg.covariance_hybrid = np.asarray(result.covariance_hybrid, float).ravel().tolist()
+        msg.covariance_cartesian = np.asarray(result.covariance_cartesian,
+                                              float).ravel().tolist()  # fmt: skip
+        msg.observations_used = result.observations_used
+        msg.observations_rejected = result.observations_rejected
+        msg.iterations = int(result.iterations)
+        msg.status = int(result.status)
+        msg.converged = result.status == STATUS_OK
+        msg.residual_rms = float(result.rms_rad)
+        msg.condition_number = float(result.condition_number)
+        msg.message = result.message
+        return msg
+
+    def _publish_diagnostics(self) -> None:
+        store = self._store
+        with self._lock:
+            values = {
+                "accepted": store.accepted,
+                "out_of_order": store.out_of_order,
+                "rejected": sum(store.rejected.values()),
+                **{f"rejected.{reason}": store.rejected.get(reason, 0) for reason in REASONS},
+                "skipped_other_shard": self._skipped_other_shard,
+                "objects": len(store.object_ids()),
+                "fits_run": self._fits_run,
+                "fits_converged": self._fits_converged,
+                "fits_pending": len(self._pending),
+                "last_rms_rad": self._last_rms,
+                "last_fit_seconds": self._last_fit_seconds,
+            }
+            message = self._last_message
+            failed = self._fits_run > self._fits_converged
+        status = DiagnosticStatus(
+            level=DiagnosticStatus.WARN if failed else DiagnosticStatus.OK,
+            name=f"{self.get_fully_qualified_name()}: orbit estimation",
+            hardware_id="geosync_estimator",
+            message=message or "no fit yet",
+            values=[KeyValue(key=k, value=str(v)) for k, v in values.items()])  # fmt: skip
+        array = DiagnosticArray(status=[status])
+        array.header.stamp = self.get_clock().now().to_msg()
+        self._diagnostics.publish(array)
+
+    def fits_pending(self) -> int:
+        """Fits queued or running in the worker."""
+        with self._lock:
+            return len(self._pending)
+
+    def destroy_node(self) -> None:
+        """Stop the worker (queued fits are dropped, a running one finishes) and destroy."""
+        self._closing = True
+        self._worker.shutdown(wait=True, cancel_futures=True)
+        super().destroy_node()
+
+
+def main(args: list[str] | None = None) -> int:
+    """Console-script entry point (``ros2 run geosync_estimator estimator_node``)."""
+    return run_node(EstimatorNode, args)

@@ -1,0 +1,314 @@
+"""estimator_node in-process: parameters, edge validation counted by reason, a full fit."""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+import pytest
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.exceptions import ParameterException
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.parameter import Parameter
+from std_srvs.srv import Trigger
+
+from geosync_estimator import estimator_node
+from geosync_estimator.core import tracking as tr
+from geosync_estimator.core.iod import circular_geo_iod
+from geosync_estimator.estimator_node import (
+    CLOSE_NIGHTS_SERVICE,
+    DIAGNOSTICS_TOPIC,
+    EstimatorNode,
+    shard_of,
+)
+from geosync_msgs.msg import AngularObservation, OrbitEstimate, SensorSite
+from geosync_propagator.conversions import stamp_from_epoch
+from geosync_propagator.core.dynamics import SiderealClock, make_model
+from geosync_propagator.core.ephemeris import propagate_states
+from geosync_propagator.core.observation import Site, predict_azel
+from geosync_propagator.core.timescales import Epoch
+from geosync_propagator.ros_common import (
+    LATCHED_QOS,
+    OBSERVATION_QOS,
+    OBSERVATIONS_TOPIC,
+    ORBIT_ESTIMATES_TOPIC,
+    SENSOR_SITES_TOPIC,
+)
+
+AMOS = Site.from_degrees(20.7083, -156.2567, 3058.0, "AMOS")
+T0 = Epoch.from_utc_iso("2005-07-02T06:00:00Z")
+SIGMA = 2.0 * math.pi / (180.0 * 3600.0)  # 2 arcsec, rad
+FAST = {"forces": "twobody"}
+
+
+def _observation(epoch: Epoch, object_id="TDRS-8", site_id="AMOS", az=1.0, el=0.5,
+                 sigma=SIGMA) -> AngularObservation:
+    msg = AngularObservation(object_id=object_id, site_id=site_id, azimuth=float(az),
+                             elevation=float(el), sigma_azimuth=sigma, sigma_elevation=sigma)
+    msg.header.stamp = stamp_from_epoch(epoch)
+    msg.header.frame_id = f"{site_id}_enu"
+    return msg
+
+
+class _Graph:
+    def __init__(self, context, **parameters):
+        overrides = [Parameter(k, value=v) for k, v in {**FAST, **parameters}.items()]
+        self.node = EstimatorNode(context=context, parameter_overrides=overrides)
+        self.peer = rclpy.create_node("test_peer", context=context)
+        self.executor = SingleThreadedExecutor(context=context)
+        self.executor.add_node(self.node)
+        self.executor.add_node(self.peer)
+        self.observations = self.peer.create_publisher(AngularObservation, OBSERVATIONS_TOPIC,
+                                                       OBSERVATION_QOS)  # fmt: skip
+        self.estimates: list[OrbitEstimate] = []
+        self.diagnostics: list[DiagnosticArray] = []
+        self.peer.create_subscription(OrbitEstimate, ORBIT_ESTIMATES_TOPIC,
+                                      self.estimates.append, LATCHED_QOS)  # fmt: skip
+        self.peer.create_subscription(DiagnosticArray, DIAGNOSTICS_TOPIC,
+                                      self.diagnostics.append, 10)  # fmt: skip
+        sites = self.peer.create_publisher(SensorSite, SENSOR_SITES_TOPIC, LATCHED_QOS)
+        sites.publish(SensorSite(site_id="AMOS", latitude=AMOS.lat, longitude=AMOS.lon,
+                                 height=AMOS.h))  # fmt: skip
+        self.spin_until(lambda: "AMOS" in self.node._store.sites
+                        and self.observations.get_subscription_count() > 0)
+
+    def spin_until(self, done, timeout_s=20.0):
+        deadline = time.monotonic() + timeout_s
+        while not done() and time.monotonic() < deadline:
+            self.executor.spin_once(timeout_sec=0.05)
+        assert done()
+
+    def close(self):
+        self.node.destroy_node()
+        self.peer.destroy_node()
+
+    def diagnostic_values(self) -> dict[str, str]:
+        return {kv.key: kv.value for kv in self.diagnostics[-1].status[0].values}
+
+
+@pytest.mark.parametrize(
+    ("parameters", "error"),
+    [
+        ({"night_gap": 0.0}, ParameterException),
+        ({"nights_per_window": 0}, ParameterException),
+        ({"method": "kalman"}, ValueError),
+        ({"forces": "twobody,warp"}, ValueError),
+        ({"shard_index": 2, "shard_count": 2}, ValueError),
+        ({"shard_count": 0}, ParameterException),
+    ],
+)
+def test_invalid_parameters_are_rejected_at_start_up(ros_context, parameters, error):
+    overrides = [Parameter(k, value=v) for k, v in parameters.items()]
+    with pytest.raises(error):
+        EstimatorNode(context=ros_context, parameter_overrides=overrides)
+
+
+def test_bad_observations_are_counted_by_reason_on_the_topic(ros_context):
+    graph = _Graph(ros_context)
+    try:
+        sent = [
+            _observation(T0),
+            _observation(T0 + 60.0, az=float("nan")),
+            _observation(T0),  # duplicate
+            _observation(T0 + 120.0, site_id="NOWHERE"),
+            _observation(T0 + 180.0, el=2.0),
+            _observation(T0 + 240.0, sigma=0.0),
+            _observation(T0 - 30.0),  # late but valid
+        ]
+        bad_stamp = _observation(T0 + 300.0)
+        bad_stamp.header.stamp.nanosec = 1_500_000_000
+        sent.append(bad_stamp)
+        for msg in sent:
+            graph.observations.publish(msg)
+        store = graph.node._store
+        graph.spin_until(lambda: store.accepted + sum(store.rejected.values()) == len(sent))
+        assert store.accepted == 2 and store.out_of_order == 1
+        assert store.rejected == {tr.REASON_NON_FINITE: 1, tr.REASON_DUPLICATE: 1,
+                                  tr.REASON_UNKNOWN_SITE: 1, tr.REASON_ELEVATION_RANGE: 1,
+                                  tr.REASON_SIGMA: 1, tr.REASON_BAD_STAMP: 1}  # fmt: skip
+        # the counters reach /diagnostics within a period
+        graph.diagnostics.clear()
+        graph.spin_until(lambda: bool(graph.diagnostics), timeout_s=5.0)
+        values = graph.diagnostic_values()
+        assert values["accepted"] == "2" and values["rejected"] == "6"
+        assert values["rejected.non_finite"] == "1" and values["rejected.duplicate"] == "1"
+        assert values["rejected.unknown_site"] == "1" and values["fits_run"] == "0"
+    finally:
+        graph.close()
+
+
+def test_objects_of_other_shards_are_skipped(ros_context):
+    ids = [f"OBJ-{k}" for k in range(20)]
+    mine = [i for i in ids if shard_of(i, 3) == 1]
+    assert 0 < len(mine) < len(ids)
+    graph = _Graph(ros_context, shard_index=1, shard_count=3)
+    try:
+        for i in ids:
+            graph.observations.publish(_observation(T0, object_id=i))
+        store = graph.node._store
+        graph.spin_until(lambda: store.accepted + graph.node._skipped_other_shard == len(ids))
+        assert sorted(store.object_ids()) == sorted(mine)
+    finally:
+        graph.close()
+
+
+def test_two_nights_of_noise_free_observations_give_a_converged_estimate(
+        ros_context, twobody_scenario):
+    sc = twobody_scenario  # TDRS 8 from AMOS, two nights, 180 s spacing, two-body truth
+    graph = _Graph(ros_context)
+    try:
+        epochs = [sc.epoch + t for t in sc.times]
+        az, el = sc.observations.azimuth, sc.observations.elevation
+        order = np.arange(len(epochs))
+        for k in (10, 50, 200, 250):  # a few arrive one place late
+            order[[k, k + 1]] = order[[k + 1, k]]
+        for k in [*order, *order[100:105]]:  # and five are sent twice
+            graph.observations.publish(_observation(epochs[k], az=az[k], el=el[k]))
+        store = graph.node._store
+        graph.spin_until(lambda: store.accepted + sum(store.rejected.values())
+                         == len(epochs) + 5)  # fmt: skip
+        assert store.rejected == {tr.REASON_DUPLICATE: 5}, store.rejected
+        assert store.accepted == len(epochs) and store.out_of_order == 4
+        assert graph.estimates == []  # the second night is still open
+        client = graph.peer.create_client(Trigger, CLOSE_NIGHTS_SERVICE)
+        future = client.call_async(Trigger.Request())
+        graph.spin_until(future.done)
+        assert future.result().success, future.result().message
+        started = time.monotonic()
+        # the fit runs in the worker: observations keep being received meanwhile
+        for k in range(10):
+            graph.observations.publish(_observation(epochs[-1] + 3600.0 + 60.0 * k,
+                                                    object_id="OTHER"))  # fmt: skip
+        graph.spin_until(lambda: store.accepted == len(epochs) + 10)
+        assert graph.node.fits_pending() == 1 and graph.estimates == []
+        graph.spin_until(lambda: bool(graph.estimates), timeout_s=120.0)
+        elapsed = time.monotonic() - started
+        (estimate,) = graph.estimates
+        assert estimate.converged and estimate.status == OrbitEstimate.STATUS_OK, estimate.message
+        assert estimate.object_id == "TDRS-8" and estimate.method == "hybrid"
+        assert estimate.observations_used == len(epochs) and estimate.observations_rejected == 0
+        assert estimate.window_start == stamp_from_epoch(epochs[0])
+        assert estimate.window_end == estimate.header.stamp == stamp_from_epoch(epochs[-1])
+        assert estimate.residual_rms < 1e-3 * SIGMA / 2.0  # < 1 mas on perfect data
+        cowell = make_model("cartesian", SiderealClock(0.0), sc.force.mu)
+        truth = propagate_states(cowell, sc.force, sc.truth, [sc.times[-1]])[0]
+        c = estimate.cartesian
+        position = np.array([c.position.x, c.position.y, c.position.z])
+        velocity = np.array([c.velocity.x, c.velocity.y, c.velocity.z])
+        assert np.linalg.norm(position - truth[:3]) < 1.0  # m
+        assert np.linalg.norm(velocity - truth[3:]) < 1e-4  # m/s
+        cov = np.reshape(estimate.covariance_cartesian, (6, 6))
+        assert np.all(np.isfinite(cov)) and np.all(np.diag(cov) > 0.0)
+        assert np.allclose(cov, cov.T, rtol=1e-9, atol=0.0)
+        graph.diagnostics.clear()
+        graph.spin_until(lambda: bool(graph.diagnostics), timeout_s=5.0)
+        values = graph.diagnostic_values()
+        assert values["fits_run"] == "1" and values["fits_converged"] == "1"
+        assert float(values["last_fit_seconds"]) < elapsed + 1.0
+        print(f"fit of {len(epochs)} observations: {values['last_fit_seconds']} s in the "
+              f"worker, {elapsed:.2f} s until received")
+    finally:
+        graph.close()
+
+
+def _three_night_observations(scenario):
+    """TDRS 8 from AMOS on three nights (06-14 UTC, every 300 s), noise-free, two-body."""
+    night = np.arange(6 * 3600.0, 14 * 3600.0 + 1.0, 300.0)
+    times = np.concatenate([night + day * 86_400.0 for day in range(3)])
+    epochs = [scenario.epoch + t for t in times]
+    cowell = make_model("cartesian", SiderealClock(0.0), scenario.force.mu)
+
+    def provider(eps, offsets):
+        t = np.array([e - scenario.epoch for e in eps]) + offsets
+        return propagate_states(cowell, scenario.force, scenario.truth, t)
+
+    pred = predict_azel(AMOS, epochs, provider)
+    return times, epochs, pred.azimuth % (2 * math.pi), pred.elevation, cowell
+
+
+def test_second_window_starts_from_the_previous_estimate(ros_context, twobody_scenario,
+                                                         monkeypatch):
+    sc = twobody_scenario
+    iod_calls = []
+
+    def counted_iod(*args, **kwargs):
+        iod_calls.append(args[1])
+        return circular_geo_iod(*args, **kwargs)
+
+    monkeypatch.setattr(estimator_node, "circular_geo_iod", counted_iod)
+    times, epochs, az, el, cowell = _three_night_observations(sc)
+    graph = _Graph(ros_context, method="cartesian")
+    try:
+        for k, epoch in enumerate(epochs):  # night 2's first observation closes night 1
+            graph.observations.publish(_observation(epoch, az=az[k], el=el[k]))
+        graph.spin_until(lambda: graph.node._store.accepted == len(epochs))
+        graph.spin_until(lambda: len(graph.estimates) == 1, timeout_s=120.0)
+        client = graph.peer.create_client(Trigger, CLOSE_NIGHTS_SERVICE)
+        future = client.call_async(Trigger.Request())
+        graph.spin_until(lambda: future.done() and len(graph.estimates) == 2, timeout_s=120.0)
+        first, second = graph.estimates
+        per_night = len(epochs) // 3
+        assert first.observations_used == second.observations_used == 2 * per_night
+        assert second.window_start == stamp_from_epoch(epochs[per_night])
+        for estimate in (first, second):
+            assert estimate.converged and estimate.method == "cartesian", estimate.message
+            t = next(tk for tk, e in zip(times, epochs, strict=True)
+                     if stamp_from_epoch(e) == estimate.header.stamp)  # fmt: skip
+            truth = propagate_states(cowell, sc.force, sc.truth, [t])[0]
+            c = estimate.cartesian
+            assert np.linalg.norm([c.position.x - truth[0], c.position.y - truth[1],
+                                   c.position.z - truth[2]]) < 1.0  # fmt: skip
+        # only the first window needed an IOD; the second started from the first estimate
+        assert len(iod_calls) == 1
+        assert second.iterations <= first.iterations
+        print(f"iterations: first (IOD start) {first.iterations}, "
+              f"second (previous estimate) {second.iterations}")
+    finally:
+        graph.close()
+
+
+@pytest.mark.slow
+def test_full_force_model_fit_with_the_default_parameters(ros_context, full_scenario):
+    """The paper's case with the node's default forces (gravity 4x4, Sun, Moon, SRP)."""
+    sc = full_scenario
+    graph = _Graph(ros_context, forces="twobody,gravity4x4,sun,moon,srp")
+    try:
+        epochs = [sc.epoch + t for t in sc.times]
+        for k, epoch in enumerate(epochs):
+            graph.observations.publish(_observation(epoch, az=sc.observations.azimuth[k],
+                                                    el=sc.observations.elevation[k]))
+        graph.spin_until(lambda: graph.node._store.accepted == len(epochs))
+        graph.node._store.close_nights()
+        graph.node._dispatch()
+        graph.spin_until(lambda: bool(graph.estimates), timeout_s=300.0)
+        (estimate,) = graph.estimates
+        assert estimate.converged, estimate.message
+        cowell = make_model("cartesian", SiderealClock(0.0), sc.force.mu)
+        truth = propagate_states(cowell, sc.force, sc.truth, [sc.times[-1]])[0]
+        c = estimate.cartesian
+        assert np.linalg.norm([c.position.x - truth[0], c.position.y - truth[1],
+                               c.position.z - truth[2]]) < 0.1  # m  # fmt: skip
+        print(f"full-force fit: {estimate.iterations} iterations, "
+              f"residual RMS {estimate.residual_rms:.3g} rad")
+    finally:
+        graph.close()
+
+
+def test_config_file_matches_the_declared_defaults_and_updates_are_refused(ros_context):
+    from pathlib import Path
+
+    import yaml
+
+    path = Path(estimator_node.__file__).parents[1] / "config" / "estimator.yaml"
+    values = yaml.safe_load(path.read_text())["/**"]["ros__parameters"]
+    node = EstimatorNode(context=ros_context)
+    try:
+        declared = {name: node.get_parameter(name).value for name in values}
+        assert declared == values
+        result = node.set_parameters([Parameter("night_gap", value=600.0)])[0]
+        assert not result.successful and "restart" in result.reason
+        assert node.get_parameter("night_gap").value == values["night_gap"]
+    finally:
+        node.destroy_node()

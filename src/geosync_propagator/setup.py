@@ -33,6 +33,7 @@ setup(
         ],
         "geosync.commands": [
             "propagation = geosync_propagator.cli_propagation:register",
+            "study = geosync_propagator.cli_study:register",
         ],
     },
 )

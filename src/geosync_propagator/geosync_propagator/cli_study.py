@@ -1,0 +1,60 @@
+"""``geosync study <name>``: reproductions of the paper's numerical studies.
+
+``register(subparsers)`` adds the ``study`` command to the top-level ``geosync`` parser
+(entry point ``study = geosync_propagator.cli_study:register`` in ``geosync.commands``).
+Each study is a sub-command of ``study``:
+
+* the studies of this package are listed in ``STUDIES`` (``propagation``);
+* other packages add theirs without this package importing them (the dependency points
+  estimator -> propagator) through the entry-point group ``geosync.studies``: an entry is a
+  function ``add_study(study_subparsers)`` that adds one parser with a ``func`` default
+  returning an exit code, e.g. ``estimation = geosync_estimator.cli_study:add_study``.
+"""
+
+from __future__ import annotations
+
+import argparse
+from collections.abc import Callable
+from importlib.metadata import entry_points
+from pathlib import Path
+
+STUDY_ENTRY_POINT_GROUP = "geosync.studies"
+
+
+def _run_propagation(args: argparse.Namespace) -> int:
+    from geosync_propagator.studies.propagation import write_study  # matplotlib: lazy
+
+    for path in write_study(args.out, quick=args.quick):
+        print(path)
+    return 0
+
+
+def add_propagation_study(studies: argparse._SubParsersAction) -> None:
+    """``geosync study propagation --out DIR [--quick]`` (paper Sec. III, Figs. 2-8)."""
+    p = studies.add_parser(
+        "propagation",
+        help="accuracy and precision of the element-set models (paper Figs. 2-8)",
+        description="Reproduce the paper's Sec. III propagation study for the Table 1 case; "
+        "writes PNG figures and DIR/summary.md. The full run takes several minutes.",
+    )
+    p.add_argument("--out", required=True, type=Path, metavar="DIR",
+                   help="output directory (created if missing)")  # fmt: skip
+    p.add_argument("--quick", action="store_true",
+                   help="3 h spans and no 1 s steps (for tests; about 15 s)")  # fmt: skip
+    p.set_defaults(func=_run_propagation)
+
+
+STUDIES: tuple[Callable[[argparse._SubParsersAction], None], ...] = (add_propagation_study,)
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add ``study`` with this package's studies and those of the ``geosync.studies`` group."""
+    parser = subparsers.add_parser(
+        "study", help="reproduce the paper's studies (figures + summary.md)",
+        description="Reproduce one of the paper's numerical studies.",
+    )  # fmt: skip
+    studies = parser.add_subparsers(dest="study", required=True, metavar="STUDY")
+    for add in STUDIES:
+        add(studies)
+    for entry in sorted(entry_points(group=STUDY_ENTRY_POINT_GROUP), key=lambda e: e.name):
+        entry.load()(studies)

@@ -29,9 +29,12 @@ setup(
         "console_scripts": [
             "sim_sensor_node = geosync_sim_sensor.sim_sensor_node:main",
             "observation_monitor_node = geosync_sim_sensor.observation_monitor_node:main",
+            "bag_player_node = geosync_sim_sensor.bag_player_node:main",
         ],
         "geosync.commands": [
             "demo = geosync_sim_sensor.cli_demo:register",
+            "bag = geosync_sim_sensor.cli_bag:register",
+            "simulate = geosync_sim_sensor.cli_simulate:register",
         ],
     },
 )

@@ -1,8 +1,8 @@
 """``geosync demo``: run a small real ROS 2 graph and show the messages flowing.
 
-Interim demo (issue [1/5]): ``sim_sensor_node`` publishes ``AngularObservation``s over DDS to
-``observation_monitor_node`` in another process, which prints them. Issue [5/5] turns this
-into the full pipeline (simulated nights -> estimator -> propagator).
+``sim_sensor_node`` simulates the default scenario and publishes its ``AngularObservation``s
+over DDS to ``observation_monitor_node`` in another process, which prints them. Issue [5/5]
+turns this into the full pipeline (simulated nights -> estimator -> propagator).
 """
 
 from __future__ import annotations
@@ -27,7 +27,8 @@ def run_demo(args: argparse.Namespace) -> int:
     env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     env.setdefault("ROS_DOMAIN_ID", str(100 + os.getpid() % 100))
     print(f"geosync demo: ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']}, sensor -> monitor over DDS")
-    sensor_argv = node_command("sim_sensor_node", {"rate": 5.0})
+    # The default scenario (TDRS 8 from AMOS) at 600 x real time: one observation per 0.2 s.
+    sensor_argv = node_command("sim_sensor_node", {"rate": 600.0, "wait_for_subscribers": 1})
     monitor_argv = node_command("observation_monitor_node", {"count": args.count})
     with NodeProcess(sensor_argv, env) as _sensor, NodeProcess(monitor_argv, env) as monitor:
         code = monitor.process.wait(args.timeout)

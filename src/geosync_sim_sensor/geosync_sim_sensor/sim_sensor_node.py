@@ -1,22 +1,30 @@
-"""``sim_sensor_node``: publishes a sensor site and azimuth/elevation observations.
+"""``sim_sensor_node``: a simulated telescope publishing observations of a scenario.
 
-Interim behaviour (issue [1/5]): the node stares at a fixed topocentric direction and
-publishes noisy observations of it at a fixed rate, which exercises the messages, QoS and
-topics of the graph. Issue [4/5] replaces the fixed direction with the observation simulator.
+At start-up the node simulates its scenario (:func:`geosync_sim_sensor.core.simulator.
+simulate`: DOP853 full-force truth, the estimator's measurement model, constraints, noise),
+publishes every site once on ``sensor_sites`` (latched) and then the ``AngularObservation``s
+on ``observations`` in stamp order, paced by ``rate``: 1 = real time (the scenario's time gaps
+as they are, from the first observation on), > 1 accelerated, 0 = as fast as possible. With
+``publish_clock`` the scenario time is published on ``/clock``, so ``use_sim_time`` nodes
+(the estimator) run on scenario time, also at ``rate: 0``.
 
-Parameters (SI units):
-  site_id (str, "AMOS"), latitude (rad, 0.361428), longitude (rad, -2.727182), height (m, 3058),
-  object_id (str, "TDRS-8"), azimuth (rad, 3.5), elevation (rad, 0.9), sigma (rad, 9.696e-6 =
-  2 arcsec), rate (Hz, 5.0), count (int, 0 = unlimited), seed (int, 1).
+The scenario comes either from ``scenario_file`` (a geosync scenario YAML, see
+``config/default_scenario.yaml``; it may hold several sites and objects and gaps) or, if that
+is empty, from the parameters ``site.*``, ``object.*``, ``schedule.*``, ``noise.*`` and
+``model.*`` (one site and one object; the same keys and defaults as the scenario file, with
+``schedule.start: ""`` for "the object epoch" and ``schedule.night_length_h: 0.0`` for "whole
+nights"), which a ROS params file can set as nested mappings (``config/sim_sensor.yaml``).
+Bad scenario values are refused at start-up (exit code 2) naming the key.
+
+Playback parameters: see :mod:`geosync_sim_sensor.timed_playback` (exit_when_done defaults
+to false: the node stays up, its sites latched, until stopped).
 """
 
 from __future__ import annotations
 
-import math
-import random
-
-from rcl_interfaces.msg import ParameterDescriptor
-from rclpy.node import Node
+from dataclasses import fields
+from functools import partial
+from typing import Any
 
 from geosync_msgs.msg import AngularObservation, SensorSite
 from geosync_propagator.ros_common import (
@@ -26,64 +34,91 @@ from geosync_propagator.ros_common import (
     SENSOR_SITES_TOPIC,
     run_node,
 )
+from geosync_sim_sensor.conversions import observation_to_msg, site_to_msg
+from geosync_sim_sensor.core.scenario import (
+    ModelSpec,
+    NoiseSpec,
+    ObjectSpec,
+    Scenario,
+    ScheduleSpec,
+    SiteSpec,
+    load_scenario,
+    scenario_from_dict,
+)
+from geosync_sim_sensor.core.simulator import simulate
+from geosync_sim_sensor.timed_playback import TimedPlaybackNode
+
+#: Parameter prefix -> (scenario section, spec class, is a list section).
+_SECTIONS = {
+    "site": ("sites", SiteSpec, True),
+    "object": ("objects", ObjectSpec, True),
+    "schedule": ("schedule", ScheduleSpec, False),
+    "noise": ("noise", NoiseSpec, False),
+    "model": ("model", ModelSpec, False),
+}
+#: ROS parameters cannot be null: these stand for the scenario's None.
+_NONE_AS = {"schedule.start": "", "schedule.night_length_h": 0.0}
+_NOT_PARAMETERS = {"schedule.gaps"}  # only in scenario files
 
 
-class SimSensorNode(Node):
-    """Publishes ``SensorSite`` once (latched) and ``AngularObservation`` at ``rate`` Hz."""
+class SimSensorNode(TimedPlaybackNode):
+    """Simulates its scenario and publishes sites and observations (module docstring)."""
 
-    def __init__(self) -> None:
-        super().__init__("sim_sensor")
-        p = self._declare
-        self._site_id = p("site_id", "AMOS", "site identifier")
-        self._latitude = p("latitude", math.radians(20.7083), "rad, geodetic latitude")
-        self._longitude = p("longitude", math.radians(-156.2567), "rad, east longitude")
-        self._height = p("height", 3058.0, "m, above the WGS84 ellipsoid")
-        self._object_id = p("object_id", "TDRS-8", "observed object")
-        self._azimuth = p("azimuth", 3.5, "rad, from north toward east")
-        self._elevation = p("elevation", 0.9, "rad")
-        self._sigma = p("sigma", math.radians(2.0 / 3600.0), "rad, 1-sigma noise")
-        rate = p("rate", 5.0, "Hz, observation rate")
-        self._count = p("count", 0, "observations to publish (0 = unlimited)")
-        if rate <= 0.0 or self._sigma <= 0.0 or self._count < 0:
-            raise ValueError("rate and sigma must be > 0 and count >= 0")
-        self._random = random.Random(p("seed", 1, "noise seed"))
-        self._published = 0
-        self._sites = self.create_publisher(SensorSite, SENSOR_SITES_TOPIC, LATCHED_QOS)
-        self._observations = self.create_publisher(
-            AngularObservation, OBSERVATIONS_TOPIC, OBSERVATION_QOS
-        )
-        self._sites.publish(self._site_message())
-        self._timer = self.create_timer(1.0 / rate, self._publish_observation)
+    def __init__(self, **node_options: object) -> None:
+        super().__init__("sim_sensor", exit_when_done=False, **node_options)
+        scenario_file = self.declare_checked(
+            "scenario_file", "", "geosync scenario YAML; empty = the scenario parameters")
+        from_parameters = self._scenario_parameters()
+        try:
+            scenario = load_scenario(scenario_file) if scenario_file else scenario_from_dict(
+                from_parameters)
+        except OSError as error:
+            raise ValueError(f"scenario_file: {error}") from None
+        sim = simulate(scenario)
+        sites = self.create_publisher(SensorSite, SENSOR_SITES_TOPIC, LATCHED_QOS)
+        for site in sim.sites:
+            sites.publish(site_to_msg(site))
+        observations = self.create_publisher(AngularObservation, OBSERVATIONS_TOPIC,
+                                             OBSERVATION_QOS)
+        events = [(obs.stamp_ns, partial(observations.publish, observation_to_msg(obs)))
+                  for obs in sim.observations]
+        self.scenario = scenario
+        self.get_logger().info(
+            f"simulated {len(events)} observations of {[o.id for o in scenario.objects]} from "
+            f"{[s.id for s in scenario.sites]}"
+            f"{' (' + scenario_file + ')' if scenario_file else ''}; publishing at rate "
+            f"{self.rate if self.rate > 0 else 'as fast as possible'}")
+        self.start_playback(events, [observations])
 
-    def _declare(self, name: str, default: object, description: str) -> object:
-        descriptor = ParameterDescriptor(description=description)
-        return self.declare_parameter(name, default, descriptor).value
+    def _scenario_parameters(self) -> dict[str, Any]:
+        """Declare ``<section>.<key>`` for every scenario key; return the scenario mapping."""
+        defaults = Scenario()
+        data: dict[str, Any] = {}
+        for prefix, (section, spec, is_list) in _SECTIONS.items():
+            default_spec = getattr(defaults, section)[0] if is_list else getattr(defaults,
+                                                                               section)
+            values = {}
+            for f in fields(spec):
+                name = f"{prefix}.{f.name}"
+                if name in _NOT_PARAMETERS:
+                    continue
+                default = getattr(default_spec, f.name)
+                if default is None:
+                    default = _NONE_AS[name]
+                value = self.declare_checked(name, default, f"scenario {section}.{f.name} "
+                                             "(see config/default_scenario.yaml)")
+                values[f.name] = _none_if_unset(name, value)
+            data[section] = [values] if is_list else values
+        return data
 
-    def _site_message(self) -> SensorSite:
-        site = SensorSite()
-        site.header.stamp = self.get_clock().now().to_msg()
-        site.header.frame_id = "earth"
-        site.site_id = self._site_id
-        site.latitude = self._latitude
-        site.longitude = self._longitude
-        site.height = self._height
-        return site
 
-    def _publish_observation(self) -> None:
-        if self._count and self._published >= self._count:
-            self._timer.cancel()
-            return
-        msg = AngularObservation()
-        msg.header.stamp = self.get_clock().now().to_msg()
-        msg.header.frame_id = f"{self._site_id}_enu"
-        msg.object_id = self._object_id
-        msg.site_id = self._site_id
-        msg.azimuth = (self._azimuth + self._random.gauss(0.0, self._sigma)) % (2.0 * math.pi)
-        msg.elevation = self._elevation + self._random.gauss(0.0, self._sigma)
-        msg.sigma_azimuth = self._sigma
-        msg.sigma_elevation = self._sigma
-        self._observations.publish(msg)
-        self._published += 1
+def _none_if_unset(name: str, value: Any) -> Any:
+    """Map the parameter stand-ins of ``_NONE_AS`` back to the scenario's None."""
+    if name == "schedule.start":
+        return value or None
+    if name == "schedule.night_length_h":
+        return value if value > 0.0 else None
+    return value
 
 
 def main(args: list[str] | None = None) -> int:

@@ -1,0 +1,106 @@
+"""``bag_player_node``: replay a rosbag2 bag into the ROS graph (a ``ros2 bag play`` stand-in).
+
+Every message of the bag is published, as stored (raw CDR), on its recorded topic, in receive
+time order and with the recorded relative timing divided by ``rate`` (``rate: 0`` publishes
+as fast as possible), optionally with ``/clock`` carrying the bag time
+(:mod:`geosync_sim_sensor.timed_playback`). Topics recorded with a transient-local publisher
+(``/sensor_sites``) are published latched, so late joiners still learn the sites. The bag is
+read with :func:`geosync_sim_sensor.core.bag_io.read_bag`; a damaged bag is refused unless
+``allow_damaged`` is true, in which case its intact messages are played and the damage is
+logged.
+
+Parameters (see ``config/bag_player.yaml``): bag (str, required), allow_damaged (false), and
+the playback parameters of :class:`~geosync_sim_sensor.timed_playback.TimedPlaybackNode`
+(exit_when_done defaults to true here).
+"""
+
+from __future__ import annotations
+
+import importlib
+from functools import partial
+
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from geosync_propagator.ros_common import run_node
+from geosync_sim_sensor.core.bag_io import BagContents, BagError, TopicSummary, read_bag
+from geosync_sim_sensor.timed_playback import TimedPlaybackNode
+
+#: Largest publisher history kept for ``rate: 0`` (see ``_qos_for``).
+_MAX_BURST_DEPTH = 100_000
+
+
+def _qos_for(topic: TopicSummary, count: int, burst: bool) -> QoSProfile:
+    """Return the recorded publisher's QoS (reliable, volatile, depth 10 if none recorded).
+
+    Latched topics keep every message for late joiners. For ``burst`` playback (rate 0) the
+    history holds the whole topic (up to ``_MAX_BURST_DEPTH``), so that a reliable reader
+    that is slower than the burst gets every message re-sent instead of the writer
+    overwriting unacknowledged ones. (A keep-last reader that falls more than its own depth
+    behind still drops the oldest; a keep-all reader never does.)
+    """
+    offered = topic.offered_qos[0] if topic.offered_qos else None
+    reliability = (ReliabilityPolicy.BEST_EFFORT
+                   if offered is not None and offered.reliability == "best_effort"
+                   else ReliabilityPolicy.RELIABLE)
+    durability = (DurabilityPolicy.TRANSIENT_LOCAL if topic.latched
+                  else DurabilityPolicy.VOLATILE)
+    depth = max(offered.depth if offered is not None and offered.depth > 0 else 10, 1)
+    if topic.latched or burst:
+        depth = max(depth, min(count, _MAX_BURST_DEPTH))
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth, reliability=reliability,
+                      durability=durability)
+
+
+def _message_class(msgtype: str) -> type:
+    package, kind, name = msgtype.split("/")
+    try:
+        return getattr(importlib.import_module(f"{package}.{kind}"), name)
+    except (ImportError, AttributeError) as error:
+        raise ValueError(f"message type {msgtype} is not installed ({error})") from None
+
+
+class BagPlayerNode(TimedPlaybackNode):
+    """Publishes a bag's messages with their recorded timing; see the module docstring."""
+
+    def __init__(self, **node_options: object) -> None:
+        super().__init__("bag_player", exit_when_done=True, **node_options)
+        self._bag_path = self.declare_checked(
+            "bag", "", "path of the rosbag2 directory (or .mcap/.db3)")
+        allow_damaged = self.declare_checked(
+            "allow_damaged", False, "play the intact messages of a damaged bag")
+        if not self._bag_path:
+            raise ValueError("parameter 'bag' (path of the bag to play) is required")
+        contents = self._read(allow_damaged)
+        publishers = {
+            name: self.create_publisher(_message_class(topic.msgtype), name,
+                                        _qos_for(topic, topic.count, self.rate == 0.0))
+            for name, topic in contents.topics.items() if topic.count
+        }
+        events = [(m.log_time_ns, partial(publishers[m.topic].publish, m.data))
+                  for m in contents.messages]
+        self.get_logger().info(
+            f"playing {len(events)} messages of {self._bag_path} on {sorted(publishers)} at "
+            f"rate {self.rate if self.rate > 0 else 'as fast as possible'}")
+        self.start_playback(events, list(publishers.values()))
+
+    def _read(self, allow_damaged: bool) -> BagContents:
+        try:
+            contents = read_bag(self._bag_path)
+        except BagError as error:
+            raise ValueError(str(error)) from None
+        damage = [issue for issue in contents.issues if issue.damage]
+        for issue in contents.issues:
+            log = self.get_logger().error if issue.damage else self.get_logger().warning
+            log(str(issue))
+        if damage and not allow_damaged:
+            raise ValueError(f"bag {self._bag_path} is damaged ({len(damage)} problems, "
+                             f"{len(contents.messages)} intact messages); set allow_damaged "
+                             "to play the intact ones")
+        if not contents.messages:
+            raise ValueError(f"bag {self._bag_path} holds no message to play")
+        return contents
+
+
+def main(args: list[str] | None = None) -> int:
+    """Console-script entry point (``ros2 run geosync_sim_sensor bag_player_node``)."""
+    return run_node(BagPlayerNode, args)

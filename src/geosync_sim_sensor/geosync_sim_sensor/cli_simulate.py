@@ -1,0 +1,64 @@
+"""``geosync simulate``: simulate observation nights into CSV files and a rosbag2 bag.
+
+``geosync simulate [--scenario FILE.yaml] --out DIR`` writes ``DIR/truth.csv``,
+``DIR/observations.csv`` (the ``geosync fit`` input), ``DIR/bag/`` and ``DIR/scenario.yaml``
+(see :func:`geosync_sim_sensor.core.simulator.write_simulation`). Without ``--scenario`` the
+default scenario (``config/default_scenario.yaml``: TDRS 8 from AMOS, two nights) is used.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from dataclasses import replace
+from pathlib import Path
+
+from geosync_propagator.core.timescales import Epoch
+from geosync_sim_sensor.core.bag_io import STORAGES
+from geosync_sim_sensor.core.scenario import default_scenario, load_scenario
+from geosync_sim_sensor.core.schedule import NANO, dark_runs
+from geosync_sim_sensor.core.simulator import simulate, write_simulation
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add the ``simulate`` sub-command to the ``geosync`` parser."""
+    parser = subparsers.add_parser("simulate", help="simulate observation nights (CSV + bag)")
+    parser.add_argument("--scenario", type=Path, default=None,
+                        help="scenario YAML (default: the TDRS 8 / AMOS two-night scenario)")
+    parser.add_argument("--out", type=Path, required=True, help="output directory")
+    parser.add_argument("--storage", choices=STORAGES, default="mcap",
+                        help="bag storage (default mcap)")
+    parser.add_argument("--seed", type=int, default=None, help="override noise.seed")
+    parser.add_argument("--no-noise", action="store_true", help="perfect observations")
+    parser.set_defaults(func=run_simulate)
+
+
+def run_simulate(args: argparse.Namespace) -> int:
+    """Simulate, write the outputs and print a summary."""
+    scenario = default_scenario() if args.scenario is None else load_scenario(args.scenario)
+    noise = scenario.noise
+    if args.seed is not None:
+        if args.seed < 0:
+            raise ValueError(f"--seed must be >= 0, got {args.seed}")
+        noise = replace(noise, seed=args.seed)
+    if args.no_noise:
+        noise = replace(noise, enabled=False)
+    scenario = replace(scenario, noise=noise)
+    started = time.perf_counter()
+    sim = simulate(scenario)
+    elapsed = time.perf_counter() - started
+    paths = write_simulation(sim, args.out, storage=args.storage)
+    print(f"geosync simulate: {len(sim.observations)} observations in {elapsed:.1f} s")
+    for pair in sim.pairs:
+        print(f"  {pair.object_id} from {pair.site_id}: {int(pair.selected.sum())} "
+              "observations")
+        for i0, i1 in dark_runs(pair.selected):
+            first, last = pair.stamps_ns[i0], pair.stamps_ns[i1 - 1]
+            print(f"    {i1 - i0:5d} from {_utc(first)} to {_utc(last)}")
+    for path in paths:
+        print(f"  wrote {path}")
+    return 0
+
+
+def _utc(stamp_ns: int) -> str:
+    return Epoch.from_utc_posix(*divmod(int(stamp_ns), NANO)).utc_iso(0)

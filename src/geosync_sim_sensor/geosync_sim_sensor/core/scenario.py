@@ -1,0 +1,376 @@
+"""Observation scenarios: sites, objects, schedule and noise, from YAML or code.
+
+A scenario file (``config/default_scenario.yaml`` documents every key with its unit and
+default) has the sections ``sites`` (list), ``objects`` (list), ``schedule``, ``noise`` and
+``model``; every key is optional and defaults to the values below, which reproduce the
+paper's TDRS 8 case observed from AMOS (Maui) for two nights. Unknown keys are refused, so a
+typo is an error rather than a silently ignored setting.
+
+Defaults
+--------
+site     AMOS, Maui: 20.7083 deg N, 156.2567 deg W, 3058 m (WGS84); elevation mask 10 deg;
+         dark when the Sun is below -12 deg (nautical twilight).
+object   TDRS 8, the paper's Table 1: osculating Keplerian elements at 2005-07-02 00:00:00
+         UTC, a = 42,163.9203 km, e = 0.00027562, i = 2.6491 deg, RAAN = 263.9230 deg,
+         argp = 189.3889 deg, M = 12.5343 deg (GCRF); area 65.65 m^2, mass 1733.4973 kg,
+         C_r 1.38251; forces twobody,gravity4x4,sun,moon,srp.
+schedule two nights (48 h from the object epoch), an observation every 120 s while every
+         constraint holds, whole nights, no gaps, fully sunlit object required.
+noise    Gaussian, 2 arcsec 1-sigma on each angle, no bias, seed 1.
+model    light time on, aberration off (as the paper and the estimator).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Mapping
+from dataclasses import asdict, dataclass, field, fields, replace
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from geosync_propagator.core.timescales import Epoch
+
+__all__ = [
+    "Gap",
+    "ModelSpec",
+    "NoiseSpec",
+    "ObjectSpec",
+    "Scenario",
+    "ScenarioError",
+    "ScheduleSpec",
+    "SiteSpec",
+    "default_scenario",
+    "load_scenario",
+    "scenario_from_dict",
+    "scenario_to_dict",
+]
+
+_ARCSEC = math.pi / (180.0 * 3600.0)
+
+
+class ScenarioError(ValueError):
+    """A scenario key has a bad value; ``key`` is its dotted path, ``value`` the value."""
+
+    def __init__(self, key: str, value: object, reason: str) -> None:
+        super().__init__(f"scenario {key}: {reason} (got {value!r})")
+        self.key = key
+        self.value = value
+        self.reason = reason
+
+
+@dataclass(frozen=True)
+class SiteSpec:
+    """A ground site and its observing constraints."""
+
+    id: str = "AMOS"
+    latitude_deg: float = 20.7083  # deg, geodetic (WGS84), north positive
+    longitude_deg: float = -156.2567  # deg, east positive
+    height_m: float = 3058.0  # m, above the WGS84 ellipsoid
+    elevation_mask_deg: float = 10.0  # deg, observe only above this elevation
+    sun_altitude_limit_deg: float = -12.0  # deg, observe only while the Sun is below this
+
+
+@dataclass(frozen=True)
+class ObjectSpec:
+    """An observed object: osculating GCRF Keplerian elements at ``epoch`` and SRP data."""
+
+    id: str = "TDRS-8"
+    epoch: str = "2005-07-02T00:00:00Z"  # UTC ISO 8601
+    a_m: float = 42_163_920.3  # m, semimajor axis
+    e: float = 0.00027562  # eccentricity
+    i_deg: float = 2.6491  # deg, inclination
+    raan_deg: float = 263.9230  # deg, right ascension of the ascending node
+    argp_deg: float = 189.3889  # deg, argument of perigee
+    mean_anomaly_deg: float = 12.5343  # deg
+    area_m2: float = 65.65  # m^2, cross-section for SRP
+    mass_kg: float = 1733.4973  # kg
+    cr: float = 1.38251  # SRP reflectivity coefficient
+    forces: str = "twobody,gravity4x4,sun,moon,srp"  # ForceModel.from_spec spelling
+
+    @property
+    def keplerian(self) -> tuple[float, ...]:
+        """(a, e, i, raan, argp, M) in m and rad (``elements`` convention)."""
+        return (self.a_m, self.e, math.radians(self.i_deg), math.radians(self.raan_deg),
+                math.radians(self.argp_deg), math.radians(self.mean_anomaly_deg))
+
+
+@dataclass(frozen=True)
+class Gap:
+    """No observations in [start, end) (UTC ISO 8601), e.g. clouds or maintenance."""
+
+    start: str
+    end: str
+
+
+@dataclass(frozen=True)
+class ScheduleSpec:
+    """When observations are taken."""
+
+    start: str | None = None  # UTC ISO 8601; None = the first object's epoch
+    nights: int = 2  # scenario length = nights x 24 h from start
+    cadence_s: float = 120.0  # s, one observation per site and object every cadence
+    night_length_h: float | None = None  # h, observe at most this long after dark; None = all
+    track_s: float = 0.0  # s, observe in tracks this long (0 = continuously) ...
+    track_gap_s: float = 0.0  # s, ... separated by this
+    gaps: tuple[Gap, ...] = ()  # intervals without observations
+    min_illumination: float = 1.0  # sunlit fraction (shadow model) required, 1 = fully lit
+    truth_step_s: float = 60.0  # s, spacing of the truth.csv states
+
+
+@dataclass(frozen=True)
+class NoiseSpec:
+    """Measurement errors added to the modelled angles."""
+
+    enabled: bool = True  # False = perfect observations (sigmas still reported)
+    sigma_azimuth_arcsec: float = 2.0  # arcsec, 1-sigma of the azimuth angle
+    sigma_elevation_arcsec: float = 2.0  # arcsec, 1-sigma of the elevation
+    bias_azimuth_arcsec: float = 0.0  # arcsec, constant added to every azimuth
+    bias_elevation_arcsec: float = 0.0  # arcsec, constant added to every elevation
+    seed: int = 1  # random seed: same seed, same noise
+
+    @property
+    def sigma_rad(self) -> tuple[float, float]:
+        """1-sigma (azimuth, elevation), rad."""
+        return self.sigma_azimuth_arcsec * _ARCSEC, self.sigma_elevation_arcsec * _ARCSEC
+
+    @property
+    def bias_rad(self) -> tuple[float, float]:
+        """Biases (azimuth, elevation), rad."""
+        return self.bias_azimuth_arcsec * _ARCSEC, self.bias_elevation_arcsec * _ARCSEC
+
+
+@dataclass(frozen=True)
+class ModelSpec:
+    """Measurement model options (``geosync_propagator.core.observation``)."""
+
+    light_time: bool = True  # correct for the light time (paper Sec. IV.A)
+    aberration: bool = False  # apply annual + diurnal aberration (off in the paper)
+    eop_policy: str = "raise"  # "raise" outside the IERS table, or "zero"
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """Everything ``simulate`` needs."""
+
+    sites: tuple[SiteSpec, ...] = (SiteSpec(),)
+    objects: tuple[ObjectSpec, ...] = (ObjectSpec(),)
+    schedule: ScheduleSpec = field(default_factory=ScheduleSpec)
+    noise: NoiseSpec = field(default_factory=NoiseSpec)
+    model: ModelSpec = field(default_factory=ModelSpec)
+
+    @property
+    def start(self) -> Epoch:
+        """Scenario start epoch (schedule.start, else the first object's epoch)."""
+        return Epoch.from_utc_iso(self.schedule.start or self.objects[0].epoch)
+
+    @property
+    def span_s(self) -> float:
+        """Scenario length, s."""
+        return self.schedule.nights * 86_400.0
+
+
+def default_scenario() -> Scenario:
+    """Return the default scenario (module docstring)."""
+    return Scenario()
+
+
+def _fields_of(cls: type, data: Any, key: str) -> dict[str, Any]:
+    if data is None:
+        return {}
+    if not isinstance(data, Mapping):
+        raise ScenarioError(key, data, "must be a mapping")
+    known = {f.name for f in fields(cls)}
+    unknown = sorted(set(data) - known)
+    if unknown:
+        raise ScenarioError(f"{key}.{unknown[0]}", data[unknown[0]],
+                            f"unknown key (known: {', '.join(sorted(known))})")
+    result = {}
+    for f in fields(cls):
+        if f.name not in data:
+            continue
+        value = data[f.name]
+        default = f.default
+        name = f"{key}.{f.name}"
+        if isinstance(default, bool):
+            if not isinstance(value, bool):
+                raise ScenarioError(name, value, "must be true or false")
+        elif isinstance(default, int) and not isinstance(default, bool):
+            if isinstance(value, bool) or not isinstance(value, int):
+                raise ScenarioError(name, value, "must be an integer")
+        elif isinstance(default, float) or (default is None and f.name != "start"):
+            if value is not None and (isinstance(value, bool)
+                                      or not isinstance(value, int | float)):
+                raise ScenarioError(name, value, "must be a number")
+            value = None if value is None else float(value)
+            if value is not None and not math.isfinite(value):
+                raise ScenarioError(name, value, "must be finite")
+        elif isinstance(default, str) or f.name == "start":
+            if value is not None and not isinstance(value, str):
+                raise ScenarioError(name, value, "must be a string")
+        result[f.name] = value
+    return result
+
+
+def _epoch(key: str, text: str) -> Epoch:
+    try:
+        return Epoch.from_utc_iso(text)
+    except ValueError as error:
+        raise ScenarioError(key, text, f"not a UTC ISO 8601 time ({error})") from None
+
+
+def _site(data: Any, key: str) -> SiteSpec:
+    site = SiteSpec(**_fields_of(SiteSpec, data, key))
+    if not site.id:
+        raise ScenarioError(f"{key}.id", site.id, "must not be empty")
+    if abs(site.latitude_deg) > 90.0:
+        raise ScenarioError(f"{key}.latitude_deg", site.latitude_deg, "must be in [-90, 90]")
+    if not -180.0 < site.longitude_deg <= 180.0:
+        raise ScenarioError(f"{key}.longitude_deg", site.longitude_deg,
+                            "must be in (-180, 180]")
+    if not -1.0e4 < site.height_m < 1.0e5:
+        raise ScenarioError(f"{key}.height_m", site.height_m, "must be in (-10 km, 100 km)")
+    if not -90.0 <= site.elevation_mask_deg < 90.0:
+        raise ScenarioError(f"{key}.elevation_mask_deg", site.elevation_mask_deg,
+                            "must be in [-90, 90)")
+    if not -90.0 <= site.sun_altitude_limit_deg <= 90.0:
+        raise ScenarioError(f"{key}.sun_altitude_limit_deg", site.sun_altitude_limit_deg,
+                            "must be in [-90, 90]")
+    return site
+
+
+def _object(data: Any, key: str) -> ObjectSpec:
+    obj = ObjectSpec(**_fields_of(ObjectSpec, data, key))
+    if not obj.id:
+        raise ScenarioError(f"{key}.id", obj.id, "must not be empty")
+    _epoch(f"{key}.epoch", obj.epoch)
+    if not obj.a_m > 6.5e6:
+        raise ScenarioError(f"{key}.a_m", obj.a_m, "must be above the Earth's surface (m)")
+    if not 0.0 <= obj.e < 0.9:
+        raise ScenarioError(f"{key}.e", obj.e, "must be in [0, 0.9)")
+    if not 0.0 <= obj.i_deg < 90.0:
+        raise ScenarioError(f"{key}.i_deg", obj.i_deg, "must be in [0, 90) (prograde)")
+    for name in ("area_m2", "mass_kg", "cr"):
+        if not getattr(obj, name) > 0.0:
+            raise ScenarioError(f"{key}.{name}", getattr(obj, name), "must be > 0")
+    return obj
+
+
+def _schedule(data: Any, key: str) -> ScheduleSpec:
+    values = _fields_of(ScheduleSpec, data, key)
+    gaps = []
+    for k, gap in enumerate(values.pop("gaps", None) or ()):
+        gap_key = f"{key}.gaps[{k}]"
+        if not isinstance(gap, Mapping) or set(gap) != {"start", "end"}:
+            raise ScenarioError(gap_key, gap, "must be a mapping with start and end")
+        start, end = _epoch(f"{gap_key}.start", str(gap["start"])), _epoch(
+            f"{gap_key}.end", str(gap["end"]))
+        if not start < end:
+            raise ScenarioError(gap_key, gap, "end must be after start")
+        gaps.append(Gap(str(gap["start"]), str(gap["end"])))
+    schedule = ScheduleSpec(**values, gaps=tuple(gaps))
+    if schedule.start is not None:
+        _epoch(f"{key}.start", schedule.start)
+    checks = (
+        ("nights", 1 <= schedule.nights <= 366, "must be in [1, 366]"),
+        ("cadence_s", schedule.cadence_s >= 1.0, "must be >= 1 s"),
+        ("night_length_h", schedule.night_length_h is None or schedule.night_length_h > 0.0,
+         "must be > 0 h or null"),
+        ("track_s", schedule.track_s >= 0.0, "must be >= 0 s"),
+        ("track_gap_s", schedule.track_gap_s >= 0.0, "must be >= 0 s"),
+        ("min_illumination", 0.0 <= schedule.min_illumination <= 1.0, "must be in [0, 1]"),
+        ("truth_step_s", schedule.truth_step_s >= 1.0, "must be >= 1 s"),
+    )
+    for name, ok, reason in checks:
+        if not ok:
+            raise ScenarioError(f"{key}.{name}", getattr(schedule, name), reason)
+    if schedule.track_gap_s > 0.0 and schedule.track_s <= 0.0:
+        raise ScenarioError(f"{key}.track_s", schedule.track_s,
+                            "must be > 0 when track_gap_s is set")
+    return schedule
+
+
+def _noise(data: Any, key: str) -> NoiseSpec:
+    noise = NoiseSpec(**_fields_of(NoiseSpec, data, key))
+    for name in ("sigma_azimuth_arcsec", "sigma_elevation_arcsec"):
+        if not getattr(noise, name) > 0.0:
+            raise ScenarioError(f"{key}.{name}", getattr(noise, name),
+                                "must be > 0 (it is the reported sigma too)")
+    if noise.seed < 0:
+        raise ScenarioError(f"{key}.seed", noise.seed, "must be >= 0")
+    return noise
+
+
+def _model(data: Any, key: str) -> ModelSpec:
+    model = ModelSpec(**_fields_of(ModelSpec, data, key))
+    if model.eop_policy not in ("raise", "zero"):
+        raise ScenarioError(f"{key}.eop_policy", model.eop_policy, "must be raise or zero")
+    return model
+
+
+def scenario_from_dict(data: Mapping[str, Any] | None) -> Scenario:
+    """Build and validate a scenario from its YAML mapping (missing keys take defaults).
+
+    Raises
+    ------
+    ScenarioError
+        Naming the dotted key of the first bad or unknown entry.
+
+    """
+    data = dict(data or {})
+    sections = {"sites", "objects", "schedule", "noise", "model"}
+    unknown = sorted(set(data) - sections)
+    if unknown:
+        raise ScenarioError(unknown[0], data[unknown[0]],
+                            f"unknown section (known: {', '.join(sorted(sections))})")
+    scenario = Scenario()
+    for name, build in (("sites", _site), ("objects", _object)):
+        items = data.get(name)
+        if items is None:
+            continue
+        if not isinstance(items, list) or not items:
+            raise ScenarioError(name, items, "must be a non-empty list")
+        built = tuple(build(item, f"{name}[{k}]") for k, item in enumerate(items))
+        ids = [item.id for item in built]
+        if len(set(ids)) != len(ids):
+            raise ScenarioError(name, ids, "ids must be unique")
+        scenario = replace(scenario, **{name: built})
+    return replace(scenario, schedule=_schedule(data.get("schedule"), "schedule"),
+                   noise=_noise(data.get("noise"), "noise"),
+                   model=_model(data.get("model"), "model"))
+
+
+def load_scenario(path: str | os.PathLike[str]) -> Scenario:
+    """Read a scenario YAML file (see ``config/default_scenario.yaml``).
+
+    Raises
+    ------
+    FileNotFoundError
+        If the file does not exist.
+    ScenarioError
+        If it is not valid YAML or has a bad value (the message names the file and key).
+
+    """
+    path = Path(path)
+    text = path.read_text("utf-8")
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as error:
+        raise ScenarioError(str(path), "", f"not valid YAML: {error}") from None
+    if data is not None and not isinstance(data, Mapping):
+        raise ScenarioError(str(path), data, "must be a mapping of sections")
+    try:
+        return scenario_from_dict(data)
+    except ScenarioError as error:
+        raise ScenarioError(f"{path}: {error.key}", error.value, error.reason) from None
+
+
+def scenario_to_dict(scenario: Scenario) -> dict[str, Any]:
+    """Return the YAML mapping of ``scenario`` (round-trips through ``scenario_from_dict``)."""
+    data = asdict(scenario)
+    data["sites"] = list(data["sites"])
+    data["objects"] = list(data["objects"])
+    data["schedule"]["gaps"] = list(data["schedule"]["gaps"])
+    return data

@@ -1,0 +1,292 @@
+"""Simulated optical observations of GEO objects: truth, constraints, measurement, noise.
+
+For every object the truth is propagated once with the full force model of its scenario
+entry (``forces.ForceModel.from_spec``, default gravity 4x4 + Sun + Moon + SRP) in Cartesian
+coordinates with the adaptive DOP853 integrator (``integrators.propagate``, tolerances of the
+propagator's reference runs), onto the union of the candidate instants and the truth grid.
+The angles come from the estimator's own measurement model,
+``geosync_propagator.core.observation.ObservationGeometry.predict`` (light time, optional
+aberration), so a noise-free simulation fitted by the estimator returns the truth. The
+light-time iteration asks for states at ``t - tau`` (tau ~ 0.12 s at GEO); they are
+``r + v dt + a dt^2 / 2``, ``v + a dt`` from the propagated state and the force model's total
+acceleration at ``t``, whose error (jerk * tau^3 / 6) is 5e-9 m.
+
+Constraints at each candidate (``schedule``): Sun altitude at the site below the site's limit
+(geometric, DE421 Sun, no refraction), true elevation above the site's mask, object
+illuminated (``srp.shadow_fraction`` with the conical Earth shadow, at the transmit time)
+at least ``min_illumination``, outside gaps, within the night length and tracks.
+
+Noise: for each (site, object) pair one generator, seeded by ``(seed, site index, object
+index)``, draws a standard normal pair for every candidate instant (also the rejected ones),
+so changing the constraints or gaps never changes the noise of the instants that remain.
+Observed angles are ``truth + bias + sigma * n``, azimuth wrapped into [0, 2 pi).
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import os
+from collections.abc import Sequence
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+import yaml
+from numpy.typing import NDArray
+
+from geosync_propagator.core.dynamics import SiderealClock, make_model
+from geosync_propagator.core.elements import convert
+from geosync_propagator.core.forces import ForceModel
+from geosync_propagator.core.frames import greenwich_sidereal_angle
+from geosync_propagator.core.integrators import propagate
+from geosync_propagator.core.observation import ObservationGeometry, Site
+from geosync_propagator.core.srp import shadow_fraction
+from geosync_propagator.core.third_body import SunMoonEphemeris
+from geosync_propagator.core.timescales import Epoch
+from geosync_sim_sensor.core.bag_io import write_bag
+from geosync_sim_sensor.core.records import ObservationRecord, SiteRecord
+from geosync_sim_sensor.core.scenario import ObjectSpec, Scenario, SiteSpec, scenario_to_dict
+from geosync_sim_sensor.core.schedule import (
+    NANO,
+    candidate_stamps,
+    night_mask,
+    outside_gaps,
+    topocentric_elevation,
+)
+
+__all__ = [
+    "PairDiagnostics", "Simulation", "TruthTrajectory", "perfect", "simulate", "write_simulation",
+]
+
+TWO_PI = 2.0 * math.pi
+
+
+def _epochs(stamps_ns: NDArray[np.int64]) -> list[Epoch]:
+    return [Epoch.from_utc_posix(*divmod(int(ns), NANO)) for ns in stamps_ns]
+
+
+class TruthTrajectory:
+    """The true GCRF trajectory of one object at given instants (module docstring).
+
+    Parameters
+    ----------
+    obj : ObjectSpec
+        Elements, epoch, spacecraft data and force model.
+    stamps_ns : int64 array (N,)
+        Instants (POSIX ns, increasing) at which states are kept.
+    eop_policy : {"raise", "zero"}
+        EOP behaviour outside the IERS table.
+
+    """
+
+    def __init__(self, obj: ObjectSpec, stamps_ns: NDArray[np.int64],
+                 eop_policy: str = "raise") -> None:
+        self.object_id = obj.id
+        self.stamps_ns = np.asarray(stamps_ns, dtype=np.int64)
+        self.epoch0 = Epoch.from_utc_iso(obj.epoch)
+        self.force = ForceModel.from_spec(self.epoch0, obj.forces, mass=obj.mass_kg,
+                                          area=obj.area_m2, cr=obj.cr, eop_policy=eop_policy)
+        self.state0 = convert(np.array(obj.keplerian), "keplerian", "cartesian",
+                              mu=self.force.mu)
+        clock = SiderealClock(greenwich_sidereal_angle(self.epoch0, eop_policy=eop_policy))
+        model = make_model("cartesian", clock, self.force.mu)
+        self.epochs = _epochs(self.stamps_ns)
+        self.t = np.array([epoch - self.epoch0 for epoch in self.epochs])
+        self.states = np.empty((self.t.size, 6))
+        ahead = self.t >= 0.0
+        for part in (ahead, ~ahead):  # DOP853 runs away from t0 in each direction
+            if part.any():
+                order = np.argsort(np.abs(self.t[part]))
+                times = self.t[part][order]
+                states = propagate(model, self.force, self.state0, times, integrator="dop853")
+                self.states[np.flatnonzero(part)[order]] = states
+        self.force.prepare(self.t)  # one vectorised environment pass for the accelerations
+        self.accelerations = np.array([self.force.acceleration(t, x[:3], x[3:])
+                                       for t, x in zip(self.t, self.states, strict=True)])
+
+    def index(self, stamps_ns: NDArray[np.int64]) -> NDArray[np.intp]:
+        """Return the indices of ``stamps_ns`` among the kept instants (each must be one)."""
+        idx = np.searchsorted(self.stamps_ns, stamps_ns)
+        if np.any(idx >= self.stamps_ns.size) or np.any(self.stamps_ns[
+                np.minimum(idx, self.stamps_ns.size - 1)] != stamps_ns):
+            raise ValueError("requested instants were not propagated")
+        return idx
+
+    def shifted(self, idx: NDArray[np.intp], dt_s: NDArray[np.float64]) -> NDArray[np.float64]:
+        """GCRF states (N, 6) at kept instant ``idx[k]`` + ``dt_s[k]`` (|dt| << 1 min)."""
+        x, a = self.states[idx], self.accelerations[idx]
+        dt = np.asarray(dt_s, dtype=np.float64)[:, None]
+        return np.hstack([x[:, :3] + x[:, 3:] * dt + 0.5 * a * dt * dt, x[:, 3:] + a * dt])
+
+
+@dataclass(frozen=True)
+class PairDiagnostics:
+    """Every candidate of one (site, object) pair, with the constraint values (for checks).
+
+    Arrays have one entry per candidate instant ``stamps_ns``; ``selected`` marks the
+    observations. Angles in rad; ``azimuth``/``elevation`` are noise-free (the model).
+    """
+
+    site_id: str
+    object_id: str
+    stamps_ns: NDArray[np.int64]
+    azimuth: NDArray[np.float64]
+    elevation: NDArray[np.float64]
+    light_time: NDArray[np.float64]
+    sun_altitude: NDArray[np.float64]
+    illumination: NDArray[np.float64]
+    selected: NDArray[np.bool_]
+    noise: NDArray[np.float64]  # (N, 2) standard normal draws (azimuth, elevation)
+
+
+@dataclass
+class Simulation:
+    """The result of :func:`simulate`."""
+
+    scenario: Scenario
+    sites: list[SiteRecord]
+    observations: list[ObservationRecord]  # time order, all pairs
+    truth: dict[str, TruthTrajectory]  # by object id
+    truth_stamps_ns: NDArray[np.int64]  # the truth.csv grid
+    pairs: list[PairDiagnostics]
+
+
+def _site_model(spec: SiteSpec) -> Site:
+    return Site.from_degrees(spec.latitude_deg, spec.longitude_deg, spec.height_m, spec.id)
+
+
+def _site_record(spec: SiteSpec, stamp_ns: int) -> SiteRecord:
+    sec, nanosec = divmod(stamp_ns, NANO)
+    longitude = math.remainder(math.radians(spec.longitude_deg), TWO_PI)
+    return SiteRecord(spec.id, math.radians(spec.latitude_deg), longitude, spec.height_m,
+                      math.radians(spec.elevation_mask_deg), sec, nanosec)
+
+
+def _posix_ns(epoch: Epoch) -> int:
+    sec, nanosec = epoch.posix_utc()
+    return sec * NANO + nanosec
+
+
+def simulate(scenario: Scenario) -> Simulation:
+    """Simulate the scenario's observations (module docstring); deterministic.
+
+    Raises
+    ------
+    ValueError
+        E.g. ``EopRangeError`` for instants outside the IERS table, or a bad force spec.
+
+    """
+    schedule, noise, model = scenario.schedule, scenario.noise, scenario.model
+    start_ns = _posix_ns(scenario.start)
+    candidates = candidate_stamps(start_ns, scenario.span_s, schedule.cadence_s)
+    truth_grid = candidate_stamps(start_ns, scenario.span_s + 0.5 * schedule.truth_step_s,
+                                  schedule.truth_step_s)
+    kept = np.union1d(candidates, truth_grid)
+    truths = {obj.id: TruthTrajectory(obj, kept, model.eop_policy) for obj in scenario.objects}
+    epochs = _epochs(candidates)
+    ephemeris = SunMoonEphemeris()
+    tdb = np.array([epoch.tdb_jd() for epoch in epochs])
+    r_sun = ephemeris.sun_moon(tdb[:, 0], tdb[:, 1])[0]
+    gaps_ns = [(_posix_ns(Epoch.from_utc_iso(g.start)), _posix_ns(Epoch.from_utc_iso(g.end)))
+               for g in schedule.gaps]
+    allowed = outside_gaps(candidates, gaps_ns)
+    sigma, bias = noise.sigma_rad, noise.bias_rad
+    light_time_tol = 1e-9 if model.light_time else math.inf  # inf: one geometric pass
+    pairs, observations = [], []
+    for i_site, site_spec in enumerate(scenario.sites):
+        geometry = ObservationGeometry(_site_model(site_spec), epochs, model.eop_policy)
+        sun_altitude = topocentric_elevation(geometry.gcrf_to_enu, geometry.site_gcrf, r_sun)
+        dark = sun_altitude < math.radians(site_spec.sun_altitude_limit_deg)
+        in_night = night_mask(candidates, dark, None if schedule.night_length_h is None
+                              else schedule.night_length_h * 3600.0, schedule.track_s,
+                              schedule.track_gap_s)
+        for i_obj, obj in enumerate(scenario.objects):
+            truth = truths[obj.id]
+            idx = truth.index(candidates)
+
+            def provider(at: Sequence[Epoch], offsets: NDArray[np.float64],
+                         truth: TruthTrajectory = truth,
+                         idx: NDArray[np.intp] = idx) -> NDArray[np.float64]:
+                if len(at) != idx.size:
+                    raise ValueError("state provider called for other epochs")
+                return truth.shifted(idx, offsets)
+
+            prediction = geometry.predict(provider, aberration=model.aberration,
+                                          light_time_tol=light_time_tol)
+            illumination = np.array([shadow_fraction(x[:3], s, truth.force.shadow)
+                                     for x, s in zip(prediction.state_transmit, r_sun,
+                                                     strict=True)])
+            selected = (allowed & in_night & dark
+                        & (prediction.elevation > math.radians(site_spec.elevation_mask_deg))
+                        & (illumination >= schedule.min_illumination))
+            rng = np.random.default_rng([noise.seed, i_site, i_obj])
+            draws = rng.standard_normal((candidates.size, 2))
+            pairs.append(PairDiagnostics(site_spec.id, obj.id, candidates, prediction.azimuth,
+                                         prediction.elevation, prediction.light_time,
+                                         sun_altitude, illumination, selected, draws))
+            scale = 1.0 if noise.enabled else 0.0
+            for k in np.flatnonzero(selected):
+                azimuth = prediction.azimuth[k] + scale * (bias[0] + sigma[0] * draws[k, 0])
+                elevation = prediction.elevation[k] + scale * (bias[1] + sigma[1] * draws[k, 1])
+                sec, nanosec = divmod(int(candidates[k]), NANO)
+                observations.append(ObservationRecord(
+                    sec, nanosec, obj.id, site_spec.id, float(np.mod(azimuth, TWO_PI)),
+                    float(elevation), sigma[0], sigma[1]))
+    observations.sort(key=lambda o: (o.stamp_ns, o.site_id, o.object_id))
+    # Sites are issued with the first observation, so a replay does not wait for dusk.
+    issued_ns = observations[0].stamp_ns if observations else start_ns
+    sites = [_site_record(spec, issued_ns) for spec in scenario.sites]
+    return Simulation(scenario, sites, observations, truths, truth_grid, pairs)
+
+
+def write_simulation(sim: Simulation, out_dir: str | os.PathLike[str],
+                     storage: str = "mcap") -> list[Path]:
+    """Write the truth, the observations and the bag into ``out_dir``; return the paths.
+
+    Files: ``truth.csv`` (``utc,x,y,z,vx,vy,vz``: ISO UTC, GCRF m and m/s, every
+    ``truth_step_s``), ``observations.csv`` (``utc,azimuth,elevation,sigma_azimuth,
+    sigma_elevation``: the ``geosync fit`` input, rad), ``bag/`` (rosbag2, every site and
+    observation) and ``scenario.yaml`` (the complete scenario used). With several objects
+    or sites the CSV files are per object (``truth_<object>.csv``) and per pair
+    (``observations_<object>_<site>.csv``), as the fit CSV holds one site and one object.
+    """
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    if (out / "bag").exists():
+        raise FileExistsError(f"{out / 'bag'} exists already; choose an empty output directory")
+    single = len(sim.scenario.objects) == 1 and len(sim.scenario.sites) == 1
+    written = []
+    for object_id, truth in sim.truth.items():
+        path = out / ("truth.csv" if single else f"truth_{object_id}.csv")
+        idx = truth.index(sim.truth_stamps_ns)
+        with path.open("w", newline="", encoding="utf-8") as handle:
+            writer = csv.writer(handle)
+            writer.writerow(["utc", "x", "y", "z", "vx", "vy", "vz"])
+            for k in idx:
+                writer.writerow([truth.epochs[k].utc_iso(6), *map(repr, truth.states[k].tolist())])
+        written.append(path)
+    for site in sim.scenario.sites:
+        for obj in sim.scenario.objects:
+            path = out / ("observations.csv" if single else f"observations_{obj.id}_{site.id}.csv")
+            with path.open("w", newline="", encoding="utf-8") as handle:
+                writer = csv.writer(handle)
+                writer.writerow(["utc", "azimuth", "elevation", "sigma_azimuth",
+                                 "sigma_elevation"])
+                for o in sim.observations:
+                    if o.site_id == site.id and o.object_id == obj.id:
+                        utc = Epoch.from_utc_posix(o.stamp_sec, o.stamp_nanosec).utc_iso(9)
+                        writer.writerow([utc, repr(o.azimuth), repr(o.elevation),
+                                         repr(o.sigma_azimuth), repr(o.sigma_elevation)])
+            written.append(path)
+    written.append(write_bag(out / "bag", sim.observations, sim.sites, storage=storage))
+    scenario_path = out / "scenario.yaml"
+    scenario_path.write_text(yaml.safe_dump(scenario_to_dict(sim.scenario), sort_keys=False),
+                             encoding="utf-8")
+    written.append(scenario_path)
+    return written
+
+
+def perfect(scenario: Scenario) -> Scenario:
+    """Return ``scenario`` with the noise switched off (sigmas kept for the weights)."""
+    return replace(scenario, noise=replace(scenario.noise, enabled=False))

@@ -28,9 +28,6 @@ from concurrent.futures import Future, ThreadPoolExecutor
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import (
-    FloatingPointRange,
-    IntegerRange,
-    ParameterDescriptor,
     SetParametersResult,
 )
 from rclpy.node import Node
@@ -52,6 +49,7 @@ from geosync_propagator.ros_common import (
     OBSERVATIONS_TOPIC,
     ORBIT_ESTIMATES_TOPIC,
     SENSOR_SITES_TOPIC,
+    declare_checked,
     run_node,
 )
 
@@ -100,7 +98,7 @@ class EstimatorNode(Node):
 
     def __init__(self, **node_options) -> None:
         super().__init__("estimator", **node_options)
-        positive = FloatingPointRange(from_value=1e-6, to_value=1e9)
+        positive = (1e-6, 1e9)
         self._tracking = TrackingConfig(
             gap_s=self._declare("night_gap", 10_800.0,
                                 "s, a silence longer than this separates two nights", positive),
@@ -116,10 +114,10 @@ class EstimatorNode(Node):
         self._mass = self._declare("mass", PredictorConfig.mass, "kg, spacecraft mass", positive)
         self._area = self._declare("area", PredictorConfig.area, "m^2, SRP area", positive)
         self._cr = self._declare("cr", PredictorConfig.cr, "reflectivity coefficient C_r",
-                                 FloatingPointRange(from_value=0.0, to_value=2.0))
+                                 (0.0, 2.0))
         self._settings = BatchSettings(
             step=self._declare("step", 60.0, "s, fixed RK5 step",
-                               FloatingPointRange(from_value=1.0, to_value=3600.0)),
+                               (1.0, 3600.0)),
             max_iterations=self._declare_int("max_iterations", 25, "batch iteration limit",
                                              1, 1000),
         )  # fmt: skip
@@ -129,7 +127,7 @@ class EstimatorNode(Node):
             raise ValueError(f"shard_index {self._shard_index} must be < shard_count "
                              f"{self._shard_count}")  # fmt: skip
         period = self._declare("diagnostics_period", 1.0, "s, /diagnostics period",
-                               FloatingPointRange(from_value=0.01, to_value=3600.0))
+                               (0.01, 3600.0))
         # Refuse a bad force spec now, not at the first fit (ForceSpecError is a ValueError).
         ForceModel.from_spec(Epoch.from_utc_iso("2005-07-02T00:00:00Z"), self._forces,
                              mass=self._mass, area=self._area, cr=self._cr)  # fmt: skip
@@ -159,17 +157,11 @@ class EstimatorNode(Node):
 
     # --- parameters ----------------------------------------------------------------------
     def _declare(self, name: str, default, description: str,
-                 float_range: FloatingPointRange | None = None):
-        descriptor = ParameterDescriptor(description=description)
-        if float_range is not None:
-            descriptor.floating_point_range = [float_range]
-        return self.declare_parameter(name, default, descriptor).value
+                 floating: tuple[float, float] | None = None):
+        return declare_checked(self, name, default, description, floating=floating)
 
     def _declare_int(self, name: str, default: int, description: str, low: int, high: int):
-        descriptor = ParameterDescriptor(
-            description=description,
-            integer_range=[IntegerRange(from_value=low, to_value=high)])
-        return self.declare_parameter(name, default, descriptor).value
+        return declare_checked(self, name, default, description, integer=(low, high))
 
     def _on_set_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
         names = ", ".join(p.name for p in parameters)

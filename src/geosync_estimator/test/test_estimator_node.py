@@ -9,7 +9,6 @@ import numpy as np
 import pytest
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
-from rclpy.exceptions import ParameterException
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from std_srvs.srv import Trigger
@@ -91,17 +90,17 @@ class _Graph:
 @pytest.mark.parametrize(
     ("parameters", "error"),
     [
-        ({"night_gap": 0.0}, ParameterException),
-        ({"nights_per_window": 0}, ParameterException),
-        ({"method": "kalman"}, ValueError),
-        ({"forces": "twobody,warp"}, ValueError),
-        ({"shard_index": 2, "shard_count": 2}, ValueError),
-        ({"shard_count": 0}, ParameterException),
+        ({"night_gap": 0.0}, "night_gap"),
+        ({"nights_per_window": 0}, "nights_per_window"),
+        ({"method": "kalman"}, "kalman"),
+        ({"forces": "twobody,warp"}, "warp"),
+        ({"shard_index": 2, "shard_count": 2}, "shard_index"),
+        ({"shard_count": 0}, "shard_count"),
     ],
 )
 def test_invalid_parameters_are_rejected_at_start_up(ros_context, parameters, error):
     overrides = [Parameter(k, value=v) for k, v in parameters.items()]
-    with pytest.raises(error):
+    with pytest.raises(ValueError, match=error):
         EstimatorNode(context=ros_context, parameter_overrides=overrides)
 
 

@@ -13,7 +13,6 @@ Parameters (SI units; see config/propagator.yaml):
 from __future__ import annotations
 
 import numpy as np
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.node import Node
 
 from geosync_msgs.msg import EphemerisPoint, OrbitEstimate, SensorSite
@@ -26,6 +25,7 @@ from geosync_propagator.ros_common import (
     LATCHED_QOS,
     ORBIT_ESTIMATES_TOPIC,
     SENSOR_SITES_TOPIC,
+    declare_checked,
     run_node,
 )
 
@@ -43,22 +43,20 @@ class PropagatorNode(Node):
 
     def __init__(self, **node_options) -> None:
         super().__init__("propagator", **node_options)
-        positive = FloatingPointRange(from_value=1e-6, to_value=1e6)
+        positive = (1e-6, 1e6)
         config = PredictorConfig(
             forces=self._declare("forces", PredictorConfig.forces, "force-model list"),
             mass=self._declare("mass", PredictorConfig.mass, "kg, spacecraft mass", positive),
             area=self._declare("area", PredictorConfig.area, "m^2, SRP area", positive),
             cr=self._declare("cr", PredictorConfig.cr, "reflectivity coefficient C_r",
-                             FloatingPointRange(from_value=0.0, to_value=2.0)),
+                             (0.0, 2.0)),
             model=self._declare("model", PredictorConfig.model,
                                 f"state space integrated, one of {MODEL_NAMES}"),
             step=self._declare("step", PredictorConfig.step, "s, fixed RK5 step",
-                               FloatingPointRange(from_value=1.0, to_value=3600.0)),
+                               (1.0, 3600.0)),
         )
-        self._max_points = self.declare_parameter(
-            "max_points", 10_000, ParameterDescriptor(
-                description="largest ephemeris served", integer_range=[
-                    IntegerRange(from_value=1, to_value=1_000_000)])).value
+        self._max_points = declare_checked(self, "max_points", 10_000,
+                                           "largest ephemeris served", integer=(1, 1_000_000))
         if config.model not in MODEL_NAMES:
             raise ValueError(f"model {config.model!r} is not one of {MODEL_NAMES}")
         self._predictor = Predictor(config)  # raises ValueError on a bad force spec
@@ -70,11 +68,8 @@ class PropagatorNode(Node):
         self.create_service(PredictEphemeris, PREDICT_SERVICE, self._on_predict)
 
     def _declare(self, name: str, default, description: str,
-                 float_range: FloatingPointRange | None = None):
-        descriptor = ParameterDescriptor(description=description)
-        if float_range is not None:
-            descriptor.floating_point_range = [float_range]
-        return self.declare_parameter(name, default, descriptor).value
+                 floating: tuple[float, float] | None = None):
+        return declare_checked(self, name, default, description, floating=floating)
 
     def _on_estimate(self, estimate: OrbitEstimate) -> None:
         if not estimate.converged:

@@ -17,6 +17,7 @@ from __future__ import annotations
 from collections.abc import Callable
 
 import rclpy
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.exceptions import ParameterException
 from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
@@ -42,6 +43,32 @@ LATCHED_QOS = QoSProfile(
     reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.TRANSIENT_LOCAL,
 )
+
+
+def declare_checked(
+    node: Node,
+    name: str,
+    default: object,
+    description: str,
+    floating: tuple[float, float] | None = None,
+    integer: tuple[int, int] | None = None,
+) -> object:
+    """Declare ``name`` with a descriptor (and an optional range); return its value.
+
+    A value outside the range, or of the wrong type, from a params file or ``-p`` raises
+    ``ValueError`` naming the parameter, which ``run_node`` reports as a start-up failure.
+    """
+    descriptor = ParameterDescriptor(description=description)
+    if floating is not None:
+        descriptor.floating_point_range = [
+            FloatingPointRange(from_value=floating[0], to_value=floating[1])]
+    if integer is not None:
+        descriptor.integer_range = [
+            IntegerRange(from_value=integer[0], to_value=integer[1], step=1)]
+    try:
+        return node.declare_parameter(name, default, descriptor).value
+    except Exception as error:  # noqa: BLE001 - rclpy raises several types for a bad value
+        raise ValueError(f"parameter {name!r}: {error}") from None
 
 
 def run_node(

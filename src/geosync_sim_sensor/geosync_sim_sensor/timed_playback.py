@@ -22,11 +22,12 @@ import time
 from collections.abc import Callable, Sequence
 
 import rclpy
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.publisher import Publisher
 from rosgraph_msgs.msg import Clock
+
+from geosync_propagator.ros_common import declare_checked
 
 NANO = 1_000_000_000
 _ACK_TIMEOUT = Duration(seconds=10.0)
@@ -74,18 +75,8 @@ class TimedPlaybackNode(Node):
     def declare_checked(self, name: str, default: object, description: str,
                         floating: tuple[float, float] | None = None,
                         integer: tuple[int, int] | None = None) -> object:
-        """Declare a parameter with a descriptor (and range); a bad value -> ValueError."""
-        descriptor = ParameterDescriptor(description=description)
-        if floating is not None:
-            descriptor.floating_point_range = [FloatingPointRange(
-                from_value=floating[0], to_value=floating[1])]
-        if integer is not None:
-            descriptor.integer_range = [IntegerRange(from_value=integer[0],
-                                                     to_value=integer[1], step=1)]
-        try:
-            return self.declare_parameter(name, default, descriptor).value
-        except Exception as error:  # rclpy raises several types for a bad override
-            raise ValueError(f"parameter {name!r}: {error}") from None
+        """Declare a parameter with a descriptor (``ros_common.declare_checked``)."""
+        return declare_checked(self, name, default, description, floating, integer)
 
     def start_playback(self, events: Sequence[Event], publishers: Sequence[Publisher]) -> None:
         """Start publishing ``events`` (sorted here by time, stably) on the thread.

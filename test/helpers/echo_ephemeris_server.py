@@ -3,31 +3,26 @@
 from __future__ import annotations
 
 import rclpy
-from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
 
 from geosync_msgs.srv import PredictEphemeris
+from geosync_propagator.ros_common import run_node
 from helpers.samples import predict_response
 
 
-def main() -> None:
-    rclpy.init()
+def serve(request: PredictEphemeris.Request,
+          response: PredictEphemeris.Response) -> PredictEphemeris.Response:
+    answer = predict_response(request)
+    response.success, response.message, response.points = (
+        answer.success, answer.message, answer.points)
+    return response
+
+
+def make_node() -> Node:
     node = rclpy.create_node("echo_ephemeris_server")
-
-    def serve(request, response):
-        answer = predict_response(request)
-        response.success, response.message, response.points = (
-            answer.success, answer.message, answer.points)
-        return response
-
     node.create_service(PredictEphemeris, "geosync_test/predict_ephemeris", serve)
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
+    return node
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(run_node(make_node))

@@ -3,28 +3,18 @@
 from __future__ import annotations
 
 import rclpy
-from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
 
-from geosync_propagator.ros_common import LATCHED_QOS
+from geosync_propagator.ros_common import LATCHED_QOS, run_node
 from helpers.samples import SAMPLES
 
 
-def main() -> None:
-    rclpy.init()
+def make_node() -> Node:
     node = rclpy.create_node("sample_publisher")
-    publishers = []
     for name, (msg_type, make) in SAMPLES.items():
-        publisher = node.create_publisher(msg_type, f"geosync_test/{name}", LATCHED_QOS)
-        publisher.publish(make())
-        publishers.append(publisher)
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
+        node.create_publisher(msg_type, f"geosync_test/{name}", LATCHED_QOS).publish(make())
+    return node
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(run_node(make_node))

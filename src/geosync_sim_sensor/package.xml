@@ -9,12 +9,13 @@
 
   <exec_depend>rclpy</exec_depend>
   <exec_depend>builtin_interfaces</exec_depend>
-  <exec_depend>std_msgs</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>geosync_msgs</exec_depend>
   <exec_depend>geosync_propagator</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
+  <!-- from PyPI (no rosdep keys): rosbags; see requirements.txt -->
 
   <test_depend>python3-pytest</test_depend>
 

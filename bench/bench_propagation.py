@@ -308,8 +308,8 @@ def main(argv: list[str] | None = None) -> int:
     print(f"(c) hybrid 600 s, 2 days: {hyb.wall:.3f} s cold; goal < {GOAL_C_S:g} s; ratio to goal "
           f"{hyb.wall / GOAL_C_S:.2f} -> {_met(hyb.wall < GOAL_C_S)}. With the "
           f"Earth-rotation/ephemeris memo already filled: {warm:.3f} s (ratio "
-          f"{warm / GOAL_C_S:.2f}); the difference is the per-instant IAU 2006/2000A + DE421 "
-          "cost.")
+          f"{warm / GOAL_C_S:.2f}); the difference is the cost of computing the environment "
+          "(ForceModel environment='interpolated' by default).")
 
     if not args.no_orekit:
         orekit_section(grid600, ref600, {"reference": wall_ref,

@@ -5,8 +5,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from geosync_propagator.core.constants import GM_DEFAULT, MU_PAPER
-from geosync_propagator.core.forces import ForceModel, ForceModelError, ForceSpecError
+from geosync_propagator.core.constants import A_GEO, GM_DEFAULT, MU_PAPER
+from geosync_propagator.core.forces import (
+    ENVIRONMENTS,
+    NODE_SPACING_S,
+    ForceModel,
+    ForceModelError,
+    ForceSpecError,
+)
 from geosync_propagator.core.timescales import Epoch
 
 EPOCH0 = Epoch.from_utc_iso("2005-07-02T00:00:00Z")  # paper Table 1
@@ -94,6 +100,9 @@ def test_parameter_errors() -> None:
         ForceModel.from_spec(EPOCH0, "srp", mass=-1.0, area=10.0, cr=1.2)
     with pytest.raises(ForceModelError):
         ForceModel(EPOCH0, mu=-1.0)
+    with pytest.raises(ForceModelError) as err:
+        ForceModel(EPOCH0, environment="cubic")
+    assert err.value.value == "cubic"
     with pytest.raises(ValueError):
         ForceModel.from_spec(EPOCH0, "gravity4x5")
 
@@ -121,26 +130,69 @@ def _scalar_route(t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return gcrf_to_itrf_matrix(epoch), r_sun, r_moon
 
 
+@pytest.mark.parametrize("environment", ENVIRONMENTS)
 @pytest.mark.parametrize("t0", [0.0, 15_811_200.0 - 3_000.0])  # Table 1; 2005-12-31T23:10Z
-def test_prepared_environment_equals_scalar(t0: float) -> None:
+def test_prepared_environment_equals_scalar(t0: float, environment: str) -> None:
     # ERFA broadcasts its C functions element by element and jplephem's Chebyshev sums run
     # per date along the same axis, so the vectorised pass must reproduce the scalar one
     # bit for bit (tolerance 0). The second grid crosses the 2005-12-31 leap second
-    # (UTC, UT1 and EOP interpolation along a discontinuity of TAI-UTC).
+    # (UTC, UT1 and EOP interpolation along a discontinuity of TAI-UTC). Interpolated:
+    # the node values are memoised exactly and interpolated element-wise, so a batch, a
+    # shuffled batch and single misses must agree too.
     times = t0 + np.arange(0.0, 6_000.0, 37.3)
-    grid = ForceModel.from_spec(EPOCH0, FULL, **SPACECRAFT)
+    grid = ForceModel.from_spec(EPOCH0, FULL, **SPACECRAFT, environment=environment)
     assert grid.prepare(np.concatenate((times, times[:5]))) == times.size  # dups skipped
-    single = ForceModel.from_spec(EPOCH0, FULL, **SPACECRAFT)
+    shuffled = ForceModel.from_spec(EPOCH0, FULL, **SPACECRAFT, environment=environment)
+    shuffled.prepare(np.random.default_rng(5).permutation(times))
+    single = ForceModel.from_spec(EPOCH0, FULL, **SPACECRAFT, environment=environment)
     for t in times.tolist():
         env = single.environment(t)
         prepared = grid.environment(t)
-        assert prepared.matrix == env.matrix
+        assert prepared.matrix == env.matrix == shuffled.environment(t).matrix
         assert prepared.sun == env.sun and prepared.moon == env.moon
-        m, r_sun, r_moon = _scalar_route(t)
-        np.testing.assert_array_equal(prepared.gcrf_to_itrf, m)
-        np.testing.assert_array_equal(prepared.r_sun, r_sun)
-        np.testing.assert_array_equal(prepared.r_moon, r_moon)
-    assert grid.misses == 0 and single.misses == times.size
+        assert shuffled.environment(t).moon == env.moon
+        if environment == "exact":
+            m, r_sun, r_moon = _scalar_route(t)
+            np.testing.assert_array_equal(prepared.gcrf_to_itrf, m)
+            np.testing.assert_array_equal(prepared.r_sun, r_sun)
+            np.testing.assert_array_equal(prepared.r_moon, r_moon)
+    assert grid.misses == shuffled.misses == 0 and single.misses == times.size
+
+
+def _rotation_angle(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Angle (rad) of the rotations ``a @ b.T`` for stacks (N, 3, 3) of rotation matrices."""
+    d = a @ np.swapaxes(b, 1, 2)
+    axis = np.stack((d[:, 2, 1] - d[:, 1, 2], d[:, 0, 2] - d[:, 2, 0], d[:, 1, 0] - d[:, 0, 1]))
+    return np.linalg.norm(axis, axis=0) / 2.0  # |sin(angle)| = angle for tiny angles
+
+
+UAS = np.pi / (180.0 * 3600.0e6)  # rad per microarcsecond
+
+
+@pytest.mark.parametrize("start_day", [0.0, 180.0, 3_000.0])  # 2005-07, 2005-12, 2013-09
+def test_interpolated_environment_error_bound(start_day: float) -> None:
+    # The bound documented in geosync_propagator.core.forces: GCRF -> ITRF within
+    # 0.01 uas of the exact IAU 2006/2000A rotation (0.002 mm at GEO radius), Sun and
+    # Moon within 1e-6 m, over a 5-day span sampled every 97.3 s (never on a node).
+    times = start_day * 86_400.0 + np.arange(0.0, 5 * 86_400.0, 97.3)
+    fast = ForceModel.from_spec(EPOCH0, FULL, **SPACECRAFT)  # the default setting
+    exact = ForceModel.from_spec(EPOCH0, FULL, **SPACECRAFT, environment="exact")
+    assert fast.environment_mode == "interpolated"
+    fast.prepare(times)
+    exact.prepare(times)
+    envs = [(fast.environment(t), exact.environment(t)) for t in times.tolist()]
+    m_fast = np.array([f.matrix for f, _ in envs]).reshape(-1, 3, 3)
+    m_exact = np.array([e.matrix for _, e in envs]).reshape(-1, 3, 3)
+    angle = _rotation_angle(m_fast, m_exact)
+    assert angle.max() < 0.01 * UAS
+    geo = A_GEO * np.array([np.cos(times / 7e4), np.sin(times / 7e4), 0.0 * times]).T
+    dr = np.linalg.norm(np.einsum("nij,nj->ni", m_fast - m_exact, geo), axis=1)
+    assert dr.max() < 2e-6  # m: 0.002 mm at GEO radius
+    for body in ("sun", "moon"):
+        fast_r = np.array([getattr(f, body) for f, _ in envs])
+        exact_r = np.array([getattr(e, body) for _, e in envs])
+        assert np.linalg.norm(fast_r - exact_r, axis=1).max() < 1e-6  # m
+    assert len(fast._nodes) == 5 * 86_400.0 / NODE_SPACING_S + 5  # 40 intervals: 45 nodes
 
 
 def test_prepare_respects_the_cache_bound() -> None:
@@ -149,6 +201,14 @@ def test_prepare_respects_the_cache_bound() -> None:
     assert len(model._cache) == 10 and 9.0 in model._cache and 10.0 not in model._cache
     assert model.prepare(np.arange(5.0)) == 0  # all memoised already
     assert model.environment(3.0).sun is None  # Sun not needed without sun/srp
+
+
+def test_prepare_refreshes_memoised_times() -> None:
+    # a t already memoised but old must survive the insertions of the same prepare call
+    model = ForceModel.from_spec(EPOCH0, "gravity4x4,moon", cache_size=6)
+    model.prepare([0.0, 1.0, 2.0, 3.0])
+    assert model.prepare([0.0, 10.0, 11.0, 12.0]) == 3  # would evict 0.0 first (FIFO)
+    assert 0.0 in model._cache and 1.0 not in model._cache
 
 
 def test_rk5_stage_times_are_the_loop_times() -> None:
@@ -162,20 +222,48 @@ def test_rk5_stage_times_are_the_loop_times() -> None:
             return np.zeros_like(y)
 
         given: list[np.ndarray] = []
+        rk5_fixed(f, t0, [1.0], step, 50, prepare=given.append, prepare_block=7)
+        assert [g.shape for g in given] == [(7, 6)] * 7 + [(1, 6)]  # one call per block
+        blocks = np.concatenate(given)
+        assert np.array_equal(blocks.reshape(-1), np.array(seen))  # bit for bit
+        assert np.array_equal(rk5_stage_times(t0, step, 50), blocks)
+        seen.clear()
+        given.clear()
         rk5_fixed(f, t0, [1.0], step, 50, prepare=given.append)
-        assert np.array_equal(given[0].reshape(-1), np.array(seen))  # bit for bit
-        assert np.array_equal(rk5_stage_times(t0, step, 50), given[0])
+        assert len(given) == 1 and np.array_equal(given[0].reshape(-1), np.array(seen))
 
 
-def test_propagation_is_prepared_and_unchanged() -> None:
+def test_streaming_prepare_has_no_misses_beyond_the_cache() -> None:
+    # 1000 steps = 5001 distinct stage times through a 2000-entry memo: the integrator
+    # prepares block by block (256 steps), so nothing is computed one t at a time, and
+    # the result equals that of a memo holding the whole span.
+    from geosync_propagator.core.integrators import rk5_fixed
+
+    def run(force: ForceModel) -> np.ndarray:
+        def f(t: float, y: np.ndarray) -> np.ndarray:
+            return np.concatenate((y[3:], force.acceleration(t, y[:3], y[3:])))
+
+        return rk5_fixed(f, 0.0, np.concatenate((R, V)), 60.0, 1000,
+                         prepare=force.prepare)[1]  # fmt: skip
+
+    small = ForceModel.from_spec(EPOCH0, "gravity4x4,moon", cache_size=2000)
+    large = ForceModel.from_spec(EPOCH0, "gravity4x4,moon")
+    out = run(small)
+    assert small.misses == 0 and len(small._cache) == 2000
+    np.testing.assert_array_equal(out, run(large))
+    assert large.misses == 0 and len(large._cache) == 5001
+
+
+@pytest.mark.parametrize("environment", ENVIRONMENTS)
+def test_propagation_is_prepared_and_unchanged(environment: str) -> None:
     from propagator_support import G0_TABLE1, table1_cartesian
 
     from geosync_propagator.core.dynamics import SiderealClock, make_model
     from geosync_propagator.core.integrators import propagate
 
     t_out = np.arange(0.0, 43_200.0 + 1.0, 600.0)
-    prepared = ForceModel.from_spec(EPOCH0, FULL, **SPACECRAFT)
-    plain = ForceModel.from_spec(EPOCH0, FULL, **SPACECRAFT)
+    prepared = ForceModel.from_spec(EPOCH0, FULL, **SPACECRAFT, environment=environment)
+    plain = ForceModel.from_spec(EPOCH0, FULL, **SPACECRAFT, environment=environment)
     model = make_model("hybrid", SiderealClock(G0_TABLE1), prepared.mu)
     x0 = table1_cartesian()
     out = propagate(model, prepared, x0, t_out, step=600.0)
@@ -187,3 +275,21 @@ def test_propagation_is_prepared_and_unchanged() -> None:
     again = propagate(model, prepared, x0, t_out, step=600.0)  # a repeated propagation
     assert prepared.misses == 0
     np.testing.assert_array_equal(again, out)
+
+
+def test_interpolated_propagation_matches_exact() -> None:
+    # 2 days of the Table 1 case at 600 s: the interpolated environment moves the
+    # trajectory by far less than the 1 mm budget
+    from propagator_support import G0_TABLE1, table1_cartesian
+
+    from geosync_propagator.core.dynamics import SiderealClock, make_model
+    from geosync_propagator.core.integrators import propagate
+
+    t_out = np.arange(0.0, 2 * 86_400.0 + 1.0, 600.0)
+    out = {}
+    for environment in ENVIRONMENTS:
+        force = ForceModel.from_spec(EPOCH0, FULL, **SPACECRAFT, environment=environment)
+        model = make_model("hybrid", SiderealClock(G0_TABLE1), force.mu)
+        out[environment] = propagate(model, force, table1_cartesian(), t_out, step=600.0)
+    dr = np.linalg.norm(out["interpolated"][:, :3] - out["exact"][:, :3], axis=1)
+    assert dr.max() < 1e-6  # m

@@ -40,7 +40,9 @@ from geosync_propagator.core.constants import (
 from geosync_propagator.core.timescales import EopPolicy, EopValues, Epoch, EpochArray
 
 __all__ = [
+    "CipXYS",
     "EarthRotation",
+    "cip_xys",
     "earth_rotation",
     "enu_matrix",
     "gcrf_to_eme2000_matrix",
@@ -55,6 +57,9 @@ __all__ = [
 
 _WGS84_E2 = WGS84_F * (2.0 - WGS84_F)  # first eccentricity squared
 _TWO_PI = 2.0 * math.pi
+
+# CIP X, Y and CIO locator s, rad, each (N,): the output of ``erfa.xys06a``
+CipXYS = tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]
 
 
 @dataclass(frozen=True)
@@ -101,6 +106,7 @@ def earth_rotation(
     epoch: Epoch | Sequence[Epoch] | EpochArray,
     eop: EopValues | Sequence[EopValues] | None = None,
     eop_policy: EopPolicy = "raise",
+    cip: CipXYS | None = None,
 ) -> EarthRotation:
     """GCRF -> ITRF rotation and its factors (IAU 2006/2000A, CIO based).
 
@@ -113,6 +119,10 @@ def earth_rotation(
         Explicit EOP (e.g. a published example's values); default: the IERS table.
     eop_policy : {"raise", "zero"}
         Behaviour outside the EOP table, see :meth:`Epoch.eop`.
+    cip : tuple of three ndarray (N,), optional
+        CIP coordinates X, Y and CIO locator s (rad, IAU 2006/2000A, without dX, dY) to
+        use instead of ``erfa.xys06a`` (e.g. interpolated from a coarse grid, see
+        ``forces.ForceModel``); only with an ``EpochArray``.
 
     Returns
     -------
@@ -129,7 +139,9 @@ def earth_rotation(
                 [(p.dut1, p.xp, p.yp, p.lod, p.dx, p.dy) for p in eops]
             ).T
         ut11, ut12 = epoch.ut1_jd(dut1)
-        return _rotation(epoch.tt1, epoch.tt2, ut11, ut12, xp, yp, lod, dx, dy)
+        return _rotation(epoch.tt1, epoch.tt2, ut11, ut12, xp, yp, lod, dx, dy, cip)
+    if cip is not None:
+        raise ValueError("cip is accepted only with an EpochArray")
     single = isinstance(epoch, Epoch)
     epochs = [epoch] if single else list(epoch)
     if eop is None:
@@ -155,9 +167,13 @@ def _rotation(
     lod: NDArray[np.float64],
     dx: NDArray[np.float64],
     dy: NDArray[np.float64],
+    cip: CipXYS | None = None,
 ) -> EarthRotation:
-    """Stacked rotation factors from TT, UT1 (two-part JD) and EOP arrays (N,)."""
-    x, y, s = erfa.xys06a(tt1, tt2)
+    """Stacked rotation factors from TT, UT1 (two-part JD) and EOP arrays (N,).
+
+    ``cip`` = (X, Y, s), rad, replaces ``erfa.xys06a(tt1, tt2)`` when given.
+    """
+    x, y, s = erfa.xys06a(tt1, tt2) if cip is None else cip
     c2i = erfa.c2ixys(x + dx, y + dy, s)
     era = erfa.era00(ut11, ut12)
     pom = erfa.pom00(xp, yp, erfa.sp00(tt1, tt2))
@@ -166,16 +182,25 @@ def _rotation(
     return EarthRotation(c2i, era, pom, omega, matrix)
 
 
+def cip_xys(epochs: EpochArray) -> CipXYS:
+    """CIP X, Y and CIO locator s, rad (N,), IAU 2006/2000A (``erfa.xys06a``) at TT.
+
+    The celestial pole offsets dX, dY are not included (:func:`earth_rotation` adds them).
+    """
+    return erfa.xys06a(epochs.tt1, epochs.tt2)
+
+
 def gcrf_to_itrf_matrix(
     epoch: Epoch | Sequence[Epoch] | EpochArray,
     eop: EopValues | Sequence[EopValues] | None = None,
     eop_policy: EopPolicy = "raise",
+    cip: CipXYS | None = None,
 ) -> NDArray[np.float64]:
     """GCRF -> ITRF rotation matrix, ``r_itrf = M @ r_gcrf``; (3, 3) or (N, 3, 3).
 
     Parameters as :func:`earth_rotation`. The inverse is the transpose.
     """
-    return earth_rotation(epoch, eop, eop_policy).matrix
+    return earth_rotation(epoch, eop, eop_policy, cip).matrix
 
 
 def _omega_cross(omega: float | NDArray[np.float64], r: NDArray[np.float64]) -> NDArray:

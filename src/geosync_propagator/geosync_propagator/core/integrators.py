@@ -42,18 +42,25 @@ RTOL_REFERENCE = 3e-14  # -, DOP853 relative tolerance (scipy floors rtol at 100
 ATOL_REFERENCE_M = 1e-9  # m, DOP853 absolute tolerance (position-equivalent)
 
 
-def rk5_stage_times(t0: float, step: float, n_steps: int) -> NDArray[np.float64]:
+PREPARE_BLOCK_STEPS = 256  # steps per ``prepare`` call in ``rk5_fixed`` (1536 stage times)
+
+
+def rk5_stage_times(
+    t0: float, step: float, n_steps: int, first: int = 0
+) -> NDArray[np.float64]:
     """Return the times (n_steps, 6), s, at which ``rk5_fixed`` evaluates ``f``, exactly.
 
-    Row j-1 is step j: ``t0 + (j-1) h + c_i h``, computed with the loop's expressions.
+    Row m is step ``j = first + m + 1``: ``t0 + (j-1) h + c_i h``, computed with the loop's
+    expressions (so the floats are identical to the loop's).
     """
     h = float(step)
-    return (t0 + np.arange(n_steps) * h)[:, None] + (_C * h)[None, :]
+    return (t0 + np.arange(first, first + n_steps) * h)[:, None] + (_C * h)[None, :]
 
 
 def rk5_fixed(
     f: RHS, t0: float, y0: ArrayLike, step: float, n_steps: int, every: int = 1,
     prepare: Callable[[NDArray[np.float64]], object] | None = None,
+    prepare_block: int = PREPARE_BLOCK_STEPS,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:  # fmt: skip
     """Fixed-step Dormand-Prince fifth-order integration.
 
@@ -72,8 +79,13 @@ def rk5_fixed(
     every : int
         Output every ``every`` steps (the initial state is always output).
     prepare : callable, optional
-        Called once before the loop with ``rk5_stage_times(t0, step, n_steps)``, e.g.
-        ``ForceModel.prepare`` to compute the state-independent forces for all stages.
+        Called before each block of ``prepare_block`` steps with that block's stage
+        times, ``rk5_stage_times(t0, step, n, first)`` ((n, 6), n <= ``prepare_block``),
+        e.g. ``ForceModel.prepare`` to compute the state-independent forces of the
+        block in one pass. Streaming by blocks keeps the cost per stage flat for any
+        span: a memo holding ``6 * prepare_block`` times (1536 by default) suffices.
+    prepare_block : int
+        Steps per ``prepare`` call (default ``PREPARE_BLOCK_STEPS`` = 256).
 
     Returns
     -------
@@ -82,8 +94,9 @@ def rk5_fixed(
     states : ndarray (M, n)
 
     """
-    if n_steps < 0 or every < 1:
-        raise ValueError(f"need n_steps >= 0 and every >= 1, got {n_steps}, {every}")
+    if n_steps < 0 or every < 1 or prepare_block < 1:
+        raise ValueError(f"need n_steps >= 0, every >= 1 and prepare_block >= 1, got "
+                         f"{n_steps}, {every}, {prepare_block}")  # fmt: skip
     y = np.array(y0, dtype=np.float64)
     k = np.empty((6, y.size))
     n_out = n_steps // every + 1
@@ -93,9 +106,9 @@ def rk5_fixed(
     ch = _C * h
     a = [row * h for row in _A]
     b = _B * h
-    if prepare is not None:
-        prepare(rk5_stage_times(t0, h, n_steps))
     for j in range(1, n_steps + 1):
+        if prepare is not None and (j - 1) % prepare_block == 0:
+            prepare(rk5_stage_times(t0, h, min(prepare_block, n_steps - j + 1), j - 1))
         t = t0 + (j - 1) * h
         k[0] = f(t, y)
         for i in range(1, 6):

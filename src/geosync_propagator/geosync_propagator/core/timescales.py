@@ -516,8 +516,23 @@ class EpochArray:
         """UT1 two-part Julian dates (days) for UT1 - UTC = ``dut1`` (s)."""
         return erfa.utcut1(*self.utc_jd(), dut1)
 
-    def tdb_jd(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """TDB two-part Julian dates at the geocentre (days), as :meth:`Epoch.tdb_jd`."""
+    def tdb_minus_tt(self) -> NDArray[np.float64]:
+        """TDB - TT at the geocentre, s (N,): ``erfa.dtdb`` as in :meth:`Epoch.tdb_jd`.
+
+        With the observer at the geocentre (``elong = u = v = 0``) the topocentric terms
+        of the Fairhead & Bretagnon series vanish, so the UT argument has no effect and
+        the result is a smooth function of TT (annual term 1.657 ms; no diurnal terms).
+        """
         ut_fraction = np.mod(self.tt2 + 0.5, 1.0)
-        dtr = erfa.dtdb(self.tt1, self.tt2, ut_fraction, 0.0, 0.0, 0.0)
+        return erfa.dtdb(self.tt1, self.tt2, ut_fraction, 0.0, 0.0, 0.0)
+
+    def tdb_jd(
+        self, tdb_minus_tt: NDArray[np.float64] | None = None
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """TDB two-part Julian dates at the geocentre (days), as :meth:`Epoch.tdb_jd`.
+
+        ``tdb_minus_tt`` (s, (N,)) replaces :meth:`tdb_minus_tt` when given (e.g. values
+        interpolated from a coarse grid, see ``forces.ForceModel``).
+        """
+        dtr = self.tdb_minus_tt() if tdb_minus_tt is None else tdb_minus_tt
         return self.tt1, self.tt2 + dtr / SECONDS_PER_DAY

@@ -15,6 +15,14 @@
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
+  <!-- geosync pipeline / demo and launch/pipeline.launch.py -->
+  <exec_depend>geosync_estimator</exec_depend>
+  <exec_depend>std_srvs</exec_depend>
+  <exec_depend>diagnostic_msgs</exec_depend>
+  <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>ament_index_python</exec_depend>
+  <exec_depend>launch</exec_depend>
+  <exec_depend>launch_ros</exec_depend>
   <!-- from PyPI (no rosdep keys): rosbags; see requirements.txt -->
 
   <test_depend>python3-pytest</test_depend>

@@ -33,6 +33,7 @@ setup(
         ],
         "geosync.commands": [
             "demo = geosync_sim_sensor.cli_demo:register",
+            "pipeline = geosync_sim_sensor.cli_pipeline:register",
             "bag = geosync_sim_sensor.cli_bag:register",
             "simulate = geosync_sim_sensor.cli_simulate:register",
         ],

@@ -15,3 +15,4 @@
     shard_index: 0              # this node's shard: keeps objects with crc32(object_id) % shard_count == shard_index (default 0)
     shard_count: 1              # number of estimator shards, >= 1 (default 1)
     diagnostics_period: 1.0     # s, /diagnostics publication period (default 1.0)
+    site_grace: 5.0             # s (wall), hold an observation of a not yet known site this long for its SensorSite, then reject it as unknown_site; 0 = reject at once, [0, 3600] (default 5.0)

@@ -1,7 +1,10 @@
 """``estimator_node``: batch orbit fits of every tracked object, night by night.
 
 Subscribes to ``observations`` and ``sensor_sites``; validates each observation at the edge
-and keeps it in a :class:`~geosync_estimator.core.tracking.TrackingStore`. Each time a night
+and keeps it in a :class:`~geosync_estimator.core.tracking.TrackingStore` (an observation
+naming a site not known yet is held up to ``site_grace`` for its ``SensorSite``, then
+rejected as ``unknown_site``). Observations are received keep-all, so a burst deeper than
+the publishers' history is not dropped. Each time a night
 of an object closes and its window (the last ``nights_per_window`` closed nights) is ready,
 the window is fitted by ``core.batch.fit_batch`` in one worker thread (callbacks keep
 receiving meanwhile) from the object's previous estimate propagated forward, or from
@@ -15,7 +18,7 @@ Parameters (SI units):
   method ("hybrid" | "cartesian", "hybrid"), forces (str, "twobody,gravity4x4,sun,moon,srp"),
   mass (kg, 1733.4973), area (m^2, 65.65), cr (1.38251), step (s, 60.0),
   max_iterations (int, 25), shard_index (int, 0), shard_count (int, 1),
-  diagnostics_period (s, 1.0).
+  diagnostics_period (s, 1.0), site_grace (s, 5.0).
 """
 
 from __future__ import annotations
@@ -23,6 +26,7 @@ from __future__ import annotations
 import threading
 import time
 import zlib
+from collections.abc import Callable
 from concurrent.futures import Future, ThreadPoolExecutor
 
 import numpy as np
@@ -45,7 +49,7 @@ from geosync_propagator.core.prediction import PredictorConfig
 from geosync_propagator.core.timescales import Epoch
 from geosync_propagator.ros_common import (
     LATCHED_QOS,
-    OBSERVATION_QOS,
+    OBSERVATION_KEEP_ALL_QOS,
     OBSERVATIONS_TOPIC,
     ORBIT_ESTIMATES_TOPIC,
     SENSOR_SITES_TOPIC,
@@ -79,6 +83,8 @@ METHODS = ("hybrid", "cartesian")
 DIAGNOSTICS_TOPIC = "/diagnostics"
 CLOSE_NIGHTS_SERVICE = "close_nights"
 REJECTION_LOG_PERIOD_S = 5.0
+#: Most observations held for unknown sites at once; beyond it they are rejected at once.
+MAX_HELD = 10_000
 
 
 def shard_of(object_id: str, shard_count: int) -> int:
@@ -126,14 +132,24 @@ class EstimatorNode(Node):
         if self._shard_index >= self._shard_count:
             raise ValueError(f"shard_index {self._shard_index} must be < shard_count "
                              f"{self._shard_count}")  # fmt: skip
+        # The latched sensor_sites sample and the first observations come from different
+        # writers, so an observation can arrive before its site (seen with a bag replayed as
+        # fast as possible): it is held this long for the site, then rejected.
+        self._site_grace = self._declare(
+            "site_grace", 5.0, "s (wall), hold observations of a not yet known site this long",
+            (0.0, 3600.0))
         period = self._declare("diagnostics_period", 1.0, "s, /diagnostics period",
                                (0.01, 3600.0))
         # Refuse a bad force spec now, not at the first fit (ForceSpecError is a ValueError).
-        ForceModel.from_spec(Epoch.from_utc_iso("2005-07-02T00:00:00Z"), self._forces,
-                             mass=self._mass, area=self._area, cr=self._cr)  # fmt: skip
+        try:
+            ForceModel.from_spec(Epoch.from_utc_iso("2005-07-02T00:00:00Z"), self._forces,
+                                 mass=self._mass, area=self._area, cr=self._cr)  # fmt: skip
+        except ValueError as error:
+            raise ValueError(f"parameter 'forces' ({self._forces!r}): {error}") from None
 
         self._store = TrackingStore(self._tracking)
         self._skipped_other_shard = 0
+        self._held: list[tuple[float, TrackedObservation]] = []  # (monotonic s, obs)
         self._lock = threading.Lock()  # guards the fields below (written by the worker)
         self._previous: dict[str, FitResult] = {}
         self._fits_run = 0
@@ -148,9 +164,12 @@ class EstimatorNode(Node):
         self._estimates = self.create_publisher(OrbitEstimate, ORBIT_ESTIMATES_TOPIC,
                                                 LATCHED_QOS)  # fmt: skip
         self._diagnostics = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
-        self.create_subscription(AngularObservation, OBSERVATIONS_TOPIC, self._on_observation,
-                                 OBSERVATION_QOS)  # fmt: skip
+        # Sites first: when a site and an observation are ready in the same wait, the
+        # executor takes them in creation order, so the site is known before it is needed.
         self.create_subscription(SensorSite, SENSOR_SITES_TOPIC, self._on_site, LATCHED_QOS)
+        # Keep all: a burst deeper than the publishers' 1000 is not dropped (ros_common).
+        self.create_subscription(AngularObservation, OBSERVATIONS_TOPIC, self._on_observation,
+                                 OBSERVATION_KEEP_ALL_QOS)  # fmt: skip
         self.create_service(Trigger, CLOSE_NIGHTS_SERVICE, self._on_close_nights)
         self.create_timer(period, self._publish_diagnostics)
         self.add_on_set_parameters_callback(self._on_set_parameters)
@@ -176,6 +195,37 @@ class EstimatorNode(Node):
                                                    msg.site_id))  # fmt: skip
         except ValueError as error:
             self.get_logger().error(f"rejected site {msg.site_id!r}: {error}")
+            return
+        self._release_held(lambda since, obs: obs.site_id == msg.site_id)
+
+    def _release_held(self, release: Callable[[float, TrackedObservation], bool]) -> None:
+        """Add the held observations for which ``release(since, obs)`` holds (oldest first)."""
+        keep, ready = [], []
+        for item in self._held:
+            (ready if release(*item) else keep).append(item)
+        if not ready:
+            return
+        self._held = keep
+        for _, obs in ready:
+            self._add(obs)
+        self._dispatch()
+
+    def _expire_held(self) -> None:
+        """Give observations held longer than site_grace to the store (-> unknown_site)."""
+        deadline = time.monotonic() - self._site_grace
+        if self._held and self._held[0][0] < deadline:
+            self._release_held(lambda since, obs: since < deadline)
+
+    def _add(self, obs: TrackedObservation) -> None:
+        verdict = self._store.add(obs)
+        if not verdict.accepted:
+            self._log_rejection(obs.object_id, obs.site_id, verdict.reason)
+
+    def _log_rejection(self, object_id: str, site_id: str, reason: str) -> None:
+        self.get_logger().warn(
+            f"rejected observation of {object_id!r} from {site_id!r}: {reason} "
+            f"({sum(self._store.rejected.values())} rejected so far)",
+            throttle_duration_sec=REJECTION_LOG_PERIOD_S)
 
     def _on_observation(self, msg: AngularObservation) -> None:
         if shard_of(msg.object_id, self._shard_count) != self._shard_index:
@@ -184,16 +234,17 @@ class EstimatorNode(Node):
         try:
             epoch = epoch_from_stamp(msg.header.stamp)
         except ValueError:
-            verdict = self._store.count_rejection(REASON_BAD_STAMP)
-        else:
-            verdict = self._store.add(TrackedObservation(
-                msg.object_id, msg.site_id, epoch, msg.azimuth, msg.elevation,
-                msg.sigma_azimuth, msg.sigma_elevation))  # fmt: skip
-        if not verdict.accepted:
-            self.get_logger().warn(
-                f"rejected observation of {msg.object_id!r} from {msg.site_id!r}: "
-                f"{verdict.reason} ({sum(self._store.rejected.values())} rejected so far)",
-                throttle_duration_sec=REJECTION_LOG_PERIOD_S)
+            self._store.count_rejection(REASON_BAD_STAMP)
+            self._log_rejection(msg.object_id, msg.site_id, REASON_BAD_STAMP)
+            return
+        obs = TrackedObservation(msg.object_id, msg.site_id, epoch, msg.azimuth,
+                                 msg.elevation, msg.sigma_azimuth, msg.sigma_elevation)
+        self._expire_held()
+        if (obs.site_id and obs.site_id not in self._store.sites and self._site_grace > 0.0
+                and len(self._held) < MAX_HELD):
+            self._held.append((time.monotonic(), obs))  # until its site arrives (site_grace)
+            return
+        self._add(obs)
         self._dispatch()
 
     def _on_close_nights(self, request: Trigger.Request,
@@ -332,6 +383,7 @@ class EstimatorNode(Node):
         return msg
 
     def _publish_diagnostics(self) -> None:
+        self._expire_held()
         store = self._store
         with self._lock:
             values = {
@@ -340,6 +392,7 @@ class EstimatorNode(Node):
                 "rejected": sum(store.rejected.values()),
                 **{f"rejected.{reason}": store.rejected.get(reason, 0) for reason in REASONS},
                 "skipped_other_shard": self._skipped_other_shard,
+                "held_for_unknown_site": len(self._held),
                 "objects": len(store.object_ids()),
                 "fits_run": self._fits_run,
                 "fits_converged": self._fits_converged,

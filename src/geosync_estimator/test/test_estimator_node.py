@@ -105,7 +105,7 @@ def test_invalid_parameters_are_rejected_at_start_up(ros_context, parameters, er
 
 
 def test_bad_observations_are_counted_by_reason_on_the_topic(ros_context):
-    graph = _Graph(ros_context)
+    graph = _Graph(ros_context, site_grace=0.0)  # unknown sites are rejected at once
     try:
         sent = [
             _observation(T0),
@@ -134,6 +134,25 @@ def test_bad_observations_are_counted_by_reason_on_the_topic(ros_context):
         assert values["accepted"] == "2" and values["rejected"] == "6"
         assert values["rejected.non_finite"] == "1" and values["rejected.duplicate"] == "1"
         assert values["rejected.unknown_site"] == "1" and values["fits_run"] == "0"
+    finally:
+        graph.close()
+
+
+def test_an_observation_arriving_before_its_site_is_held_for_it(ros_context):
+    graph = _Graph(ros_context, site_grace=1.0)
+    try:
+        store = graph.node._store
+        graph.observations.publish(_observation(T0, site_id="LATE"))
+        graph.observations.publish(_observation(T0, site_id="NEVER"))
+        graph.spin_until(lambda: len(graph.node._held) == 2)
+        assert store.accepted == 0 and not store.rejected
+        sites = graph.peer.create_publisher(SensorSite, SENSOR_SITES_TOPIC, LATCHED_QOS)
+        sites.publish(SensorSite(site_id="LATE", latitude=AMOS.lat, longitude=AMOS.lon,
+                                 height=AMOS.h))  # fmt: skip
+        graph.spin_until(lambda: store.accepted == 1)
+        assert store.accepted == 1 and not store.rejected
+        graph.spin_until(lambda: bool(store.rejected), timeout_s=5.0)  # after site_grace
+        assert store.rejected == {tr.REASON_UNKNOWN_SITE: 1} and not graph.node._held
     finally:
         graph.close()
 

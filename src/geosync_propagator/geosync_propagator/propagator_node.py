@@ -59,7 +59,10 @@ class PropagatorNode(Node):
                                            "largest ephemeris served", integer=(1, 1_000_000))
         if config.model not in MODEL_NAMES:
             raise ValueError(f"model {config.model!r} is not one of {MODEL_NAMES}")
-        self._predictor = Predictor(config)  # raises ValueError on a bad force spec
+        try:
+            self._predictor = Predictor(config)  # raises ValueError on a bad force spec
+        except ValueError as error:
+            raise ValueError(f"parameter 'forces' ({config.forces!r}): {error}") from None
         self._orbits: dict[str, OrbitState] = {}
         self._sites: dict[str, Site] = {}
         self.create_subscription(OrbitEstimate, ORBIT_ESTIMATES_TOPIC, self._on_estimate,

@@ -6,6 +6,7 @@ Topics (all in the node's namespace, so a remap or ``__ns`` moves them together)
 topic               type                         QoS
 ==================  ===========================  =========================================
 ``observations``    geosync_msgs/AngularObservation  reliable, volatile, keep last 1000
+                                                 (the estimator subscribes keep all)
 ``sensor_sites``    geosync_msgs/SensorSite      reliable, transient local, keep last 100
 ``orbit_estimates`` geosync_msgs/OrbitEstimate   reliable, transient local, keep last 100
 ``/diagnostics``    diagnostic_msgs/DiagnosticArray  default (reliable, keep last 10)
@@ -32,6 +33,16 @@ ORBIT_ESTIMATES_TOPIC = "orbit_estimates"
 OBSERVATION_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST,
     depth=1000,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+)
+
+#: The estimator's subscription to observations: keep all. A keep-last reader that falls more
+#: than its depth behind a burst (``rate: 0`` with > 1000 queued messages) loses the oldest
+#: ones even over a reliable connection; a keep-all reader makes the writer wait instead.
+#: (History is not part of QoS matching, so it matches every OBSERVATION_QOS publisher.)
+OBSERVATION_KEEP_ALL_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_ALL,
     reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.VOLATILE,
 )

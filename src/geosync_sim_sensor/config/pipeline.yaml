@@ -1,0 +1,83 @@
+# Parameters of the whole geosync pipeline, one section per node:
+#   source (sim_sensor_node OR bag_player_node) -> estimator_node -> propagator_node
+# Used by `geosync pipeline [--params THIS.yaml]`, `geosync demo` and
+# `ros2 launch geosync_sim_sensor pipeline.launch.py params_file:=THIS.yaml`; every node is
+# given the whole file and takes its own section. Sections are keyed "/**/<node name>" so
+# they still match under a namespace (-r __ns:=/tracking). Units SI unless stated; the
+# defaults named are the nodes' own. The per-node files (sim_sensor.yaml, bag_player.yaml,
+# estimator.yaml in geosync_estimator) document the same parameters.
+
+# ---- source A: the simulated telescope (default source) ---------------------------------
+/**/sim_sensor:
+  ros__parameters:
+    # str, geosync scenario YAML (see default_scenario.yaml); "" = the scenario parameters
+    # of sim_sensor.yaml (default: TDRS 8 from AMOS, two nights, 2 arcsec noise). Default "".
+    scenario_file: ""
+    # dimensionless, publishing speed: 1 = real time, > 1 accelerated, 0 = as fast as
+    # possible. Range [0, 1e6]. Node default 1.0; here 0 (a pipeline run is a batch job).
+    rate: 0.0
+    # bool, publish /clock with the scenario time (for use_sim_time nodes). Default false.
+    publish_clock: false
+    # s (wall), pause after start-up before the first observation. Default 0.5.
+    start_delay: 0.5
+    # int, wait for this many subscribers on `observations` first (the estimator); 0 = don't
+    # wait. Node default 0; here 1.
+    wait_for_subscribers: 1
+    # s (wall), stop waiting for subscribers after this. Default 10.0; here 30.0.
+    wait_timeout: 30.0
+    # bool, exit after the last observation + linger: the pipeline treats that as the end of
+    # the stream and closes the open nights. Node default false; here true.
+    exit_when_done: true
+    # s (wall), stay up after the last observation. Default 1.0.
+    linger: 1.0
+
+# ---- source B: replay of a rosbag2 bag (`geosync pipeline --bag DIR`) ------------------
+/**/bag_player:
+  ros__parameters:
+    # str, path of the rosbag2 directory (or .mcap/.db3); --bag sets it. Required.
+    bag: ""
+    # bool, play the intact messages of a damaged bag. Default false.
+    allow_damaged: false
+    # dimensionless, replay speed as for sim_sensor. Node default 1.0; here 0.
+    rate: 0.0
+    # bool, publish /clock with the bag time. Default false.
+    publish_clock: false
+    # s (wall), pause before the first message. Default 0.5.
+    start_delay: 0.5
+    # int, subscribers to wait for on every replayed topic. Node default 0; here 1.
+    wait_for_subscribers: 1
+    # s (wall), stop waiting after this. Default 10.0; here 30.0.
+    wait_timeout: 30.0
+    # bool, exit after the last message + linger (end of stream). Default true.
+    exit_when_done: true
+    # s (wall), stay up after the last message. Default 1.0.
+    linger: 1.0
+
+# ---- batch orbit determination ---------------------------------------------------------
+/**/estimator:
+  ros__parameters:
+    night_gap: 10800.0          # s, a silence longer than this separates two nights; > 0 (default 10800.0 = 3 h)
+    nights_per_window: 2        # closed nights per fit window, sliding by one night; >= 1 (default 2)
+    max_future: 86400.0         # s, reject stamps more than this after the newest accepted one (default 86400.0)
+    method: "hybrid"            # state space fitted: "hybrid" | "cartesian" (default "hybrid")
+    forces: "twobody,gravity4x4,sun,moon,srp"  # force-model tokens (default as shown)
+    mass: 1733.4973             # kg, spacecraft mass for SRP (default 1733.4973, TDRS 8)
+    area: 65.65                 # m^2, SRP area (default 65.65)
+    cr: 1.38251                 # reflectivity coefficient C_r, [0, 2] (default 1.38251)
+    step: 60.0                  # s, fixed RK5 step of the fit, [1, 3600] (default 60.0)
+    max_iterations: 25          # batch iteration limit (default 25)
+    shard_index: 0              # this node's shard: crc32(object_id) % shard_count == shard_index (default 0)
+    shard_count: 1              # number of estimator shards, >= 1 (default 1)
+    diagnostics_period: 0.5     # s, /diagnostics period (default 1.0; 0.5 here so the end of a run is seen sooner)
+    site_grace: 5.0             # s (wall), hold an observation of a not yet known site this long for its SensorSite, then reject it as unknown_site; 0 = reject at once, [0, 3600] (default 5.0)
+
+# ---- ephemeris service -----------------------------------------------------------------
+/**/propagator:
+  ros__parameters:
+    forces: "twobody,gravity4x4,sun,moon,srp"  # force-model tokens of the predictions (default as shown)
+    mass: 1733.4973             # kg, spacecraft mass for SRP (default 1733.4973)
+    area: 65.65                 # m^2, SRP area (default 65.65)
+    cr: 1.38251                 # reflectivity coefficient C_r, [0, 2] (default 1.38251)
+    model: "hybrid"             # state space integrated: see geosync_propagator.core.dynamics.MODEL_NAMES (default "hybrid")
+    step: 60.0                  # s, fixed RK5 step, [1, 3600] (default 60.0)
+    max_points: 10000           # largest ephemeris served, points (default 10000)

@@ -26,12 +26,13 @@ def full_force():
                                 mass=1733.4973, area=65.65, cr=1.38251, cache_size=200_000)
 
 
-def test_off_grid_states_match_the_adaptive_reference(full_force):
+@pytest.mark.parametrize("step", [60.0, 600.0])
+def test_off_grid_states_match_the_adaptive_reference(full_force, step):
     model = make_model("hybrid", SiderealClock(G0_TABLE1), full_force.mu)
     x0 = table1_cartesian()
     # both sides of t0, unordered, off the 60 s grid
     t_eval = np.array([-7_000.3, -59.9, 0.0, 17.25, 3_601.7, 43_210.9])
-    ours = propagate_states(model, full_force, x0, t_eval, step=60.0)
+    ours = propagate_states(model, full_force, x0, t_eval, step=step)
     reference = np.empty_like(ours)
     cartesian = make_model("cartesian", SiderealClock(G0_TABLE1), full_force.mu)
     for sign in (-1.0, 1.0):
@@ -40,8 +41,8 @@ def test_off_grid_states_match_the_adaptive_reference(full_force):
         times = t_eval[sel][order]
         reference[np.flatnonzero(sel)[order]] = propagate(
             cartesian, full_force, x0, times, integrator="dop853")
-    # RK5 at 60 s is accurate to ~1e-6 m over a day (paper Fig. 3, our test_dynamics);
-    # the Hermite interpolation adds < 1e-10 m: 1 mm and 1e-7 m/s are generous bounds.
+    # Hybrid RK5 is accurate to ~5e-6 m over a day at 60 s and at 600 s (bench); the
+    # Hermite interpolation adds < 1e-11 m (60 s) / 6e-6 m (600 s): 1 mm, 1e-7 m/s bound it.
     assert np.max(np.abs(ours[:, :3] - reference[:, :3])) < 1e-3
     assert np.max(np.abs(ours[:, 3:] - reference[:, 3:])) < 1e-7
     # at t0 only the cartesian -> hybrid -> cartesian round trip remains (~1e-9 m)

@@ -79,5 +79,5 @@
     area: 65.65                 # m^2, SRP area (default 65.65)
     cr: 1.38251                 # reflectivity coefficient C_r, [0, 2] (default 1.38251)
     model: "hybrid"             # state space integrated: see geosync_propagator.core.dynamics.MODEL_NAMES (default "hybrid")
-    step: 60.0                  # s, fixed RK5 step, [1, 3600] (default 60.0)
+    step: 600.0                 # s, fixed RK5 step, [1, 3600] (default 600.0; 60 for model cartesian)
     max_points: 10000           # largest ephemeris served, points (default 10000)

@@ -4,8 +4,8 @@ The fixed-step integrator only lands on ``t0 + k * step``. For requests at any t
 ephemeris service, observation epochs) the state is propagated on the step grid on both sides
 of ``t0`` and interpolated with a quintic Hermite polynomial that matches position, velocity
 and acceleration at both ends of each step. Its interpolation error is bounded by
-``h^6 / 46080 * max|d^6 r/dt^6|`` (about ``h^6 n^6 r / 46080``, 4e-11 m at GEO for h = 60 s,
-0.3 mm for h = 600 s), far below the integration error.
+``h^6 / 46080 * max|d^6 r/dt^6|`` (about ``h^6 n^6 r / 46080``: 6e-12 m at GEO for h = 60 s,
+6e-6 m for h = 600 s), far below the integration error.
 
 The state transition matrix ``Phi(t, t0) = d x(t) / d x(t0)`` (GCRF Cartesian) is formed by
 central differences of whole propagations, so it contains every force in the model.

@@ -60,7 +60,8 @@ class PredictorConfig:
     model : str
         State space integrated (``dynamics.MODEL_NAMES``), default the paper's hybrid set.
     step : float
-        Fixed RK5 step, s.
+        Fixed RK5 step, s. 600 s suits the hybrid set (2-day error vs the DOP853 reference
+        5e-6 m, bench/bench_propagation.py); the Cartesian model needs 60-75 s for that.
 
     """
 
@@ -69,7 +70,7 @@ class PredictorConfig:
     area: float = 65.65
     cr: float = 1.38251
     model: str = "hybrid"
-    step: float = 60.0
+    step: float = 600.0
 
 
 class Predictor:

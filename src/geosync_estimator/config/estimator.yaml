@@ -5,7 +5,7 @@
     night_gap: 10800.0          # s, a silence longer than this separates two nights; > 0 (default 10800.0 = 3 h)
     nights_per_window: 2        # closed nights per fit window, sliding by one night; >= 1 (default 2)
     max_future: 86400.0         # s, reject stamps more than this after the newest accepted one (default 86400.0)
-    method: "hybrid"            # state space fitted: "hybrid" | "cartesian" (default "hybrid")
+    method: "hybrid"            # state space fitted: "hybrid" | "cartesian" | "both" (one estimate per space) (default "hybrid")
     forces: "twobody,gravity4x4,sun,moon,srp"  # force-model tokens (default as shown)
     mass: 1733.4973             # kg, spacecraft mass for SRP (default 1733.4973, TDRS 8)
     area: 65.65                 # m^2, SRP area (default 65.65)

@@ -46,7 +46,7 @@ from geosync_propagator.core.forces import ForceModel
 from geosync_propagator.core.frames import greenwich_sidereal_angle
 from geosync_propagator.core.observation import Site
 from geosync_propagator.core.prediction import PredictorConfig
-from geosync_propagator.core.timescales import Epoch
+from geosync_propagator.core.timescales import EopRangeError, Epoch
 from geosync_propagator.ros_common import (
     LATCHED_QOS,
     OBSERVATION_KEEP_ALL_QOS,
@@ -72,6 +72,7 @@ from .core.iod import circular_geo_iod
 from .core.measurements import Observations
 from .core.tracking import (
     REASON_BAD_STAMP,
+    REASON_EOP,
     REASONS,
     TrackedObservation,
     TrackingConfig,
@@ -79,7 +80,7 @@ from .core.tracking import (
     Window,
 )
 
-METHODS = ("hybrid", "cartesian")
+METHODS = ("hybrid", "cartesian", "both")  # "both": one fit and one estimate per space
 DIAGNOSTICS_TOPIC = "/diagnostics"
 CLOSE_NIGHTS_SERVICE = "close_nights"
 REJECTION_LOG_PERIOD_S = 5.0
@@ -116,6 +117,7 @@ class EstimatorNode(Node):
         self._method = self._declare("method", "hybrid", f"state space fitted, one of {METHODS}")
         if self._method not in METHODS:
             raise ValueError(f"method {self._method!r} is not one of {METHODS}")
+        self._spaces = ("hybrid", "cartesian") if self._method == "both" else (self._method,)
         self._forces = self._declare("forces", PredictorConfig.forces, "force-model list")
         self._mass = self._declare("mass", PredictorConfig.mass, "kg, spacecraft mass", positive)
         self._area = self._declare("area", PredictorConfig.area, "m^2, SRP area", positive)
@@ -237,6 +239,12 @@ class EstimatorNode(Node):
             self._store.count_rejection(REASON_BAD_STAMP)
             self._log_rejection(msg.object_id, msg.site_id, REASON_BAD_STAMP)
             return
+        try:
+            epoch.eop()  # the fit needs UT1 and polar motion at every observation
+        except EopRangeError:
+            self._store.count_rejection(REASON_EOP)
+            self._log_rejection(msg.object_id, msg.site_id, REASON_EOP)
+            return
         obs = TrackedObservation(msg.object_id, msg.site_id, epoch, msg.azimuth,
                                  msg.elevation, msg.sigma_azimuth, msg.sigma_elevation)
         self._expire_held()
@@ -261,10 +269,11 @@ class EstimatorNode(Node):
             if self._closing:
                 break
             sites = [self._store.sites[o.site_id] for o in window.observations]
-            future = self._worker.submit(self._fit_and_publish, window, sites)
-            with self._lock:
-                self._pending.add(future)
-            future.add_done_callback(self._forget)
+            for space in self._spaces:
+                future = self._worker.submit(self._fit_and_publish, window, sites, space)
+                with self._lock:
+                    self._pending.add(future)
+                future.add_done_callback(self._forget)
         return len(windows)
 
     def _forget(self, future: Future) -> None:
@@ -272,12 +281,12 @@ class EstimatorNode(Node):
             self._pending.discard(future)
 
     # --- fitting (worker thread) ---------------------------------------------------------
-    def _fit_and_publish(self, window: Window, sites: list[Site]) -> None:
+    def _fit_and_publish(self, window: Window, sites: list[Site], space: str) -> None:
         started = time.perf_counter()
         try:
-            estimate, result = self._fit(window, sites)
+            estimate, result = self._fit(window, sites, space)
         except Exception as error:  # noqa: BLE001 - the worker must survive any failure
-            estimate, result = self._failure(window, STATUS_DIVERGED,
+            estimate, result = self._failure(window, space, STATUS_DIVERGED,
                                              f"internal error: {type(error).__name__}: "
                                              f"{error}"), None  # fmt: skip
         outcome = _Outcome(estimate, result, time.perf_counter() - started)
@@ -297,7 +306,8 @@ class EstimatorNode(Node):
         log(f"{window.object_id}: window {window.sequence} ({len(window.observations)} obs): "
             f"{estimate.message} [{outcome.seconds:.2f} s]")
 
-    def _fit(self, window: Window, sites: list[Site]) -> tuple[OrbitEstimate, FitResult | None]:
+    def _fit(self, window: Window, sites: list[Site],
+             space: str) -> tuple[OrbitEstimate, FitResult | None]:
         epoch = window.end
         obs = window.observations
         observations = Observations.build(
@@ -319,16 +329,16 @@ class EstimatorNode(Node):
                            lambda: circular_geo_iod(observations, epoch, force.mu).cartesian))
             result = None
             for name, start in starts:
-                result = fit_batch(observations, self._method, force, epoch, start(),
+                result = fit_batch(observations, space, force, epoch, start(),
                                    self._settings)  # fmt: skip
                 if result.converged:
                     break
                 self.get_logger().warn(f"{window.object_id}: fit from {name} failed: "
                                        f"{result.message}")  # fmt: skip
         except InsufficientDataError as error:
-            return self._failure(window, STATUS_INSUFFICIENT_DATA, str(error)), None
+            return self._failure(window, space, STATUS_INSUFFICIENT_DATA, str(error)), None
         except EstimationError as error:
-            return self._failure(window, STATUS_DIVERGED, str(error)), None
+            return self._failure(window, space, STATUS_DIVERGED, str(error)), None
         return self._estimate(window, result, force), result
 
     def _propagated(self, previous: FitResult, force: ForceModel) -> np.ndarray:
@@ -339,24 +349,24 @@ class EstimatorNode(Node):
                                 step=self._settings.step)[0]  # fmt: skip
 
     # --- messages ------------------------------------------------------------------------
-    def _base(self, window: Window, epoch: Epoch) -> OrbitEstimate:
+    def _base(self, window: Window, epoch: Epoch, space: str) -> OrbitEstimate:
         msg = OrbitEstimate()
         msg.header.stamp = stamp_from_epoch(epoch)
         msg.header.frame_id = "gcrf"
         msg.object_id = window.object_id
-        msg.method = self._method
+        msg.method = space
         msg.window_start = stamp_from_epoch(window.start)
         msg.window_end = stamp_from_epoch(window.end)
         return msg
 
-    def _failure(self, window: Window, status: int, message: str) -> OrbitEstimate:
-        msg = self._base(window, window.end)
+    def _failure(self, window: Window, space: str, status: int, message: str) -> OrbitEstimate:
+        msg = self._base(window, window.end, space)
         msg.status, msg.converged, msg.message = status, False, message
         msg.observations_rejected = len(window.observations)
         return msg
 
     def _estimate(self, window: Window, result: FitResult, force: ForceModel) -> OrbitEstimate:
-        msg = self._base(window, result.epoch)
+        msg = self._base(window, result.epoch, result.method)
         msg.hybrid.header = msg.header
         y = [float(v) for v in result.hybrid]
         (msg.hybrid.longitude, msg.hybrid.delta_a, msg.hybrid.ex, msg.hybrid.ey,

@@ -104,6 +104,8 @@ def test_invalid_parameters_are_rejected_at_start_up(ros_context, parameters, er
         EstimatorNode(context=ros_context, parameter_overrides=overrides)
 
 
+# the 2030 stamp is past pyerfa's leap-second horizon too: its "dubious year" is expected
+@pytest.mark.filterwarnings("ignore:ERFA function:erfa.ErfaWarning")
 def test_bad_observations_are_counted_by_reason_on_the_topic(ros_context):
     graph = _Graph(ros_context, site_grace=0.0)  # unknown sites are rejected at once
     try:
@@ -119,6 +121,7 @@ def test_bad_observations_are_counted_by_reason_on_the_topic(ros_context):
         bad_stamp = _observation(T0 + 300.0)
         bad_stamp.header.stamp.nanosec = 1_500_000_000
         sent.append(bad_stamp)
+        sent.append(_observation(Epoch.from_utc_iso("2030-01-01T00:00:00Z")))  # no EOP yet
         for msg in sent:
             graph.observations.publish(msg)
         store = graph.node._store
@@ -126,12 +129,14 @@ def test_bad_observations_are_counted_by_reason_on_the_topic(ros_context):
         assert store.accepted == 2 and store.out_of_order == 1
         assert store.rejected == {tr.REASON_NON_FINITE: 1, tr.REASON_DUPLICATE: 1,
                                   tr.REASON_UNKNOWN_SITE: 1, tr.REASON_ELEVATION_RANGE: 1,
-                                  tr.REASON_SIGMA: 1, tr.REASON_BAD_STAMP: 1}  # fmt: skip
+                                  tr.REASON_SIGMA: 1, tr.REASON_BAD_STAMP: 1,
+                                  tr.REASON_EOP: 1}  # fmt: skip
         # the counters reach /diagnostics within a period
         graph.diagnostics.clear()
         graph.spin_until(lambda: bool(graph.diagnostics), timeout_s=5.0)
         values = graph.diagnostic_values()
-        assert values["accepted"] == "2" and values["rejected"] == "6"
+        assert values["accepted"] == "2" and values["rejected"] == "7"
+        assert values["rejected.outside_eop_table"] == "1"
         assert values["rejected.non_finite"] == "1" and values["rejected.duplicate"] == "1"
         assert values["rejected.unknown_site"] == "1" and values["fits_run"] == "0"
     finally:
@@ -227,6 +232,31 @@ def test_two_nights_of_noise_free_observations_give_a_converged_estimate(
         assert float(values["last_fit_seconds"]) < elapsed + 1.0
         print(f"fit of {len(epochs)} observations: {values['last_fit_seconds']} s in the "
               f"worker, {elapsed:.2f} s until received")
+    finally:
+        graph.close()
+
+
+def test_method_both_publishes_one_estimate_per_state_space(ros_context, twobody_scenario):
+    sc = twobody_scenario
+    graph = _Graph(ros_context, method="both")
+    try:
+        epochs = [sc.epoch + t for t in sc.times]
+        for k, epoch in enumerate(epochs):
+            graph.observations.publish(_observation(epoch, az=sc.observations.azimuth[k],
+                                                    el=sc.observations.elevation[k]))
+        store = graph.node._store
+        graph.spin_until(lambda: store.accepted == len(epochs))
+        future = graph.peer.create_client(Trigger, CLOSE_NIGHTS_SERVICE).call_async(
+            Trigger.Request())
+        graph.spin_until(future.done)
+        graph.spin_until(lambda: len(graph.estimates) == 2, timeout_s=120.0)
+        by_method = {e.method: e for e in graph.estimates}
+        assert set(by_method) == {"hybrid", "cartesian"}
+        assert all(e.converged for e in graph.estimates)
+        # with exact partials both spaces reach the same least-squares solution
+        positions = [np.array([e.cartesian.position.x, e.cartesian.position.y,
+                               e.cartesian.position.z]) for e in by_method.values()]
+        assert np.linalg.norm(positions[0] - positions[1]) < 0.01  # m
     finally:
         graph.close()
 

@@ -38,9 +38,10 @@ REASON_DUPLICATE = "duplicate"
 REASON_FUTURE = "future_stamp"
 REASON_STALE = "before_retained_history"
 REASON_BAD_STAMP = "bad_stamp"  # counted by the node (a stamp it could not convert)
+REASON_EOP = "outside_eop_table"  # counted by the node (no IERS EOP for the stamp)
 REASONS = (REASON_NON_FINITE, REASON_AZIMUTH_RANGE, REASON_ELEVATION_RANGE, REASON_SIGMA,
            REASON_EMPTY_ID, REASON_UNKNOWN_SITE, REASON_DUPLICATE, REASON_FUTURE,
-           REASON_STALE, REASON_BAD_STAMP)  # fmt: skip
+           REASON_STALE, REASON_BAD_STAMP, REASON_EOP)  # fmt: skip
 
 
 class TrackingConfigError(ValueError):

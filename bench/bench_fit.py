@@ -1,19 +1,41 @@
-"""Wall time per batch fit (hybrid / Cartesian) vs one propagation of the same span.
+"""Wall time per batch fit (hybrid / Cartesian x two-body / full STM) and an Orekit baseline.
 
-Usage: python bench/bench_fit.py [FORCES]   (default "twobody"; the paper's case is
-"gravity4x4,sun,moon,srp"). Zero-noise TDRS 8 / AMOS scenario, ~320 observations.
+Scenario: TDRS 8 (the paper's Table 1) seen from AMOS for two nights, one angle pair every
+180 s (322 observations), 2" Gaussian noise (seed 3), truth from a 60 s RK5 Cowell
+propagation with the chosen force model; every fit starts from the same start ~3 km /
+0.2 m/s off the truth (seed 7) and uses a fresh force model (cold environment memo).
+
+Printed per method: status, iterations, wall time of the fit, wall time of one propagation
+of the same span in the same model at the same step (cold = fresh force model, as the fit
+starts; warm = memo filled), the ratio fit / one cold propagation, and the two goals:
+
+(1) fit time <= (iterations + 1) x one propagation  (ratio to goal <= 1 is met);
+(2) a hybrid fit < 0.5 s.
+
+Then Orekit 13's ``BatchLSEstimator`` (Levenberg-Marquardt; ``NumericalPropagatorBuilder``
+with DormandPrince853 and the same force model; ``AngularAzEl`` from a ``GroundStation`` at
+AMOS with the same sigmas; light time included, no aberration, as ours) on the same
+measurements from the same start: its wall time and the difference between its solution
+and ours. Orekit's Earth frame is ITRF (IERS 2010, its own EOP with tidal corrections),
+ours IAU 2006/2000A from the IERS table: 6e-5 m over 2 days in propagation
+(docs/propagation-study.md); its Sun/Moon are DE440, ours DE421.
+
+Usage: ``.venv/bin/python bench/bench_fit.py [--forces SPEC] [--no-orekit]`` (default
+SPEC "gravity4x4,sun,moon,srp", the paper's; about 1 minute with Orekit).
 """
 
 from __future__ import annotations
 
+import argparse
 import math
 import sys
 import time
 
 import numpy as np
 
-from geosync_estimator.core.batch import BatchSettings, fit_batch, force_cache_size
+from geosync_estimator.core.batch import BatchSettings, FitResult, fit_batch, force_cache_size
 from geosync_estimator.core.measurements import ARCSEC, Observations
+from geosync_estimator.core.state_space import SPACES
 from geosync_propagator.core.dynamics import SiderealClock, make_model
 from geosync_propagator.core.elements import convert
 from geosync_propagator.core.ephemeris import propagate_states
@@ -22,42 +44,196 @@ from geosync_propagator.core.integrators import propagate
 from geosync_propagator.core.observation import Site, predict_azel
 from geosync_propagator.core.timescales import Epoch
 
-SPEC = sys.argv[1] if len(sys.argv) > 1 else "twobody"
 EPOCH = Epoch.from_utc_iso("2005-07-02T00:00:00")
 KEPLER = (42_163_920.3, 0.00027562, math.radians(2.6491), math.radians(263.9230),
-          math.radians(189.3889), math.radians(12.5343))
-SITE = Site.from_degrees(20.7083, -156.2567, 3058.0)
-night = np.arange(6 * 3600.0, 14 * 3600.0 + 1.0, 180.0)
-times = np.concatenate([night, 86_400.0 + night])
+          math.radians(189.3889), math.radians(12.5343))  # Table 1
+SRP = {"mass": 1733.4973, "area": 65.65, "cr": 1.38251}
+SITE = (20.7083, -156.2567, 3058.0)  # AMOS, deg, deg, m (WGS84)
+NOISE_ARCSEC = 2.0
+GOAL_HYBRID_FIT_S = 0.5
+NIGHT = np.arange(6 * 3600.0, 14 * 3600.0 + 1.0, 180.0)
+TIMES = np.concatenate([NIGHT, 86_400.0 + NIGHT])
 
 
-def force_model() -> ForceModel:
-    return ForceModel.from_spec(EPOCH, SPEC, mass=1733.4973, area=65.65, cr=1.38251,
-                                cache_size=force_cache_size(2 * 86_400.0))
+def force_model(spec: str) -> ForceModel:
+    return ForceModel.from_spec(EPOCH, spec, **SRP, cache_size=force_cache_size(2 * 86_400.0))
 
 
-sim_force = force_model()
-truth = convert(np.array(KEPLER), "keplerian", "cartesian", mu=sim_force.mu)
-cowell = make_model("cartesian", SiderealClock(0.0), sim_force.mu)
-epochs = [EPOCH + t for t in times]
-pred = predict_azel(SITE, epochs, lambda eps, off: propagate_states(
-    cowell, sim_force, truth, np.array([e - EPOCH for e in eps]) + off))
-obs = Observations.build(epochs, pred.azimuth, pred.elevation, 2 * ARCSEC, 2 * ARCSEC, SITE)
-start = truth + np.array([2000.0, -1500.0, 1000.0, 0.1, -0.1, 0.05])
-grid = np.arange(0.0, times.max() + 61.0, 60.0)
-print(f"forces {SPEC}, {len(obs)} observations, span {times.max() / 3600:.1f} h")
-for method in ("hybrid", "cartesian"):
-    model = make_model(method, SiderealClock(0.0), sim_force.mu)
-    fresh = force_model()
-    t0 = time.perf_counter()
-    propagate(model, fresh, truth, grid)
-    cold = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    propagate(model, fresh, truth, grid)
-    warm = time.perf_counter() - t0
-    for stm in ("two-body", "full"):
-        res = fit_batch(obs, method, force_model(), EPOCH, start, BatchSettings(stm=stm))
-        err = np.linalg.norm(res.cartesian[:3] - truth[:3])
-        print(f"{method:9s} stm={stm:8s} {res.status_name} it={res.iterations} "
-              f"fit={res.fit_seconds:6.2f} s  1 prop cold/warm={cold:5.2f}/{warm:5.2f} s  "
-              f"ratio fit/cold={res.fit_seconds / cold:5.2f}  |dr|={err:.2e} m")
+def scenario(spec: str) -> tuple[np.ndarray, Observations, np.ndarray]:
+    """Truth (GCRF at EPOCH), noisy observations, start state."""
+    force = force_model(spec)
+    truth = convert(np.array(KEPLER), "keplerian", "cartesian", mu=force.mu)
+    cowell = make_model("cartesian", SiderealClock(0.0), force.mu)
+    epochs = [EPOCH + t for t in TIMES]
+    site = Site.from_degrees(*SITE, "AMOS")
+    pred = predict_azel(site, epochs, lambda eps, off: propagate_states(
+        cowell, force, truth, np.array([e - EPOCH for e in eps]) + off))
+    noise = np.random.default_rng(3).normal(0.0, NOISE_ARCSEC * ARCSEC, (2, TIMES.size))
+    sigma = NOISE_ARCSEC * ARCSEC
+    obs = Observations.build(epochs, pred.azimuth + noise[0], pred.elevation + noise[1],
+                             sigma, sigma, site)  # fmt: skip
+    rng = np.random.default_rng(7)
+    start = truth + np.concatenate([rng.normal(0.0, 3000.0 / math.sqrt(3), 3),
+                                    rng.normal(0.0, 0.2 / math.sqrt(3), 3)])  # fmt: skip
+    return truth, obs, start
+
+
+def one_propagation(spec: str, method: str, step: float, x0: np.ndarray) -> tuple[float, float]:
+    """Wall time (cold, warm) of one propagation over the fit span, s."""
+    force = force_model(spec)
+    model = make_model(method, SiderealClock(0.0), force.mu)
+    grid = np.arange(0.0, TIMES.max() + step + 1.0, step)
+    walls = []
+    for _ in range(2):
+        tic = time.perf_counter()
+        propagate(model, force, x0, grid, step=step)
+        walls.append(time.perf_counter() - tic)
+    return walls[0], walls[1]
+
+
+def ours(spec: str, truth, obs, start) -> dict[tuple[str, str], FitResult]:
+    print(f"forces {spec}, {len(obs)} observations, {NOISE_ARCSEC:g}\" noise, span "
+          f"{TIMES.max() / 3600:.1f} h; default steps: "
+          + ", ".join(f"{n} {c.default_step:g} s" for n, c in SPACES.items()))
+    print(" method    stm       status it  fit(s)  1 prop cold/warm(s)  fit/prop  "
+          "goal1 ratio  |dr| truth(m)")
+    fits = {}
+    for method in ("hybrid", "cartesian"):
+        step = SPACES[method].default_step
+        cold, warm = one_propagation(spec, method, step, truth)
+        for stm in ("two-body", "full"):
+            res = fit_batch(obs, method, force_model(spec), EPOCH, start, BatchSettings(stm=stm))
+            fits[(method, stm)] = res
+            goal = res.fit_seconds / ((res.iterations + 1) * cold)
+            err = np.linalg.norm(res.cartesian[:3] - truth[:3])
+            print(f" {method:9s} {stm:8s}  {res.status_name:3s}   {res.iterations}  "
+                  f"{res.fit_seconds:6.3f}  {cold:6.3f}/{warm:6.3f}        "
+                  f"{res.fit_seconds / cold:5.2f}"
+                  f"     {goal:5.2f} {'MET' if goal <= 1 else 'NOT MET':7s}  {err:7.2f}")
+            sys.stdout.flush()
+    hyb = fits[("hybrid", "two-body")].fit_seconds
+    print(f"goal 2: hybrid two-body-STM fit {hyb:.3f} s, goal < {GOAL_HYBRID_FIT_S} s, ratio to "
+          f"goal {hyb / GOAL_HYBRID_FIT_S:.2f} -> "
+          f"{'MET' if hyb < GOAL_HYBRID_FIT_S else 'NOT MET'}")
+    return fits
+
+
+# --- Orekit ----------------------------------------------------------------------------------
+def orekit_fit(spec: str, obs: Observations, start: np.ndarray, optimizer: str = "lm"):
+    """Orekit BatchLSEstimator on ``obs`` from ``start``; (GCRF state, iterations, wall s)."""
+    from bench_propagation import start_orekit
+
+    provider = start_orekit()
+    from org.hipparchus.geometry.euclidean.threed import Vector3D
+    from org.hipparchus.linear import QRDecomposer
+    from org.hipparchus.optim.nonlinear.vector.leastsquares import (
+        GaussNewtonOptimizer,
+        LevenbergMarquardtOptimizer,
+    )
+    from org.orekit.bodies import CelestialBodyFactory, GeodeticPoint, OneAxisEllipsoid
+    from org.orekit.estimation.leastsquares import BatchLSEstimator
+    from org.orekit.estimation.measurements import AngularAzEl, GroundStation, ObservableSatellite
+    from org.orekit.forces.gravity import HolmesFeatherstoneAttractionModel, ThirdBodyAttraction
+    from org.orekit.forces.radiation import (
+        IsotropicRadiationSingleCoefficient,
+        SolarRadiationPressure,
+    )
+    from org.orekit.frames import FramesFactory, TopocentricFrame
+    from org.orekit.orbits import CartesianOrbit, PositionAngleType
+    from org.orekit.propagation.conversion import (
+        DormandPrince853IntegratorBuilder,
+        NumericalPropagatorBuilder,
+    )
+    from org.orekit.time import AbsoluteDate, TimeScalesFactory
+    from org.orekit.utils import Constants, IERSConventions, PVCoordinates
+
+    from geosync_propagator.core.constants import R_EARTH_SHADOW
+
+    utc = TimeScalesFactory.getUTC()
+    gcrf = FramesFactory.getGCRF()
+    itrf = FramesFactory.getITRF(IERSConventions.IERS_2010, False)
+    date0 = AbsoluteDate(2005, 7, 2, 0, 0, 0.0, utc)
+    orbit = CartesianOrbit(PVCoordinates(Vector3D(*start[:3].tolist()),
+                                         Vector3D(*start[3:].tolist())),
+                           gcrf, date0, provider.getMu())  # fmt: skip
+    builder = NumericalPropagatorBuilder(
+        orbit, DormandPrince853IntegratorBuilder(1e-3, 3600.0, 1e-3), PositionAngleType.TRUE,
+        1.0)
+    builder.setMass(SRP["mass"])
+    tokens = spec.lower().split(",")
+    sun = CelestialBodyFactory.getSun()
+    if any(t.startswith("gravity") for t in tokens):
+        builder.addForceModel(HolmesFeatherstoneAttractionModel(itrf, provider))
+    if "sun" in tokens:
+        builder.addForceModel(ThirdBodyAttraction(sun))
+    if "moon" in tokens:
+        builder.addForceModel(ThirdBodyAttraction(CelestialBodyFactory.getMoon()))
+    if "srp" in tokens:
+        builder.addForceModel(SolarRadiationPressure(
+            sun, OneAxisEllipsoid(R_EARTH_SHADOW, 0.0, itrf),
+            IsotropicRadiationSingleCoefficient(SRP["area"], SRP["cr"])))
+    opt = (LevenbergMarquardtOptimizer() if optimizer == "lm"
+           else GaussNewtonOptimizer(QRDecomposer(1e-11), False))  # fmt: skip
+    estimator = BatchLSEstimator(opt, [builder])
+    estimator.setParametersConvergenceThreshold(1e-3)
+    estimator.setMaxIterations(25)
+    estimator.setMaxEvaluations(40)
+    wgs84 = OneAxisEllipsoid(Constants.WGS84_EARTH_EQUATORIAL_RADIUS,
+                             Constants.WGS84_EARTH_FLATTENING, itrf)  # fmt: skip
+    station = GroundStation(TopocentricFrame(
+        wgs84, GeodeticPoint(math.radians(SITE[0]), math.radians(SITE[1]), SITE[2]), "AMOS"))
+    sat = ObservableSatellite(0)
+    for e, az, el, s_az, s_el in zip(obs.epochs, obs.azimuth, obs.elevation, obs.sigma_azimuth,
+                                     obs.sigma_elevation, strict=True):  # fmt: skip
+        estimator.addMeasurement(AngularAzEl(station, AbsoluteDate(e.utc_iso(9), utc),
+                                             [float(az), float(el)],
+                                             [float(s_az), float(s_el)], [1.0, 1.0], sat))
+    tic = time.perf_counter()
+    props = estimator.estimate()
+    wall = time.perf_counter() - tic
+    pv = props[0].getInitialState().getPVCoordinates(gcrf)
+    p, v = pv.getPosition(), pv.getVelocity()
+    state = np.array([p.getX(), p.getY(), p.getZ(), v.getX(), v.getY(), v.getZ()])
+    return state, int(estimator.getIterationsCount()), wall
+
+
+def orekit_section(spec: str, truth, obs, start, fits) -> None:
+    print("\n== Orekit 13 BatchLSEstimator on the same measurements, same start ==")
+    try:
+        orekit_fit(spec, obs, start)  # JIT warm-up, not timed
+    except Exception as error:  # noqa: BLE001 -- any Orekit failure: skip and say why
+        print(f"Orekit skipped: {type(error).__name__}: {error}")
+        return
+    # Orekit edits no outliers: compare with our fits without k-sigma editing too.
+    plain = {key: fit_batch(obs, key[0], force_model(spec), EPOCH, start,
+                            BatchSettings(stm=key[1], k_sigma=None)) for key in fits}  # fmt: skip
+    for optimizer in ("lm", "gn"):
+        state, iterations, wall = orekit_fit(spec, obs, start, optimizer)
+        name = "Levenberg-Marquardt" if optimizer == "lm" else "Gauss-Newton"
+        print(f"Orekit {name} (DP853, Cartesian): {iterations} iterations, {wall:.3f} s "
+              f"(after JIT warm-up); |dr| truth {np.linalg.norm(state[:3] - truth[:3]):.2f} m")
+        for key, res in fits.items():
+            same = plain[key]
+            dr = np.linalg.norm(same.cartesian[:3] - state[:3])
+            dv = np.linalg.norm(same.cartesian[3:] - state[3:])
+            edit = np.linalg.norm(res.cartesian[:3] - state[:3])
+            print(f"   ours {key[0]:9s} {key[1]:8s} - Orekit: no editing |dr| {dr:.3e} m, "
+                  f"|dv| {dv:.3e} m/s (3-sigma editing, {res.observations_rejected} rejected: "
+                  f"|dr| {edit:.2f} m); our wall {same.fit_seconds:.3f} s = "
+                  f"{same.fit_seconds / wall:.2f} x Orekit")
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--forces", default="gravity4x4,sun,moon,srp")
+    parser.add_argument("--no-orekit", action="store_true")
+    args = parser.parse_args(argv)
+    truth, obs, start = scenario(args.forces)
+    fits = ours(args.forces, truth, obs, start)
+    if not args.no_orekit:
+        orekit_section(args.forces, truth, obs, start, fits)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

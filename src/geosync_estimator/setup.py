@@ -32,5 +32,8 @@ setup(
         "geosync.commands": [
             "fit = geosync_estimator.cli_fit:register",
         ],
+        "geosync.studies": [
+            "estimation = geosync_estimator.cli_study:add_study",
+        ],
     },
 )

@@ -104,6 +104,9 @@ def test_design_matrix_vs_finite_differences(space_name, wrap):
     rel = np.abs(h_an - h_fd) / scale
     assert np.median(rel) < 1e-7
     assert rel.max() < 1e-5
+    # The batch's vectorised form: Hermite-interpolated d(r)/d(y0) from node Jacobians.
+    h_vec = d_pos @ traj.position_sensitivity_at(t_tr)
+    assert np.abs(h_vec - h_an).max() / scale.max() < 1e-9
 
 
 def test_hybrid_two_body_a_matrix_vs_finite_differences():

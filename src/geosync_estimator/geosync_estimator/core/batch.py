@@ -85,8 +85,11 @@ class BatchSettings:
     ----------
     stm : {"two-body", "full"}
         A matrix of the variational equation (``stm`` module).
-    step : float
-        Fixed RK5 step [s] (the paper: 60 s).
+    step : float or None
+        Fixed RK5 step [s]. None (default): the state space's ``default_step``, 600 s for
+        the hybrid set (its elements change slowly; 600 s stays within 4e-6 m of the
+        reference over two days and the fit within 1 mm of the 60 s fit, tested) and
+        60 s for Cartesian (the paper's step; Cartesian needs it).
     max_iterations : int
         Iteration limit (each iteration is one propagation).
     step_tol : float
@@ -117,7 +120,7 @@ class BatchSettings:
     """
 
     stm: str = "two-body"
-    step: float = 60.0
+    step: float | None = None
     max_iterations: int = 25
     step_tol: float = 1e-3
     rms_rtol: float = 1e-4
@@ -136,7 +139,7 @@ class BatchSettings:
     def __post_init__(self) -> None:
         if self.stm not in STM_KINDS:
             raise EstimationError(f"stm must be one of {STM_KINDS}", self.stm)
-        if not self.step > 0.0:
+        if self.step is not None and not self.step > 0.0:
             raise EstimationError("step must be positive", self.step)
         if self.max_iterations < 1:
             raise EstimationError("max_iterations must be >= 1", self.max_iterations)
@@ -282,6 +285,7 @@ def fit_batch(
     clock = SiderealClock(greenwich_sidereal_angle(epoch0, eop_policy=force.eop_policy))
     space = make_space(space_name, clock, force.mu)
     hybrid = make_space("hybrid", clock, force.mu)
+    step = settings.step if settings.step is not None else space.default_step
     t0 = epoch - epoch0
     t_obs = np.array([e - epoch0 for e in observations.epochs])
     try:
@@ -311,17 +315,12 @@ def fit_batch(
 
     def evaluate(params: NDArray[np.float64]) -> _Evaluation:
         traj = propagate_trajectory(space, force, epoch0, params[:6], t0, t_lo, t_hi,
-                                    stm=settings.stm, step=settings.step)  # fmt: skip
+                                    stm=settings.stm, step=step)  # fmt: skip
         pred = geometry.predict(traj.provider, settings.aberration)
         computed = np.stack([pred.azimuth, pred.elevation], axis=1)
         design = np.zeros((len(observations), 2, n_par))
         t_tr = t_obs - pred.light_time
-        phi = traj.stm_at(t_tr)
-        d_pos = azel_wrt_position(pred)
-        for k in range(len(observations)):
-            jac = space.cartesian_jacobian(
-                t_tr[k], space.from_cartesian(t_tr[k], pred.state_transmit[k]))
-            design[k, :, :6] = d_pos[k] @ jac[0:3] @ phi[k]
+        design[:, :, :6] = azel_wrt_position(pred) @ traj.position_sensitivity_at(t_tr)
         if settings.solve_biases:
             bias = params[6:].reshape(n_sites, 2)[observations.site_index]
             computed = computed + bias

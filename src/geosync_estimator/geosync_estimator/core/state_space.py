@@ -38,6 +38,8 @@ class StateSpace:
     name = ""
     components: tuple[str, ...] = ()
     fd_steps: Vector = np.zeros(6)  # forward-difference steps for the numerical A matrix
+    a_first_row_only = False  # the two-body A has non-zeros in its first row only
+    default_step = 60.0  # s, fixed RK5 step of the batch (BatchSettings.step=None)
 
     def __init__(self, clock: SiderealClock, mu: float) -> None:
         self.clock = clock
@@ -64,6 +66,10 @@ class StateSpace:
         """Return A = d(rates)/d(state) of the two-body problem, (6, 6)."""
         raise NotImplementedError
 
+    def two_body_stm_rate(self, t: float, y: Vector, phi: Matrix) -> Matrix:
+        """``A(t, y) @ phi`` with the two-body A, (6, 6); spaces may override it (cheaper)."""
+        return self.two_body_a(t, y) @ phi
+
     def add(self, y: Vector, dy: Vector) -> Vector:
         """``y + dy`` kept in the set's domain conventions."""
         return np.asarray(y, dtype=np.float64) + dy
@@ -80,6 +86,10 @@ class HybridSpace(StateSpace):
     components = COMPONENTS["hybrid"]
     # 1e-7 of each element is ~4 m at GEO: truncation ~1e-7 relative, round-off ~1e-9.
     fd_steps = np.full(6, 1e-7)
+    a_first_row_only = True
+    # The elements change slowly: 600 s RK5 steps stay within 4e-6 m of the reference over
+    # two days (bench/bench_propagation.py; the paper's Fig. 8), 10x fewer force calls.
+    default_step = 600.0
 
     def cartesian_jacobian(self, t: float, y: Vector) -> Matrix:
         """``jacobians.cartesian_wrt_hybrid`` (top rows: the paper's dR_ECI/dX, Eq. 18)."""
@@ -125,13 +135,27 @@ class CartesianSpace(StateSpace):
     def two_body_a(self, t: float, y: Vector) -> Matrix:
         """``[[0, I], [mu/r^3 (3 u u^T - I), 0]]`` with ``u = r/|r|``."""
         r = np.asarray(y[0:3], dtype=np.float64)
-        rn = math.sqrt(float(r @ r))
-        u = r / rn
-        out = np.zeros((6, 6))
-        out[0:3, 3:6] = np.eye(3)
-        out[3:6, 0:3] = self.mu / rn**3 * (3.0 * np.outer(u, u) - np.eye(3))
+        rn2 = float(r @ r)
+        k = self.mu / (rn2 * math.sqrt(rn2))
+        out = _CARTESIAN_A_TEMPLATE.copy()
+        grad = (3.0 * k / rn2) * (r[:, None] * r[None, :])
+        grad[_DIAG3] -= k
+        out[3:6, 0:3] = grad
         return out
 
+    def two_body_stm_rate(self, t: float, y: Vector, phi: Matrix) -> Matrix:
+        """``[[Phi_v], [G Phi_r]]`` with ``G Phi_r = 3 k r (r^T Phi_r) / r^2 - k Phi_r``."""
+        r = np.asarray(y[0:3], dtype=np.float64)
+        rn2 = float(r @ r)
+        k = self.mu / (rn2 * math.sqrt(rn2))
+        out = np.empty((6, 6))
+        out[0:3] = phi[3:6]
+        out[3:6] = (3.0 * k / rn2) * np.outer(r, r @ phi[0:3]) - k * phi[0:3]
+        return out
+
+
+_CARTESIAN_A_TEMPLATE = np.block([[np.zeros((3, 3)), np.eye(3)], [np.zeros((3, 6))]])
+_DIAG3 = (np.arange(3), np.arange(3))
 
 SPACES = {"hybrid": HybridSpace, "cartesian": CartesianSpace}
 

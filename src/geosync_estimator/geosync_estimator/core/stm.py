@@ -17,10 +17,23 @@ jointly with the variational equation (the paper's Eq. 9)::
   and changes by ~n h = 4e-3 of itself over a 60 s step, so holding it costs ~4e-8
   relative in A, and the full STM costs six extra rate evaluations per step, not per stage.
 
+Hybrid two-body STM in closed form. The two-body A of the hybrid set has only its first
+row (``lambda' = h / r(s)^2 - omega_E`` with ``s = lambda + G(t)``; the other five
+elements are constant), so ``Phi`` is the identity except its first row ``phi``, which obeys
+the scalar equations ``phi_0' = A_00 phi_0`` and ``phi_j' = A_00 phi_j + A_0j`` (j >= 1),
+i.e. ``phi_0(t) = exp(int A_00)`` and ``phi_j(t) = phi_0(t) int_t0^t A_0j / phi_0``. On an
+unperturbed orbit ``phi_0 = ds(t)/ds(t0) = s'(t)/s'(t0) = r(t0)^2 / r(t)^2`` (an
+autonomous 1-D flow) and ``phi_1 ~ -3/2 n (t - t0)`` (the drift a delta_a error causes).
+Along the perturbed trajectory (the paper's choice) the 6 first-row equations are
+integrated with the state (12 equations instead of 42, no 6x6 products); ``first_row=False``
+integrates the full 6x6 equation, which must give the same matrix (tested).
+
 Off the grid (observation and light-time transmit times) the GCRF state is a quintic
 Hermite interpolant of position, velocity and acceleration (``ephemeris.quintic_hermite``;
-error ~4e-11 m at GEO with 60 s steps) and Phi a cubic Hermite interpolant of Phi and
-``A Phi`` (error ~ h^4 n^4 / 384 ~ 1e-12 relative).
+error ~4e-11 m at GEO with 60 s steps, ~ r (n h)^6 / 46080 ~ 6e-6 m with 600 s) and Phi a
+cubic Hermite interpolant of Phi and ``A Phi`` (error ~ (n h)^4 / 384: 1e-12 relative at
+60 s, 1e-8 at 600 s). The force environment of all RK5 stage times is computed up front
+with ``force.prepare`` (one vectorised ERFA / ephemeris pass per integration leg).
 """
 
 from __future__ import annotations
@@ -72,8 +85,10 @@ class Trajectory:
 
     """
 
-    def __init__(self, epoch0: Epoch, t0: float, step: float, nodes, states, accel, elements,
-                 phi, phi_dot) -> None:  # fmt: skip
+    def __init__(self, space: StateSpace, epoch0: Epoch, t0: float, step: float, nodes, states,
+                 accel, elements, phi, phi_dot) -> None:  # fmt: skip
+        self.space = space
+        self._sens = np.full((nodes.size, 6, 6), np.nan)  # d(GCRF state)/d(y0), lazily
         self.epoch0 = epoch0
         self.t0 = t0
         self.step = step
@@ -113,6 +128,32 @@ class Trajectory:
         return (h00 * self.phi[idx] + h10 * h * self._phi_dot[idx]
                 + h01 * self.phi[idx + 1] + h11 * h * self._phi_dot[idx + 1])  # fmt: skip
 
+    def position_sensitivity_at(self, t: ArrayLike) -> NDArray[np.float64]:
+        """d(GCRF position(t))/d(state(t0)) (N, 3, 6), m per unit of the state, cubic Hermite.
+
+        At the nodes ``S = J(t_i, y_i) Phi_i`` (``J = space.cartesian_jacobian``) gives both
+        the value ``dr/dy0`` (top rows) and its time derivative ``dv/dy0`` (bottom rows), so
+        one Jacobian per node bracketing an observation replaces one per observation
+        (interpolation error ~ (n h)^4 / 384: 1e-8 relative at 600 s). With the two-body
+        STM ``dv/dy0`` is the same approximation as ``dr/dy0``.
+        """
+        t = np.asarray(t, dtype=np.float64).reshape(-1)
+        idx, s = self._locate(t)
+        need = np.unique(np.concatenate([idx, idx + 1]))
+        need = need[np.isnan(self._sens[need, 0, 0])]
+        for i in need.tolist():
+            jac = self.space.cartesian_jacobian(float(self.nodes[i]), self.elements[i])
+            self._sens[i] = jac @ self.phi[i]
+        s = s[:, None, None]
+        h = self.step
+        h00 = (1 + 2 * s) * (1 - s) ** 2
+        h10 = s * (1 - s) ** 2
+        h01 = s * s * (3 - 2 * s)
+        h11 = s * s * (s - 1)
+        left, right = self._sens[idx], self._sens[idx + 1]
+        return (h00 * left[:, :3] + h10 * h * left[:, 3:]
+                + h01 * right[:, :3] + h11 * h * right[:, 3:])  # fmt: skip
+
     def provider(self, epochs: Sequence[Epoch], offsets_s: Vector) -> Vector:
         """``observation.StateProvider``: GCRF states at ``epochs[k] + offsets_s[k]``."""
         t = np.array([e - self.epoch0 for e in epochs]) + offsets_s
@@ -140,6 +181,7 @@ def propagate_trajectory(
     *,
     stm: StmKind = "two-body",
     step: float = 60.0,
+    first_row: bool = True,
 ) -> Trajectory:
     """Propagate ``y0`` (state space, at t0) over [t_lo, t_hi] with its STM.
 
@@ -148,7 +190,9 @@ def propagate_trajectory(
     space : StateSpace
         Parametrisation and model.
     force : ForceModel
-        Perturbations (its ``mu`` must be the space's).
+        Perturbations (its ``mu`` must be the space's). If it has ``prepare`` (the
+        ``ForceModel`` has), the environment of every RK5 stage time is computed in one
+        vectorised pass before each integration leg.
     epoch0 : Epoch
         The force model's reference epoch (``t`` = seconds since it).
     y0 : array_like (6,)
@@ -158,7 +202,12 @@ def propagate_trajectory(
     stm : {"two-body", "full"}
         A matrix of the variational equation (module docstring).
     step : float
-        Fixed RK5 step, s (the paper: 60 s).
+        Fixed RK5 step, s (the paper: 60 s; hybrid elements tolerate 600 s).
+    first_row : bool
+        With ``stm="two-body"`` in a space whose two-body A has only its first row
+        (``space.a_first_row_only``, the hybrid set), integrate only the first row of Phi
+        (6 instead of 36 equations, module docstring); False integrates the full 6x6
+        equation (kept to verify the reduced one).
 
     """
     if stm not in STM_KINDS:
@@ -166,46 +215,79 @@ def propagate_trajectory(
     model = space.model
     y0 = np.asarray(y0, dtype=np.float64)
     steps = space.fd_steps
+    reduced = stm == "two-body" and first_row and space.a_first_row_only
 
     held: dict[int, Vector] = {}
+    node_rates: dict[int, Vector] = {}  # stage-0 rates, by node index relative to t0
 
     def a_matrix(t: float, y: Vector, f0: Vector) -> Vector:
         a2b = space.two_body_a(t, y)
-        if stm == "two-body":
-            return a2b
         key = math.floor(abs(t - t0) / step + 1e-9) * (1 if t >= t0 else -1)
         if key not in held:
             held.clear()
             held[key] = _numerical_a(model, force, t, y, f0, steps) - a2b
         return a2b + held[key]
 
+    def phi_rate(t: float, y: Vector, f0: Vector, phi: Vector) -> Vector:
+        if stm == "two-body":
+            return space.two_body_stm_rate(t, y, phi)
+        return a_matrix(t, y, f0) @ phi
+
+    def rates(t: float, y: Vector) -> Vector:
+        f0 = model.rates(t, y, force)
+        k = (t - t0) / step
+        if abs(k - round(k)) < 1e-9:
+            node_rates[round(k)] = f0
+        return f0
+
     def rhs(t: float, z: Vector) -> Vector:
         y = z[:6]
-        f0 = model.rates(t, y, force)
+        f0 = rates(t, y)
         out = np.empty(42)
         out[:6] = f0
-        out[6:] = (a_matrix(t, y, f0) @ z[6:].reshape(6, 6)).reshape(36)
+        out[6:] = phi_rate(t, y, f0, z[6:].reshape(6, 6)).reshape(36)
+        return out
+
+    def rhs_row(t: float, z: Vector) -> Vector:
+        # Phi = I except row 0 (= z[6:12]); (A Phi)[0] = A00 Phi[0] + A[0] with A[0, 0] -> 0
+        out = np.empty(12)
+        out[:6] = rates(t, z[:6])
+        a0 = space.two_body_a(t, z[:6])[0]
+        out[6:] = a0[0] * z[6:]
+        out[7:] += a0[1:]
         return out
 
     nodes = step_grid(t0, min(t0, t_lo) - step, max(t0, t_hi) + step, step)
-    z0 = np.concatenate([y0, np.eye(6).reshape(36)])
+    if reduced:
+        f, z0 = rhs_row, np.concatenate([y0, [1.0, 0, 0, 0, 0, 0]])
+    else:
+        f, z0 = rhs, np.concatenate([y0, np.eye(6).reshape(36)])
+    prepare = getattr(force, "prepare", None)
     k0 = int(np.argmin(np.abs(nodes - t0)))
-    z = np.empty((nodes.size, 42))
-    _, back = rk5_fixed(rhs, t0, z0, -step, k0)
-    _, ahead = rk5_fixed(rhs, t0, z0, step, nodes.size - 1 - k0)
+    z = np.empty((nodes.size, z0.size))
+    _, back = rk5_fixed(f, t0, z0, -step, k0, prepare=prepare)
+    _, ahead = rk5_fixed(f, t0, z0, step, nodes.size - 1 - k0, prepare=prepare)
     z[: k0 + 1] = back[::-1]
     z[k0:] = ahead
     elements = z[:, :6]
-    phi = z[:, 6:].reshape(-1, 6, 6)
+    if reduced:
+        phi = np.tile(np.eye(6), (nodes.size, 1, 1))
+        phi[:, 0, :] = z[:, 6:]
+    else:
+        phi = z[:, 6:].reshape(-1, 6, 6)
     states = np.empty((nodes.size, 6))
     accel = np.empty((nodes.size, 3))
     phi_dot = np.empty_like(phi)
+    cowell = space.name == "cartesian"
     for i, (t, y) in enumerate(zip(nodes.tolist(), elements, strict=True)):
         x = space.to_cartesian(t, y)
         states[i] = x
-        accel[i] = force.acceleration(t, x[:3], x[3:])
-        phi_dot[i] = a_matrix(t, y, model.rates(t, y, force)) @ phi[i]
-    return Trajectory(epoch0, t0, step, nodes, states, accel, elements, phi, phi_dot)
+        f0 = node_rates.get(i - k0)
+        if f0 is None and (stm == "full" or cowell):  # the two end nodes
+            f0 = model.rates(t, y, force)
+        accel[i] = f0[3:6] if cowell else force.acceleration(t, x[:3], x[3:])
+        phi_dot[i] = phi_rate(t, y, f0, phi[i])
+    return Trajectory(space, epoch0, t0, step, nodes, states, accel, elements, phi, phi_dot)
 
 
 def propagate_covariance(phi: NDArray[np.float64], covariance0: ArrayLike) -> Vector:

@@ -1,0 +1,142 @@
+"""Hybrid two-body STM structure, large hybrid steps, a priori information and LM damping."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from geosync_estimator.core.batch import STATUS_OK, BatchSettings, fit_batch, force_cache_size
+from geosync_estimator.core.state_space import make_space
+from geosync_estimator.core.stm import propagate_trajectory
+from geosync_propagator.core.dynamics import SiderealClock
+from geosync_propagator.core.forces import ForceModel
+from geosync_propagator.core.frames import greenwich_sidereal_angle
+from geosync_propagator.core.timescales import Epoch
+
+Y_HYBRID = np.array([3.239042, 2e-6, 2.03e-4, -6.17e-5, -2.2723e-2, -2.496e-3])  # Table 3
+
+
+def _space_force(spec: str = "twobody"):
+    epoch = Epoch.from_utc_iso("2005-07-02T00:00:00")
+    force = ForceModel.from_spec(epoch, spec, mass=1733.4973, area=65.65, cr=1.38251,
+                                 cache_size=force_cache_size(86_400.0, 600.0))
+    clock = SiderealClock(greenwich_sidereal_angle(epoch))
+    return epoch, force, make_space("hybrid", clock, force.mu)
+
+
+@pytest.mark.parametrize("spec", ["twobody", "gravity4x4,sun,moon,srp"])
+def test_first_row_stm_equals_full_variational_equation(spec):
+    """Phi of the 6 first-row equations = Phi of the 36-equation form (same A, same RK5)."""
+    epoch, force, space = _space_force(spec)
+    kw = {"stm": "two-body", "step": 600.0}
+    fast = propagate_trajectory(space, force, epoch, Y_HYBRID, 0.0, -3600.0, 86_400.0, **kw)
+    slow = propagate_trajectory(space, force, epoch, Y_HYBRID, 0.0, -3600.0, 86_400.0,
+                                first_row=False, **kw)  # fmt: skip
+    assert np.allclose(fast.elements, slow.elements, rtol=0.0, atol=1e-15)
+    scale = np.abs(slow.phi).max(axis=0)  # per entry: phi_01 grows to ~3/2 n t ~ 1e1
+    assert np.all(np.abs(fast.phi - slow.phi) <= 1e-12 * np.maximum(scale, 1.0))
+    assert np.allclose(fast.phi[:, 1:], np.eye(6)[1:], rtol=0.0, atol=0.0)
+    t = np.linspace(-3000.0, 86_000.0, 37)
+    assert np.allclose(fast.stm_at(t), slow.stm_at(t), rtol=0.0, atol=1e-11)
+
+
+def test_first_row_closed_form_two_body():
+    """Unperturbed: phi_00 = r(t0)^2 / r(t)^2 and phi_01 ~ -3/2 n (t - t0) (stm docstring);
+    the whole row against central differences of the propagated longitude."""
+    epoch, force, space = _space_force()
+    traj = propagate_trajectory(space, force, epoch, Y_HYBRID, 0.0, 0.0, 86_400.0, step=600.0)
+    r = np.linalg.norm(traj.states[:, :3], axis=1)
+    r0 = np.linalg.norm(space.to_cartesian(0.0, Y_HYBRID)[:3])
+    assert np.allclose(traj.phi[:, 0, 0], (r0 / r) ** 2, rtol=0.0, atol=1e-10)
+    n = math.sqrt(force.mu / 42_164_172.0**3)
+    dt = traj.nodes - traj.t0
+    assert np.allclose(traj.phi[:, 0, 1], -1.5 * n * dt, rtol=2e-2, atol=1e-3)
+    fd = np.empty((traj.nodes.size, 6))
+    for j in range(6):
+        d = np.zeros(6)
+        d[j] = 1e-7
+        up, dn = (propagate_trajectory(space, force, epoch, Y_HYBRID + s * d, 0.0, 0.0,
+                                       86_400.0, step=600.0).elements[:, 0]
+                  for s in (1.0, -1.0))  # fmt: skip
+        fd[:, j] = (up - dn) / 2e-7
+    assert np.abs(traj.phi[:, 0, :] - fd).max() < 1e-6
+
+
+def test_hybrid_600_s_fit_matches_60_s_fit(twobody_noisy, start_factory):
+    """The hybrid default step (600 s) changes the two-night solution by < 1 mm."""
+    sc = twobody_noisy
+    start = start_factory(sc.truth)
+    fits = [fit_batch(sc.observations, "hybrid", sc.force, sc.epoch, start,
+                      BatchSettings(step=step, step_tol=1e-5)) for step in (None, 60.0)]
+    assert all(f.converged for f in fits)
+    assert np.linalg.norm(fits[0].cartesian[:3] - fits[1].cartesian[:3]) < 1e-3
+    assert np.linalg.norm(fits[0].cartesian[3:] - fits[1].cartesian[3:]) < 1e-7
+
+
+@pytest.mark.slow
+def test_hybrid_600_s_fit_matches_60_s_fit_full_force(full_noisy, start_factory):
+    sc = full_noisy
+    start = start_factory(sc.truth)
+    fits = [fit_batch(sc.observations, "hybrid", sc.force, sc.epoch, start,
+                      BatchSettings(step=step, step_tol=1e-5)) for step in (None, 60.0)]
+    assert all(f.converged for f in fits)
+    assert np.linalg.norm(fits[0].cartesian[:3] - fits[1].cartesian[:3]) < 1e-3
+
+
+def test_apriori_information_pulls_toward_apriori(twobody_noisy, start_factory):
+    """A priori covariance = information: a tight prior pins the solution at the prior and
+    shrinks the covariance below it; a loose prior leaves the data-only solution."""
+    sc = twobody_noisy
+    start = start_factory(sc.truth)
+    free = fit_batch(sc.observations, "cartesian", sc.force, sc.epoch, start)
+    prior = sc.truth + np.array([30.0, -20.0, 10.0, 2e-3, -1e-3, 1e-3])
+    tight = np.diag([1e-2] * 3 + [1e-8] * 3)  # 10 cm, 0.1 mm/s
+    pinned = fit_batch(sc.observations, "cartesian", sc.force, sc.epoch, start,
+                       apriori_covariance=tight, apriori_cartesian=prior)  # fmt: skip
+    assert pinned.converged
+    assert np.linalg.norm(pinned.cartesian[:3] - prior[:3]) < 0.5
+    assert np.all(np.diag(pinned.covariance) <= np.diag(tight))
+    loose = fit_batch(sc.observations, "cartesian", sc.force, sc.epoch, start,
+                      apriori_covariance=np.diag([1e12] * 3 + [1e6] * 3),
+                      apriori_cartesian=prior)  # fmt: skip
+    assert np.linalg.norm(loose.cartesian[:3] - free.cartesian[:3]) < 1e-2
+    # information adds: P^-1 = P_data^-1 + P_ap^-1 (in the same space, linear problem)
+    mid = np.diag([100.0**2] * 3 + [0.01**2] * 3)
+    fused = fit_batch(sc.observations, "cartesian", sc.force, sc.epoch, start,
+                      apriori_covariance=mid, apriori_cartesian=prior)  # fmt: skip
+    expect = np.linalg.inv(np.linalg.inv(free.covariance) + np.linalg.inv(mid))
+    assert np.allclose(fused.covariance, expect, rtol=1e-3, atol=0.0)
+    with pytest.raises(ValueError, match="positive definite"):
+        fit_batch(sc.observations, "cartesian", sc.force, sc.epoch, start,
+                  apriori_covariance=-np.eye(6))  # fmt: skip
+
+
+def test_levenberg_marquardt_path(twobody_noisy, twobody_scenario, start_factory):
+    """LM reaches the Gauss-Newton minimum; from a 40 deg longitude start it converges in the
+    hybrid space with a non-increasing cost, and in Cartesian (where Gauss-Newton diverges,
+    test_diverging_start_reported_as_diverged) it rejects every cost increase instead."""
+    sc = twobody_noisy
+    start = start_factory(sc.truth)
+    gn = fit_batch(sc.observations, "hybrid", sc.force, sc.epoch, start,
+                   BatchSettings(step_tol=1e-5))  # fmt: skip
+    lm = fit_batch(sc.observations, "hybrid", sc.force, sc.epoch, start,
+                   BatchSettings(levenberg_marquardt=True, step_tol=1e-5))  # fmt: skip
+    assert gn.converged and lm.converged
+    assert np.linalg.norm(gn.cartesian[:3] - lm.cartesian[:3]) < 1e-3
+    far = twobody_scenario
+    c, s = math.cos(math.radians(40.0)), math.sin(math.radians(40.0))
+    rot = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1.0]])
+    start = np.concatenate([rot @ far.truth[:3] * 1.02, rot @ far.truth[3:]])
+    for space, iterations in (("hybrid", 40), ("cartesian", 6)):
+        res = fit_batch(far.observations, space, far.force, far.epoch, start,
+                        BatchSettings(levenberg_marquardt=True, max_iterations=iterations,
+                                      k_sigma=None))  # fmt: skip
+        assert all(b <= a * (1 + 1e-12) for a, b in zip(res.history, res.history[1:],
+                                                        strict=False))  # fmt: skip
+        if space == "hybrid":
+            assert res.status == STATUS_OK, res.message
+            assert np.linalg.norm(res.cartesian[:3] - far.truth[:3]) < 1e-2
+        else:
+            assert res.status != STATUS_OK and res.history[-1] <= res.history[0]

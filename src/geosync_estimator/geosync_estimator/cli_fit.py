@@ -1,7 +1,10 @@
-"""``geosync fit``: batch orbit fit of angles-only observations from a CSV file.
+"""``geosync fit``: batch orbit fit of angles-only observations from a CSV file or a bag.
 
 CSV header ``utc,azimuth,elevation[,sigma_azimuth,sigma_elevation]``: ISO UTC reception
-epochs and angles in rad (azimuth from north toward east). Prints one JSON object.
+epochs and angles in rad (azimuth from north toward east); the site comes from ``--site``.
+A directory is read as a rosbag2 of ``/observations`` and ``/sensor_sites`` (through
+``geosync_sim_sensor.core.bag_io``, which checks its integrity): the sites come from the bag,
+``--object`` picks the object when the bag holds several. Prints one JSON object.
 """
 
 from __future__ import annotations
@@ -9,6 +12,7 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import os
 import time
 
 import numpy as np
@@ -46,6 +50,35 @@ def read_observations(path: str, site: Site, sigma_arcsec: float) -> Observation
         column("sigma_azimuth") if has_sigma else default,
         column("sigma_elevation") if has_sigma else default, site,
     )
+
+
+def read_bag_observations(path: str, object_id: str | None) -> Observations:
+    """Observations of one object from the rosbag2 directory ``path`` (module docstring)."""
+    try:  # the bag reader lives in geosync_sim_sensor (which already depends on us at run time)
+        from geosync_sim_sensor.core.bag_io import read_bag
+    except ImportError as err:
+        raise ValueError(f"reading the bag {path} needs geosync_sim_sensor installed") from err
+
+    contents = read_bag(path)
+    contents.raise_if_damaged()
+    objects = sorted({o.object_id for o in contents.observations})
+    if object_id is None:
+        if len(objects) != 1:
+            raise ValueError(f"{path}: holds objects {objects}; choose one with --object")
+        object_id = objects[0]
+    records = [o for o in contents.observations if o.object_id == object_id]
+    if not records:
+        raise ValueError(f"{path}: no observations of {object_id!r} (objects: {objects})")
+    sites = {s.site_id: Site(s.latitude, s.longitude, s.height, s.site_id)
+             for s in contents.sites}  # fmt: skip
+    unknown = sorted({o.site_id for o in records} - set(sites))
+    if unknown:
+        raise ValueError(f"{path}: observations from sites without a SensorSite: {unknown}")
+    return Observations.build(
+        [Epoch.from_utc_posix(o.stamp_sec, o.stamp_nanosec) for o in records],
+        [o.azimuth for o in records], [o.elevation for o in records],
+        [o.sigma_azimuth for o in records], [o.sigma_elevation for o in records],
+        [sites[o.site_id] for o in records])
 
 
 def _parse_site(text: str) -> Site:
@@ -103,8 +136,12 @@ def _plot(result: FitResult, obs: Observations, path: str) -> None:
 
 def _cmd_fit(args: argparse.Namespace) -> int:
     started = time.perf_counter()
-    site = _parse_site(args.site)
-    obs = read_observations(args.observations, site, args.sigma)
+    if os.path.isdir(args.observations):
+        obs = read_bag_observations(args.observations, args.object)
+    elif args.site is None:
+        raise ValueError("--site is needed with a CSV file (a bag carries its sites)")
+    else:
+        obs = read_observations(args.observations, _parse_site(args.site), args.sigma)
     epoch = Epoch.from_utc_iso(args.epoch) if args.epoch else min(obs.epochs)
     span = max(abs(e - epoch) for e in obs.epochs) + max(e - min(obs.epochs) for e in obs.epochs)
     force = ForceModel.from_spec(epoch, args.forces, mass=args.mass, area=args.area, cr=args.cr,
@@ -128,9 +165,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     """Add ``geosync fit`` to the top-level sub-commands."""
     p = subparsers.add_parser("fit", help="batch-fit an orbit to az/el observations (JSON)")
     p.add_argument("--observations", required=True, metavar="PATH",
-                   help="CSV: utc,azimuth,elevation[,sigma_azimuth,sigma_elevation] (rad)")
-    p.add_argument("--site", required=True, metavar="LAT_DEG,LON_DEG,HEIGHT_M",
-                   help="WGS84 geodetic site, degrees (east positive) and metres")
+                   help="CSV utc,azimuth,elevation[,sigma_azimuth,sigma_elevation] (rad), "
+                        "or a rosbag2 directory")
+    p.add_argument("--site", metavar="LAT_DEG,LON_DEG,HEIGHT_M",
+                   help="WGS84 geodetic site of a CSV, degrees (east positive) and metres")
+    p.add_argument("--object", help="object to fit when a bag holds several")
     p.add_argument("--method", choices=("hybrid", "cartesian"), default="hybrid")
     p.add_argument("--epoch", help="estimation epoch, ISO UTC (default: first observation)")
     p.add_argument("--apriori-from", choices=SETS, default="cartesian",
@@ -152,4 +191,4 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.set_defaults(func=_cmd_fit)
 
 
-__all__ = ["read_observations", "register", "result_json"]
+__all__ = ["read_bag_observations", "read_observations", "register", "result_json"]

@@ -196,3 +196,33 @@ def test_cli_prints_json(tmp_path, twobody_scenario, capsys):
     assert len(out["covariance_cartesian"]) == 36 and len(out["covariance_hybrid"]) == 36
     assert set(out["hybrid"]) == {"lambda", "delta_a", "ex", "ey", "q1", "q2"}
     assert abs(out["cartesian"]["x"] - sc.truth[0]) < 1e-2
+
+
+def test_cli_fits_a_rosbag2_with_the_sites_it_carries(tmp_path, twobody_scenario, capsys):
+    from geosync_sim_sensor.core.bag_io import write_bag
+    from geosync_sim_sensor.core.records import ObservationRecord, SiteRecord
+
+    sc = twobody_scenario
+    site = sc.observations.sites[0]
+    records = []
+    for e, az, el in zip(sc.observations.epochs, sc.observations.azimuth,
+                         sc.observations.elevation, strict=True):
+        sec, nanosec = e.posix_utc()
+        records.append(ObservationRecord(sec, nanosec, "TDRS-8", "AMOS", float(az), float(el),
+                                         1e-5, 1e-5))
+    bag = write_bag(tmp_path / "bag", records,
+                    [SiteRecord("AMOS", site.lat, site.lon, site.h)])
+    parser = argparse.ArgumentParser()
+    cli_fit.register(parser.add_subparsers(dest="command"))
+    start = sc.truth + 1000.0 * np.r_[1, 1, 1, 0, 0, 0]
+    args = parser.parse_args(["fit", "--observations", str(bag), "--forces", "twobody",
+                              "--epoch", "2005-07-02T00:00:00", "--apriori",
+                              *[repr(float(v)) for v in start]])
+    assert args.func(args) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["converged"] and out["observations_used"] == len(records)
+    assert abs(out["cartesian"]["x"] - sc.truth[0]) < 1e-2
+    # a CSV needs its site
+    args = parser.parse_args(["fit", "--observations", str(tmp_path / "missing.csv")])
+    with pytest.raises(ValueError, match="--site"):
+        args.func(args)

@@ -6,10 +6,13 @@ propagation with the chosen force model; every fit starts from the same start ~3
 0.2 m/s off the truth (seed 7) and uses a fresh force model (cold environment memo).
 
 Printed per method: status, iterations, wall time of the fit, wall time of one propagation
-of the same span in the same model at the same step (cold = fresh force model, as the fit
-starts; warm = memo filled), the ratio fit / one cold propagation, and the two goals:
+(``one_propagation``: same model, step, span and force model, states at the observation
+times; cold = fresh force model, as the fit starts; warm = memo filled, as its later
+iterations), and the two goals:
 
-(1) fit time <= (iterations + 1) x one propagation  (ratio to goal <= 1 is met);
+(1) fit time <= (iterations + 1) x one propagation: ratio fit / ((iterations + 1) x prop)
+    printed against the cold and the warm propagation; the goal is judged on the warm one
+    (the stricter: a fit is one cold and then warm propagations plus its own overhead);
 (2) a hybrid fit < 0.5 s.
 
 Then Orekit 13's ``BatchLSEstimator`` (Levenberg-Marquardt; ``NumericalPropagatorBuilder``
@@ -40,7 +43,6 @@ from geosync_propagator.core.dynamics import SiderealClock, make_model
 from geosync_propagator.core.elements import convert
 from geosync_propagator.core.ephemeris import propagate_states
 from geosync_propagator.core.forces import ForceModel
-from geosync_propagator.core.integrators import propagate
 from geosync_propagator.core.observation import Site, predict_azel
 from geosync_propagator.core.timescales import Epoch
 
@@ -79,14 +81,22 @@ def scenario(spec: str) -> tuple[np.ndarray, Observations, np.ndarray]:
 
 
 def one_propagation(spec: str, method: str, step: float, x0: np.ndarray) -> tuple[float, float]:
-    """Wall time (cold, warm) of one propagation over the fit span, s."""
+    """Wall time (cold, warm) of one propagation over the fit span, s.
+
+    "One propagation" is what predicting the observations needs and what each fit
+    iteration repeats without its STM: the state space's model (``method``) at the fit's
+    step, the same force model and span, from the epoch to the last observation, as GCRF
+    states at every observation time (``propagate_states``: fixed-step RK5 on the step
+    grid, the nodes' accelerations, quintic Hermite interpolation). Cold: a fresh force
+    model (empty environment memo), as a fit's first iteration; warm: the same call again
+    (memo filled), as every later iteration.
+    """
     force = force_model(spec)
     model = make_model(method, SiderealClock(0.0), force.mu)
-    grid = np.arange(0.0, TIMES.max() + step + 1.0, step)
     walls = []
     for _ in range(2):
         tic = time.perf_counter()
-        propagate(model, force, x0, grid, step=step)
+        propagate_states(model, force, x0, TIMES, step=step)
         walls.append(time.perf_counter() - tic)
     return walls[0], walls[1]
 
@@ -95,8 +105,8 @@ def ours(spec: str, truth, obs, start) -> dict[tuple[str, str], FitResult]:
     print(f"forces {spec}, {len(obs)} observations, {NOISE_ARCSEC:g}\" noise, span "
           f"{TIMES.max() / 3600:.1f} h; default steps: "
           + ", ".join(f"{n} {c.default_step:g} s" for n, c in SPACES.items()))
-    print(" method    stm       status it  fit(s)  1 prop cold/warm(s)  fit/prop  "
-          "goal1 ratio  |dr| truth(m)")
+    print(" method    stm       status it  fit(s)  1 prop cold/warm(s)  goal1 ratio cold/warm"
+          "        |dr| truth(m)")
     fits = {}
     for method in ("hybrid", "cartesian"):
         step = SPACES[method].default_step
@@ -104,12 +114,13 @@ def ours(spec: str, truth, obs, start) -> dict[tuple[str, str], FitResult]:
         for stm in ("two-body", "full"):
             res = fit_batch(obs, method, force_model(spec), EPOCH, start, BatchSettings(stm=stm))
             fits[(method, stm)] = res
-            goal = res.fit_seconds / ((res.iterations + 1) * cold)
+            goal_cold = res.fit_seconds / ((res.iterations + 1) * cold)
+            goal = res.fit_seconds / ((res.iterations + 1) * warm)  # judged: the stricter
             err = np.linalg.norm(res.cartesian[:3] - truth[:3])
             print(f" {method:9s} {stm:8s}  {res.status_name:3s}   {res.iterations}  "
                   f"{res.fit_seconds:6.3f}  {cold:6.3f}/{warm:6.3f}        "
-                  f"{res.fit_seconds / cold:5.2f}"
-                  f"     {goal:5.2f} {'MET' if goal <= 1 else 'NOT MET':7s}  {err:7.2f}")
+                  f"{goal_cold:5.2f}/{goal:5.2f} {'MET' if goal <= 1 else 'NOT MET':7s}  "
+                  f"{err:7.2f}")
             sys.stdout.flush()
     hyb = fits[("hybrid", "two-body")].fit_seconds
     print(f"goal 2: hybrid two-body-STM fit {hyb:.3f} s, goal < {GOAL_HYBRID_FIT_S} s, ratio to "

@@ -140,3 +140,21 @@ def test_levenberg_marquardt_path(twobody_noisy, twobody_scenario, start_factory
             assert np.linalg.norm(res.cartesian[:3] - far.truth[:3]) < 1e-2
         else:
             assert res.status != STATUS_OK and res.history[-1] <= res.history[0]
+
+
+def test_cartesian_stm_rate_in_place_equals_outer_product_form():
+    """The in-place two-body STM rate gives the bits of the np.outer expression."""
+    space = make_space("cartesian", SiderealClock(0.0), 3.986004418e14)
+    rng = np.random.default_rng(5)
+    for _ in range(20):
+        y = np.concatenate([rng.normal(0.0, 3e7, 3), rng.normal(0.0, 3e3, 3)])
+        phi = rng.normal(0.0, 1.0, (6, 6))
+        r = y[:3]
+        rn2 = float(r @ r)
+        k = space.mu / (rn2 * math.sqrt(rn2))
+        expected = np.vstack([phi[3:6], (3.0 * k / rn2) * np.outer(r, r @ phi[0:3])
+                              - k * phi[0:3]])  # fmt: skip
+        out = np.empty(42)
+        space.two_body_stm_rate(0.0, y, phi, out[6:].reshape(6, 6))
+        assert np.array_equal(out[6:].reshape(6, 6), expected)
+        assert np.array_equal(space.two_body_stm_rate(0.0, y, phi), expected)

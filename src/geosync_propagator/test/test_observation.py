@@ -8,8 +8,9 @@ import numpy as np
 import pytest
 
 from geosync_propagator.core.constants import SPEED_OF_LIGHT
-from geosync_propagator.core.frames import gcrf_to_itrf_matrix
+from geosync_propagator.core.frames import earth_rotation, gcrf_to_itrf_matrix
 from geosync_propagator.core.observation import (
+    ObservationGeometry,
     ObservationValueError,
     Site,
     predict_azel,
@@ -96,3 +97,24 @@ def test_bad_site_and_provider():
 
     with pytest.raises(ObservationValueError):
         predict_azel(AMOS, EPOCH, broken)
+
+
+def test_geometry_vectorised_equals_per_epoch_path():
+    """The EpochArray-built geometry gives the per-Epoch path's bits (two sites, 2 days)."""
+    epoch0 = Epoch.from_utc_iso("2005-07-02T06:00:00")
+    epochs = [epoch0 + t for t in np.arange(0.0, 2 * 86_400.0, 997.3)]
+    sites = [Site.from_degrees(20.7083, -156.2567, 3058.0, "AMOS"),
+             Site.from_degrees(-31.0, 149.0, 1100.0, "SSO")]  # fmt: skip
+    per_obs = [sites[k % 2] for k in range(len(epochs))]
+    geometry = ObservationGeometry(per_obs, epochs)
+    rot = earth_rotation(epochs)  # the per-Epoch path: scalar time scales and EOP
+    r_itrf = np.array([s.itrf for s in per_obs])
+    enu = np.array([s.enu for s in per_obs])
+    v_itrf = np.asarray(rot.omega)[:, None] * np.stack(
+        (-r_itrf[:, 1], r_itrf[:, 0], np.zeros(len(epochs))), axis=1)
+    assert np.array_equal(geometry.gcrf_to_enu, enu @ rot.matrix)
+    assert np.array_equal(geometry.site_gcrf, np.einsum("nji,nj->ni", rot.matrix, r_itrf))
+    assert np.array_equal(geometry.site_velocity_gcrf,
+                          np.einsum("nji,nj->ni", rot.matrix, v_itrf))  # fmt: skip
+    tdb = np.array([e.tdb_jd() for e in epochs]).T
+    assert np.array_equal(np.array(geometry.epoch_array.tdb_jd()), tdb)

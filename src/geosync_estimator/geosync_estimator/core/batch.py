@@ -316,7 +316,10 @@ def fit_batch(
     def evaluate(params: NDArray[np.float64]) -> _Evaluation:
         traj = propagate_trajectory(space, force, epoch0, params[:6], t0, t_lo, t_hi,
                                     stm=settings.stm, step=step)  # fmt: skip
-        pred = geometry.predict(traj.provider, settings.aberration)
+        # The geometry's epochs are the observations': offsets from t_obs, computed once
+        # (the same bits as ``traj.provider``, which subtracts every Epoch per call).
+        pred = geometry.predict(lambda _epochs, offsets: traj.state_at(t_obs + offsets),
+                                settings.aberration)  # fmt: skip
         computed = np.stack([pred.azimuth, pred.elevation], axis=1)
         design = np.zeros((len(observations), 2, n_par))
         t_tr = t_obs - pred.light_time

@@ -66,9 +66,14 @@ class StateSpace:
         """Return A = d(rates)/d(state) of the two-body problem, (6, 6)."""
         raise NotImplementedError
 
-    def two_body_stm_rate(self, t: float, y: Vector, phi: Matrix) -> Matrix:
-        """``A(t, y) @ phi`` with the two-body A, (6, 6); spaces may override it (cheaper)."""
-        return self.two_body_a(t, y) @ phi
+    def two_body_stm_rate(
+        self, t: float, y: Vector, phi: Matrix, out: Matrix | None = None
+    ) -> Matrix:
+        """``A(t, y) @ phi`` with the two-body A, (6, 6), into ``out`` if given.
+
+        Spaces may override it (cheaper).
+        """
+        return np.matmul(self.two_body_a(t, y), phi, out=out)
 
     def add(self, y: Vector, dy: Vector) -> Vector:
         """``y + dy`` kept in the set's domain conventions."""
@@ -143,14 +148,21 @@ class CartesianSpace(StateSpace):
         out[3:6, 0:3] = grad
         return out
 
-    def two_body_stm_rate(self, t: float, y: Vector, phi: Matrix) -> Matrix:
-        """``[[Phi_v], [G Phi_r]]`` with ``G Phi_r = 3 k r (r^T Phi_r) / r^2 - k Phi_r``."""
+    def two_body_stm_rate(
+        self, t: float, y: Vector, phi: Matrix, out: Matrix | None = None
+    ) -> Matrix:
+        """``[[Phi_v], [G Phi_r]]`` with ``G Phi_r = 3 k r (r^T Phi_r) / r^2 - k Phi_r``.
+
+        ``out`` (6, 6), optional, receives the result (e.g. a view of the RHS vector).
+        """
         r = np.asarray(y[0:3], dtype=np.float64)
         rn2 = float(r @ r)
         k = self.mu / (rn2 * math.sqrt(rn2))
-        out = np.empty((6, 6))
+        out = np.empty((6, 6)) if out is None else out
         out[0:3] = phi[3:6]
-        out[3:6] = (3.0 * k / rn2) * np.outer(r, r @ phi[0:3]) - k * phi[0:3]
+        phi_r = phi[0:3]
+        # r[:, None] * u is np.outer(r, u) without its argument handling (same bits)
+        np.subtract((3.0 * k / rn2) * (r[:, None] * (r @ phi_r)), k * phi_r, out=out[3:6])
         return out
 
 

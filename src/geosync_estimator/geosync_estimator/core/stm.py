@@ -228,10 +228,11 @@ def propagate_trajectory(
             held[key] = _numerical_a(model, force, t, y, f0, steps) - a2b
         return a2b + held[key]
 
-    def phi_rate(t: float, y: Vector, f0: Vector, phi: Vector) -> Vector:
+    def phi_rate(t: float, y: Vector, f0: Vector, phi: Vector, out: Vector | None = None
+                 ) -> Vector:  # fmt: skip
         if stm == "two-body":
-            return space.two_body_stm_rate(t, y, phi)
-        return a_matrix(t, y, f0) @ phi
+            return space.two_body_stm_rate(t, y, phi, out)
+        return np.matmul(a_matrix(t, y, f0), phi, out=out)
 
     def rates(t: float, y: Vector) -> Vector:
         f0 = model.rates(t, y, force)
@@ -245,7 +246,7 @@ def propagate_trajectory(
         f0 = rates(t, y)
         out = np.empty(42)
         out[:6] = f0
-        out[6:] = phi_rate(t, y, f0, z[6:].reshape(6, 6)).reshape(36)
+        phi_rate(t, y, f0, z[6:].reshape(6, 6), out[6:].reshape(6, 6))  # written in place
         return out
 
     def rhs_row(t: float, z: Vector) -> Vector:

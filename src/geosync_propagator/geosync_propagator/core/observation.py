@@ -39,7 +39,7 @@ from numpy.typing import NDArray
 
 from .constants import AU, SECONDS_PER_DAY, SPEED_OF_LIGHT
 from .frames import earth_rotation, enu_matrix, geodetic_to_itrf
-from .timescales import EopPolicy, Epoch
+from .timescales import EopPolicy, Epoch, EpochArray
 
 __all__ = [
     "AzElPrediction",
@@ -167,8 +167,9 @@ def _as_sites(site: Site | Sequence[Site], n: int) -> list[Site]:
 class ObservationGeometry:
     """Epoch-dependent, state-independent part of the model for N observations.
 
-    Built once (one vectorised GCRF -> ITRF rotation for all epochs) and reused for every
-    prediction over the same observations (every light-time step, every batch iteration).
+    Built once (one vectorised GCRF -> ITRF rotation, time-scale and EOP pass for all
+    epochs, through ``EpochArray``) and reused for every prediction over the same
+    observations (every light-time step, every batch iteration).
 
     Parameters
     ----------
@@ -189,10 +190,15 @@ class ObservationGeometry:
         if n == 0:
             raise ObservationValueError("no observation epochs", n)
         self.sites = _as_sites(site, n)
-        rot = earth_rotation(self.epochs, eop_policy=eop_policy)
+        # One vectorised pass (time scales, EOP, ERFA) over an EpochArray: element by
+        # element the arithmetic of the per-Epoch path, so the same bits (tested).
+        self.epoch_array = EpochArray.of(self.epochs)
+        rot = earth_rotation(self.epoch_array, eop_policy=eop_policy)
         matrix = rot.matrix  # (N, 3, 3) GCRF -> ITRF
-        r_itrf = np.array([s.itrf for s in self.sites])
-        enu = np.array([s.enu for s in self.sites])
+        distinct = list(dict.fromkeys(self.sites))
+        index = np.array([distinct.index(s) for s in self.sites]) if len(distinct) > 1 else 0
+        r_itrf = np.broadcast_to(np.array([s.itrf for s in distinct])[index], (n, 3))
+        enu = np.broadcast_to(np.array([s.enu for s in distinct])[index], (n, 3, 3))
         self.gcrf_to_enu = enu @ matrix
         self.site_gcrf = np.einsum("nji,nj->ni", matrix, r_itrf)
         # Rotation velocity of the site (only aberration uses it; polar motion neglected).
@@ -205,8 +211,7 @@ class ObservationGeometry:
 
     def _observer_velocity_c(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """Observer barycentric velocity / c (N, 3) and Sun-observer distance (N,), au."""
-        tdb = np.array([e.tdb_jd() for e in self.epochs])
-        pvh, pvb = erfa.epv00(tdb[:, 0], tdb[:, 1])
+        pvh, pvb = erfa.epv00(*self.epoch_array.tdb_jd())
         v = pvb["v"] * (AU / SECONDS_PER_DAY) + self.site_velocity_gcrf
         return v / SPEED_OF_LIGHT, np.linalg.norm(pvh["p"], axis=-1)
 

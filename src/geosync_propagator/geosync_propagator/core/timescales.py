@@ -22,6 +22,7 @@ import math
 import re
 import threading
 import warnings
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Literal
 
@@ -473,6 +474,12 @@ class EpochArray:
         frac = (jd1 - i1) + (jd2 - i2)
         carry = np.floor(frac)
         return cls((i1 + i2) + carry, frac - carry)
+
+    @classmethod
+    def of(cls, epochs: Sequence[Epoch]) -> EpochArray:
+        """Stack ``epochs`` (already normalised): element ``k`` is ``epochs[k]``, same bits."""
+        tt = np.array([(e.tt1, e.tt2) for e in epochs], dtype=np.float64).reshape(-1, 2)
+        return cls(tt[:, 0].copy(), tt[:, 1].copy())
 
     def __len__(self) -> int:
         return int(self.tt1.size)

@@ -158,3 +158,34 @@ def test_cartesian_stm_rate_in_place_equals_outer_product_form():
         space.two_body_stm_rate(0.0, y, phi, out[6:].reshape(6, 6))
         assert np.array_equal(out[6:].reshape(6, 6), expected)
         assert np.array_equal(space.two_body_stm_rate(0.0, y, phi), expected)
+
+
+@pytest.mark.parametrize(("name", "stm", "first_row"), [
+    ("hybrid", "two-body", True), ("hybrid", "two-body", False), ("hybrid", "full", False),
+    ("cartesian", "two-body", False), ("cartesian", "full", False)])
+def test_node_values_from_stage_evaluations_equal_recomputed(name, stm, first_row):
+    """The nodes' state, acceleration and Phi rate are kept from each step's first stage
+    (no re-evaluation); they equal ``to_cartesian``, ``force.acceleration`` and ``A Phi``
+    recomputed at the node (Cowell: the rates' acceleration), bit for bit (the first-row
+    Phi rate: A Phi summed in another order, within 2 ulp)."""
+    epoch, force, hybrid = _space_force("gravity4x4,sun,moon,srp")
+    space = make_space(name, hybrid.clock, force.mu)
+    y0 = space.from_cartesian(0.0, hybrid.to_cartesian(0.0, Y_HYBRID))
+    step = 600.0 if name == "hybrid" else 300.0
+    traj = propagate_trajectory(space, force, epoch, y0, 0.0, -1800.0, 7200.0, stm=stm,
+                                step=step, first_row=first_row)  # fmt: skip
+    for i, t in enumerate(traj.nodes.tolist()):
+        y = traj.elements[i]
+        x = space.to_cartesian(t, y)
+        assert np.array_equal(traj.states[i], x)
+        acc = (space.model.rates(t, y, force)[3:6] if name == "cartesian"
+               else force.acceleration(t, x[:3], x[3:]))  # fmt: skip
+        assert np.array_equal(traj._accel[i], acc)
+        if stm == "two-body":
+            rate = space.two_body_stm_rate(t, y, traj.phi[i])
+            assert np.allclose(traj._phi_dot[i], rate, rtol=4.5e-16, atol=1e-300)
+    f, x, pert, a0 = space.rates_and_a_row(0.0, y0, force)
+    assert np.array_equal(f, space.model.rates(0.0, y0, force))
+    assert np.array_equal(x, space.to_cartesian(0.0, y0))
+    assert np.array_equal(pert, force.perturbation(0.0, x[:3], x[3:]))
+    assert np.array_equal(a0, space.two_body_a(0.0, y0)[0])

@@ -75,6 +75,14 @@ class StateSpace:
         """
         return np.matmul(self.two_body_a(t, y), phi, out=out)
 
+    def rates_and_a_row(self, t: float, y: Vector, force) -> tuple[Vector, ...]:
+        """``model.rates_and_cartesian(t, y, force)`` and the first row of ``two_body_a``.
+
+        Spaces may override it (one evaluation serving both).
+        """
+        f, x, pert = self.model.rates_and_cartesian(t, y, force)
+        return f, x, pert, self.two_body_a(t, y)[0]
+
     def add(self, y: Vector, dy: Vector) -> Vector:
         """``y + dy`` kept in the set's domain conventions."""
         return np.asarray(y, dtype=np.float64) + dy
@@ -107,6 +115,10 @@ class HybridSpace(StateSpace):
     def two_body_a(self, t: float, y: Vector) -> Matrix:
         """``HybridModel.two_body_a_matrix`` (first row only, Eqs. 10b-e corrected)."""
         return self.model.two_body_a_matrix(t, y)
+
+    def rates_and_a_row(self, t: float, y: Vector, force) -> tuple[Vector, ...]:
+        """``HybridModel.rates_and_a_row``: rates, state, perturbation and A[0], one pass."""
+        return self.model.rates_and_a_row(t, y, force)
 
     def add(self, y: Vector, dy: Vector) -> Vector:
         """``y + dy`` with lambda reduced to [0, 2 pi)."""

@@ -34,10 +34,17 @@ error ~4e-11 m at GEO with 60 s steps, ~ r (n h)^6 / 46080 ~ 6e-6 m with 600 s) 
 cubic Hermite interpolant of Phi and ``A Phi`` (error ~ (n h)^4 / 384: 1e-12 relative at
 60 s, 1e-8 at 600 s). The force environment of all RK5 stage times is computed up front
 with ``force.prepare`` (one vectorised ERFA / ephemeris pass per integration leg).
+
+Nothing is evaluated twice at a node: the first RK5 stage of step j is at node j, so its
+evaluation (``model.rates_and_cartesian``, or ``space.rates_and_a_row`` for the first-row
+form, which shares the hub, r, p and h between the rates and A) supplies the node's GCRF
+state, acceleration and ``A Phi``; only the two end nodes are evaluated apart. The
+results are the bits of recomputing them (tested; the first-row A Phi within 2 ulp).
 """
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Sequence
 from typing import Literal
@@ -46,7 +53,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from geosync_propagator.core.ephemeris import quintic_hermite, step_grid
-from geosync_propagator.core.integrators import propagate, rk5_fixed
+from geosync_propagator.core.integrators import RK5_STAGES, propagate, rk5_fixed
 from geosync_propagator.core.timescales import Epoch
 
 from .state_space import StateSpace
@@ -218,7 +225,9 @@ def propagate_trajectory(
     reduced = stm == "two-body" and first_row and space.a_first_row_only
 
     held: dict[int, Vector] = {}
-    node_rates: dict[int, Vector] = {}  # stage-0 rates, by node index relative to t0
+    # (rhs, GCRF state, perturbation) of each step's first stage, i.e. at each node (t_j, z_j)
+    records: list[tuple[Vector, Vector, Vector]] = []
+    calls = itertools.count()
 
     def a_matrix(t: float, y: Vector, f0: Vector) -> Vector:
         a2b = space.two_body_a(t, y)
@@ -234,28 +243,25 @@ def propagate_trajectory(
             return space.two_body_stm_rate(t, y, phi, out)
         return np.matmul(a_matrix(t, y, f0), phi, out=out)
 
-    def rates(t: float, y: Vector) -> Vector:
-        f0 = model.rates(t, y, force)
-        k = (t - t0) / step
-        if abs(k - round(k)) < 1e-9:
-            node_rates[round(k)] = f0
-        return f0
-
     def rhs(t: float, z: Vector) -> Vector:
         y = z[:6]
-        f0 = rates(t, y)
+        f0, x, pert = model.rates_and_cartesian(t, y, force)
         out = np.empty(42)
         out[:6] = f0
         phi_rate(t, y, f0, z[6:].reshape(6, 6), out[6:].reshape(6, 6))  # written in place
+        if next(calls) % RK5_STAGES == 0:
+            records.append((out, x, pert))
         return out
 
     def rhs_row(t: float, z: Vector) -> Vector:
         # Phi = I except row 0 (= z[6:12]); (A Phi)[0] = A00 Phi[0] + A[0] with A[0, 0] -> 0
+        f0, x, pert, a0 = space.rates_and_a_row(t, z[:6], force)
         out = np.empty(12)
-        out[:6] = rates(t, z[:6])
-        a0 = space.two_body_a(t, z[:6])[0]
+        out[:6] = f0
         out[6:] = a0[0] * z[6:]
         out[7:] += a0[1:]
+        if next(calls) % RK5_STAGES == 0:
+            records.append((out, x, pert))
         return out
 
     nodes = step_grid(t0, min(t0, t_lo) - step, max(t0, t_hi) + step, step)
@@ -265,29 +271,38 @@ def propagate_trajectory(
         f, z0 = rhs, np.concatenate([y0, np.eye(6).reshape(36)])
     prepare = getattr(force, "prepare", None)
     k0 = int(np.argmin(np.abs(nodes - t0)))
-    z = np.empty((nodes.size, z0.size))
-    _, back = rk5_fixed(f, t0, z0, -step, k0, prepare=prepare)
-    _, ahead = rk5_fixed(f, t0, z0, step, nodes.size - 1 - k0, prepare=prepare)
-    z[: k0 + 1] = back[::-1]
-    z[k0:] = ahead
+
+    def leg(h: float, n_steps: int, t_end: float) -> tuple[Vector, list]:
+        """States of one leg from t0 and the records of its nodes (t0 first)."""
+        nonlocal calls
+        records.clear()
+        calls = itertools.count()
+        _, zs = rk5_fixed(f, t0, z0, h, n_steps, prepare=prepare)
+        # rk5_fixed calls f RK5_STAGES times per step, the first at the step's start node
+        calls = itertools.count()
+        f(t_end, zs[-1])  # the end node: no step starts there
+        return zs, list(records)
+
+    back, rec_back = leg(-step, k0, float(nodes[0]))
+    ahead, rec_ahead = leg(step, nodes.size - 1 - k0, float(nodes[-1]))
+    z = np.concatenate([back[:0:-1], ahead])
+    derivs, states, pert = (np.array(c) for c in zip(*(rec_back[:0:-1] + rec_ahead),
+                                                     strict=True))  # fmt: skip
     elements = z[:, :6]
     if reduced:
         phi = np.tile(np.eye(6), (nodes.size, 1, 1))
         phi[:, 0, :] = z[:, 6:]
+        phi_dot = np.zeros_like(phi)  # A has its first row only
+        phi_dot[:, 0, :] = derivs[:, 6:]
     else:
         phi = z[:, 6:].reshape(-1, 6, 6)
-    states = np.empty((nodes.size, 6))
-    accel = np.empty((nodes.size, 3))
-    phi_dot = np.empty_like(phi)
-    cowell = space.name == "cartesian"
-    for i, (t, y) in enumerate(zip(nodes.tolist(), elements, strict=True)):
-        x = space.to_cartesian(t, y)
-        states[i] = x
-        f0 = node_rates.get(i - k0)
-        if f0 is None and (stm == "full" or cowell):  # the two end nodes
-            f0 = model.rates(t, y, force)
-        accel[i] = f0[3:6] if cowell else force.acceleration(t, x[:3], x[3:])
-        phi_dot[i] = phi_rate(t, y, f0, phi[i])
+        phi_dot = derivs[:, 6:].reshape(-1, 6, 6)
+    if space.name == "cartesian":
+        accel = derivs[:, 3:6]
+    else:  # ForceModel.acceleration's bits: central term + the perturbation the rates used
+        r = states[:, :3]
+        rn = np.sqrt([float(ri @ ri) for ri in r])  # r @ r as there (einsum: 1 ulp off)
+        accel = (-force.mu / (rn * rn * rn))[:, None] * r + pert
     return Trajectory(space, epoch0, t0, step, nodes, states, accel, elements, phi, phi_dot)
 
 

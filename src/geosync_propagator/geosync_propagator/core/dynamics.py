@@ -95,12 +95,23 @@ class CartesianModel:
 
     def rates(self, t: float, y: Vector, force: Perturbation) -> Vector:
         """dx/dt = (v, -mu r / r^3 + a_D) (m/s, m/s^2)."""
+        return self._evaluate(t, y, force)[0]
+
+    def rates_and_cartesian(
+        self, t: float, y: Vector, force: Perturbation
+    ) -> tuple[Vector, Vector, Vector]:
+        """``rates``, the GCRF state (a copy of ``y``) and the perturbation ``a_D`` (m/s^2)."""
+        out, pert = self._evaluate(t, y, force)
+        return out, np.array(y, dtype=np.float64), pert
+
+    def _evaluate(self, t: float, y: Vector, force: Perturbation) -> tuple[Vector, Vector]:
         r, v = y[0:3], y[3:6]
         rn2 = float(r @ r)
         out = np.empty(6)
         out[0:3] = v
-        out[3:6] = force.perturbation(t, r, v) - (self.mu / (rn2 * math.sqrt(rn2))) * r
-        return out
+        pert = force.perturbation(t, r, v)
+        out[3:6] = pert - (self.mu / (rn2 * math.sqrt(rn2))) * r
+        return out, pert
 
 
 class _ElementModel:
@@ -132,19 +143,37 @@ class _ElementModel:
 
     def rates(self, t: float, y: Vector, force: Perturbation) -> Vector:
         """Element rates (units of the set per second) under ``force.perturbation``."""
+        return np.array(self._evaluate(t, y, force)[0])
+
+    def rates_and_cartesian(
+        self, t: float, y: Vector, force: Perturbation
+    ) -> tuple[Vector, Vector, Vector]:
+        """``rates``, and the GCRF state (6,) and perturbation (3,, m/s^2) it computed.
+
+        The same bits as ``rates``, ``to_cartesian`` and ``force.perturbation`` called
+        separately, for the price of ``rates`` alone (e.g. for a trajectory's nodes).
+        """
+        rates, x, pert, _ = self._evaluate(t, y, force)
+        return np.array(rates), x, pert
+
+    def _evaluate(self, t: float, y: Vector, force: Perturbation) -> tuple[
+            list[float], Vector, Vector, tuple[Hub, float, float, float, float, float]]:
+        """Rates, GCRF state, perturbation and ``(hub, cos s, sin s, r, p, h)``."""
         g = self.clock.angle(t)
         y = y.tolist()
         hub = self._hub(g, y)
         state, fr, r, p = cartesian_and_frame_from_hub(hub, self.mu)
         x = np.array(state)
-        ax, ay, az = force.perturbation(t, x[0:3], x[3:6]).tolist()
+        pert = force.perturbation(t, x[0:3], x[3:6])
+        ax, ay, az = pert.tolist()
         af = ax * fr[0] + ay * fr[1] + az * fr[2]
         ag = ax * fr[3] + ay * fr[4] + az * fr[5]
         ah = ax * fr[6] + ay * fr[7] + az * fr[8]
         cs, sn = math.cos(hub[0]), math.sin(hub[0])
         ar, at = cs * af + sn * ag, cs * ag - sn * af
         h = math.sqrt(self.mu * p)  # Eq. (4c)
-        return np.array(self._element_rates(y, hub, g, cs, sn, r, p, h, ar, at, ah))
+        rates = self._element_rates(y, hub, g, cs, sn, r, p, h, ar, at, ah)
+        return rates, x, pert, (hub, cs, sn, r, p, h)
 
 
 def _in_plane_rates(
@@ -191,17 +220,41 @@ class HybridModel(_ElementModel):
         d(lambda')/d(ex) = h/(r^2 p) (3 A (delta_a+1) ex + 2 r cos s) and
         d(lambda')/d(ey) = h/(r^2 p) (3 A (delta_a+1) ey + 2 r sin s).
         """
-        s, a, ex, ey, _, _ = hub_from_hybrid(y, self.clock.angle(t))
+        hub = hub_from_hybrid(y, self.clock.angle(t))
+        s, a, ex, ey, _, _ = hub
         cs, sn = math.cos(s), math.sin(s)
         p = a * (1.0 - ex * ex - ey * ey)
         r = p / (1.0 + ex * cs + ey * sn)
         h = math.sqrt(self.mu * p)
         out = np.zeros((6, 6))
-        out[0, 0] = 2.0 * h / (r * p) * (ey * cs - ex * sn)  # (10b)
-        out[0, 1] = -1.5 * h / (r * r * (1.0 + y[1]))  # (10c)
-        out[0, 2] = h / (r * r * p) * (3.0 * a * ex + 2.0 * r * cs)
-        out[0, 3] = h / (r * r * p) * (3.0 * a * ey + 2.0 * r * sn)
+        out[0] = _hybrid_a_row(float(y[1]), hub, cs, sn, r, p, h)
         return out
+
+    def rates_and_a_row(
+        self, t: float, y: Vector, force: Perturbation
+    ) -> tuple[Vector, Vector, Vector, Vector]:
+        """``rates_and_cartesian`` and the first row (6,) of ``two_body_a_matrix``.
+
+        One evaluation of the hub, r, p and h serves both (the same bits as the two
+        methods called separately).
+        """
+        rates, x, pert, (hub, cs, sn, r, p, h) = self._evaluate(t, y, force)
+        return np.array(rates), x, pert, _hybrid_a_row(float(y[1]), hub, cs, sn, r, p, h)
+
+
+def _hybrid_a_row(da: float, hub: Hub, cs: float, sn: float, r: float, p: float, h: float
+                  ) -> Vector:  # fmt: skip
+    """First row of the hybrid two-body A (Eqs. 10b-e corrected), (6,)."""
+    _, a, ex, ey, _, _ = hub
+    hr2p = h / (r * r * p)
+    return np.array([
+        2.0 * h / (r * p) * (ey * cs - ex * sn),  # (10b)
+        -1.5 * h / (r * r * (1.0 + da)),  # (10c)
+        hr2p * (3.0 * a * ex + 2.0 * r * cs),
+        hr2p * (3.0 * a * ey + 2.0 * r * sn),
+        0.0,
+        0.0,
+    ])  # fmt: skip
 
 
 class SynchronousModel(_ElementModel):

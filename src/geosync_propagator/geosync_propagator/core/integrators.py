@@ -37,6 +37,7 @@ _A = (
 _B = np.array([35.0 / 384.0, 0.0, 500.0 / 1113.0, 125.0 / 192.0, -2187.0 / 6784.0,
                11.0 / 84.0])  # fmt: skip
 
+RK5_STAGES = 6  # evaluations of f per ``rk5_fixed`` step
 INTEGRATORS = ("rk5", "dop853")
 RTOL_REFERENCE = 3e-14  # -, DOP853 relative tolerance (scipy floors rtol at 100 eps)
 ATOL_REFERENCE_M = 1e-9  # m, DOP853 absolute tolerance (position-equivalent)
@@ -67,7 +68,9 @@ def rk5_fixed(
     Parameters
     ----------
     f : callable
-        ``f(t, y) -> dy/dt`` with y of shape (n,).
+        ``f(t, y) -> dy/dt`` with y of shape (n,). Called ``RK5_STAGES`` times per step in
+        step order, the first of each step at the step's start time and state exactly
+        (callers may keep that evaluation as the derivative at that node).
     t0 : float
         Initial time (s).
     y0 : array_like (n,)

@@ -3,7 +3,9 @@
 Before anything imports rclpy, each pytest run claims a ROS domain id that no other run on
 this machine holds (an exclusive lock file per id), restricts discovery to localhost, uses
 UDP only (Fast DDS shared-memory segments would outlive a killed process) and logs to a
-temporary directory. Subprocesses started by the tests inherit all of it.
+temporary directory. Subprocesses started by the tests inherit all of it. Tests that build
+a graph (``ros_context``, ``ros_domain``) get a further domain of their own for their
+duration, so one test's processes never meet the next test's.
 """
 
 from __future__ import annotations
@@ -50,8 +52,21 @@ def pytest_report_header() -> str:
 
 
 @pytest.fixture
-def ros_context():
-    """Yield a fresh rclpy context for one in-process test; shut it down afterwards."""
+def ros_domain(monkeypatch):
+    """Give one test a ROS domain of its own (set in ``os.environ``, so children inherit it).
+
+    Nodes of an earlier test that are still shutting down, and their latched samples, then
+    cannot reach this test's graph.
+    """
+    domain_id, lock = _claim_domain_id()
+    monkeypatch.setenv("ROS_DOMAIN_ID", str(domain_id))
+    yield domain_id
+    lock.close()
+
+
+@pytest.fixture
+def ros_context(ros_domain):
+    """Yield a fresh rclpy context (in the test's own domain); shut it down afterwards."""
     import rclpy
     from rclpy.context import Context
 

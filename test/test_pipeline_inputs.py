@@ -128,7 +128,7 @@ def test_nodes_refuse_invalid_params_files_with_exit_code_2(tmp_path):
         assert "invalid configuration" in err and word in err, (executable, err)
 
 
-def test_pipeline_command_reports_a_node_that_refuses_its_parameters(tmp_path):
+def test_pipeline_command_reports_a_node_that_refuses_its_parameters(tmp_path, ros_domain):
     params = pipeline_params(tmp_path / "bad.yaml", estimator={"nights_per_window": 0})
     scenario = write_yaml(tmp_path / "scenario.yaml", TWOBODY_SCENARIO)
     result = subprocess.run([*node_command("geosync")[:1], "pipeline", "--params", str(params),

@@ -21,7 +21,7 @@ OBJECTS = ["GEO-145W", "GEO-150W", "GEO-155W", "GEO-160W"]
 
 
 @pytest.mark.slow
-def test_two_estimator_shards_fit_every_object_exactly_once(tmp_path):
+def test_two_estimator_shards_fit_every_object_exactly_once(tmp_path, ros_domain):
     assert sorted({zlib.crc32(i.encode()) % 2 for i in OBJECTS}) == [0, 1]
     params = pipeline_params(tmp_path / "params.yaml", estimator=TWOBODY, propagator=TWOBODY)
     out = tmp_path / "out"

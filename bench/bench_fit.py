@@ -11,8 +11,10 @@ times; cold = fresh force model, as the fit starts; warm = memo filled, as its l
 iterations), and the two goals:
 
 (1) fit time <= (iterations + 1) x one propagation: ratio fit / ((iterations + 1) x prop)
-    printed against the cold and the warm propagation; the goal is judged on the warm one
-    (the stricter: a fit is one cold and then warm propagations plus its own overhead);
+    printed against the cold and the warm propagation, and against the fair baseline
+    ``1 cold + iterations warm`` (the same iterations + 1 propagations, the first cold: a
+    fit's first iteration fills the memo, the others find it filled). The goal is judged
+    on the all-warm ratio (the strictest);
 (2) a hybrid fit < 0.5 s.
 
 Then Orekit 13's ``BatchLSEstimator`` (Levenberg-Marquardt; ``NumericalPropagatorBuilder``
@@ -105,8 +107,8 @@ def ours(spec: str, truth, obs, start) -> dict[tuple[str, str], FitResult]:
     print(f"forces {spec}, {len(obs)} observations, {NOISE_ARCSEC:g}\" noise, span "
           f"{TIMES.max() / 3600:.1f} h; default steps: "
           + ", ".join(f"{n} {c.default_step:g} s" for n, c in SPACES.items()))
-    print(" method    stm       status it  fit(s)  1 prop cold/warm(s)  goal1 ratio cold/warm"
-          "        |dr| truth(m)")
+    print(" method    stm       status it  fit(s)  1 prop cold/warm(s)  goal1 ratio "
+          "cold/fair/warm (judged: warm)  |dr| truth(m)")
     fits = {}
     for method in ("hybrid", "cartesian"):
         step = SPACES[method].default_step
@@ -115,12 +117,13 @@ def ours(spec: str, truth, obs, start) -> dict[tuple[str, str], FitResult]:
             res = fit_batch(obs, method, force_model(spec), EPOCH, start, BatchSettings(stm=stm))
             fits[(method, stm)] = res
             goal_cold = res.fit_seconds / ((res.iterations + 1) * cold)
-            goal = res.fit_seconds / ((res.iterations + 1) * warm)  # judged: the stricter
+            goal_fair = res.fit_seconds / (cold + res.iterations * warm)
+            goal = res.fit_seconds / ((res.iterations + 1) * warm)  # judged: the strictest
             err = np.linalg.norm(res.cartesian[:3] - truth[:3])
             print(f" {method:9s} {stm:8s}  {res.status_name:3s}   {res.iterations}  "
                   f"{res.fit_seconds:6.3f}  {cold:6.3f}/{warm:6.3f}        "
-                  f"{goal_cold:5.2f}/{goal:5.2f} {'MET' if goal <= 1 else 'NOT MET':7s}  "
-                  f"{err:7.2f}")
+                  f"{goal_cold:5.2f}/{goal_fair:5.2f}/{goal:5.2f} "
+                  f"{'MET' if goal <= 1 else 'NOT MET':7s}              {err:7.2f}")
             sys.stdout.flush()
     hyb = fits[("hybrid", "two-body")].fit_seconds
     print(f"goal 2: hybrid two-body-STM fit {hyb:.3f} s, goal < {GOAL_HYBRID_FIT_S} s, ratio to "

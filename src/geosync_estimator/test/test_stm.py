@@ -142,22 +142,67 @@ def test_levenberg_marquardt_path(twobody_noisy, twobody_scenario, start_factory
             assert res.status != STATUS_OK and res.history[-1] <= res.history[0]
 
 
-def test_cartesian_stm_rate_in_place_equals_outer_product_form():
-    """The in-place two-body STM rate gives the bits of the np.outer expression."""
+def test_cartesian_two_body_a_vectorised_equals_outer_product_form():
+    """``two_body_a_many`` (N, 6, 6) gives, row by row, the bits of ``two_body_a``, and
+    ``[[0, I], [mu/r^3 (3 r r^T / r^2 - I), 0]]`` written with np.outer within 1e-15 of
+    its largest entry (|r|^2 by einsum, not r @ r: the diagonal's cancellation shows it)."""
     space = make_space("cartesian", SiderealClock(0.0), 3.986004418e14)
     rng = np.random.default_rng(5)
-    for _ in range(20):
-        y = np.concatenate([rng.normal(0.0, 3e7, 3), rng.normal(0.0, 3e3, 3)])
-        phi = rng.normal(0.0, 1.0, (6, 6))
-        r = y[:3]
+    y = np.concatenate([rng.normal(0.0, 3e7, (20, 3)), rng.normal(0.0, 3e3, (20, 3))], axis=1)
+    many = space.two_body_a_many(np.zeros(20), y)
+    for yi, ai in zip(y, many, strict=True):
+        r = yi[:3]
         rn2 = float(r @ r)
         k = space.mu / (rn2 * math.sqrt(rn2))
-        expected = np.vstack([phi[3:6], (3.0 * k / rn2) * np.outer(r, r @ phi[0:3])
-                              - k * phi[0:3]])  # fmt: skip
-        out = np.empty(42)
-        space.two_body_stm_rate(0.0, y, phi, out[6:].reshape(6, 6))
-        assert np.array_equal(out[6:].reshape(6, 6), expected)
-        assert np.array_equal(space.two_body_stm_rate(0.0, y, phi), expected)
+        expected = np.zeros((6, 6))
+        expected[0:3, 3:6] = np.eye(3)
+        expected[3:6, 0:3] = (3.0 * k / rn2) * np.outer(r, r) - k * np.eye(3)
+        assert np.array_equal(ai, space.two_body_a(0.0, yi))
+        assert np.abs(ai - expected).max() <= 1e-15 * np.abs(expected[3:6]).max()
+
+
+@pytest.mark.parametrize(("name", "stm"), [("cartesian", "two-body"), ("cartesian", "full"),
+                                           ("hybrid", "full")])  # fmt: skip
+def test_step_map_stm_equals_joint_variational_integration(name, stm):
+    """Phi chained from per-step RK5 maps M_j (``stm._phi_at_nodes``) equals RK5 of the
+    42 joint equations (y, Phi) with the same A at every stage, within 1e-13 of each
+    entry's scale (round-off only: the two are equal in real arithmetic)."""
+    from geosync_propagator.core.integrators import RK5_STAGES, rk5_fixed
+
+    epoch, force, hybrid = _space_force("gravity4x4,sun,moon,srp")
+    space = make_space(name, hybrid.clock, force.mu)
+    y0 = space.from_cartesian(0.0, hybrid.to_cartesian(0.0, Y_HYBRID))
+    step = 600.0 if name == "hybrid" else 300.0
+    traj = propagate_trajectory(space, force, epoch, y0, 0.0, 0.0, 43_200.0, stm=stm,
+                                step=step)  # fmt: skip
+    calls, held = [0], {}
+
+    def joint(t, z):
+        y, phi = z[:6], z[6:].reshape(6, 6)
+        f0 = space.model.rates(t, y, force)
+        a = space.two_body_a(t, y)
+        if stm == "full":
+            if calls[0] % RK5_STAGES == 0:  # A_num - A_2b held from each step's first stage
+                num = np.empty((6, 6))
+                for j in range(6):
+                    yj = y.copy()
+                    yj[j] += space.fd_steps[j]
+                    num[:, j] = (space.model.rates(t, yj, force) - f0) / space.fd_steps[j]
+                held[0] = num - a
+            a = a + held[0]
+        calls[0] += 1
+        return np.concatenate([f0, (a @ phi).reshape(-1)])
+
+    n = traj.nodes.size - 2  # the grid runs t0 - step .. t_hi + step; integrate from t0
+    _, zs = rk5_fixed(joint, 0.0, np.concatenate([y0, np.eye(6).reshape(-1)]), step, n,
+                      prepare=force.prepare)  # fmt: skip
+    phi = traj.phi[1:]
+    # the states too: 6 instead of 42 equations sum the stages in another order
+    d_state = np.abs(traj.elements[1:] - zs[:, :6]) / np.abs(zs[:, :6]).max(axis=0)
+    assert d_state.max() <= 1e-14, d_state.max()
+    scale = np.maximum(np.abs(phi).max(axis=0), 1e-300)
+    d_phi = np.abs(zs[:, 6:].reshape(-1, 6, 6) - phi) / scale
+    assert d_phi.max() <= 1e-13, d_phi.max()
 
 
 @pytest.mark.parametrize(("name", "stm", "first_row"), [
@@ -182,7 +227,7 @@ def test_node_values_from_stage_evaluations_equal_recomputed(name, stm, first_ro
                else force.acceleration(t, x[:3], x[3:]))  # fmt: skip
         assert np.array_equal(traj._accel[i], acc)
         if stm == "two-body":
-            rate = space.two_body_stm_rate(t, y, traj.phi[i])
+            rate = space.two_body_a(t, y) @ traj.phi[i]
             assert np.allclose(traj._phi_dot[i], rate, rtol=4.5e-16, atol=1e-300)
     f, x, pert, a0 = space.rates_and_a_row(0.0, y0, force)
     assert np.array_equal(f, space.model.rates(0.0, y0, force))

@@ -83,3 +83,21 @@ def test_position_rows_are_eq12_derivative():
     np.testing.assert_allclose(eq12, x[:3], rtol=1e-15, atol=1e-8)
     printed_first = r / (1 + q1**2 + q2**2) * (math.cos(s) + 2 * q1 * q2 * math.sin(s))
     assert abs(printed_first - x[0]) > 1e3  # the printed (1 + Q1^2 - Q1^2) is km off (6 km)
+
+
+def test_cartesian_wrt_hybrid_vectorised_equals_row_by_row():
+    """The (N, 6, 6) form equals N single-row calls within 1e-15 of each entry's scale
+    (NumPy may pick other SIMD paths for long arrays), and rejects the first bad row."""
+    rng = np.random.default_rng(11)
+    n = 500
+    y = np.column_stack([rng.uniform(0.0, 2 * math.pi, n), rng.normal(0.0, 1e-3, (n, 3)),
+                         rng.normal(0.0, 0.05, (n, 2))])  # fmt: skip
+    g = rng.uniform(0.0, 2 * math.pi, n)
+    many = cartesian_wrt_hybrid(y, g)
+    rows = np.array([cartesian_wrt_hybrid(yi, gi) for yi, gi in zip(y, g, strict=True)])
+    assert many.shape == (n, 6, 6)
+    assert np.all(np.abs(many - rows) <= 1e-15 * np.abs(rows).max(axis=0))
+    bad = y.copy()
+    bad[7, 2] = 1.5  # e > 1
+    with pytest.raises(ValueError, match="eccentricity"):
+        cartesian_wrt_hybrid(bad, g)

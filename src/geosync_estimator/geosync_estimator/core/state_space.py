@@ -54,8 +54,8 @@ class StateSpace:
         """GCRF state (6,) at t."""
         return self.model.to_cartesian(t, np.asarray(y, dtype=np.float64))
 
-    def cartesian_jacobian(self, t: float, y: Vector) -> Matrix:
-        """d(GCRF state)/d(state) at fixed t, (6, 6)."""
+    def cartesian_jacobian(self, t: float | Vector, y: Vector) -> Matrix:
+        """d(GCRF state)/d(state) at fixed t, (6, 6); (N, 6, 6) for (N,) t and (N, 6) y."""
         raise NotImplementedError
 
     def state_jacobian(self, t: float, x: Vector) -> Matrix:
@@ -66,14 +66,12 @@ class StateSpace:
         """Return A = d(rates)/d(state) of the two-body problem, (6, 6)."""
         raise NotImplementedError
 
-    def two_body_stm_rate(
-        self, t: float, y: Vector, phi: Matrix, out: Matrix | None = None
-    ) -> Matrix:
-        """``A(t, y) @ phi`` with the two-body A, (6, 6), into ``out`` if given.
+    def two_body_a_many(self, t: Vector, y: Vector) -> Matrix:
+        """``two_body_a`` at (N,) times and (N, 6) states, (N, 6, 6).
 
-        Spaces may override it (cheaper).
+        Row by row here; spaces may override it (vectorised, the same bits).
         """
-        return np.matmul(self.two_body_a(t, y), phi, out=out)
+        return np.array([self.two_body_a(ti, yi) for ti, yi in zip(t.tolist(), y, strict=True)])
 
     def rates_and_a_row(self, t: float, y: Vector, force) -> tuple[Vector, ...]:
         """``model.rates_and_cartesian(t, y, force)`` and the first row of ``two_body_a``.
@@ -104,7 +102,7 @@ class HybridSpace(StateSpace):
     # two days (bench/bench_propagation.py; the paper's Fig. 8), 10x fewer force calls.
     default_step = 600.0
 
-    def cartesian_jacobian(self, t: float, y: Vector) -> Matrix:
+    def cartesian_jacobian(self, t: float | Vector, y: Vector) -> Matrix:
         """``jacobians.cartesian_wrt_hybrid`` (top rows: the paper's dR_ECI/dX, Eq. 18)."""
         return cartesian_wrt_hybrid(y, self.clock.angle(t), self.mu)
 
@@ -141,9 +139,9 @@ class CartesianSpace(StateSpace):
     # 1 m and 1e-4 m/s (~1.4 m over 1/n): truncation ~1e-8, round-off ~1e-8 relative.
     fd_steps = np.array([1.0, 1.0, 1.0, 1e-4, 1e-4, 1e-4])
 
-    def cartesian_jacobian(self, t: float, y: Vector) -> Matrix:
-        """Identity."""
-        return np.eye(6)
+    def cartesian_jacobian(self, t: float | Vector, y: Vector) -> Matrix:
+        """Identity (a read-only broadcast view for (N, 6) y)."""
+        return np.broadcast_to(np.eye(6), np.shape(y)[:-1] + (6, 6))
 
     def state_jacobian(self, t: float, x: Vector) -> Matrix:
         """Identity."""
@@ -151,30 +149,17 @@ class CartesianSpace(StateSpace):
 
     def two_body_a(self, t: float, y: Vector) -> Matrix:
         """``[[0, I], [mu/r^3 (3 u u^T - I), 0]]`` with ``u = r/|r|``."""
-        r = np.asarray(y[0:3], dtype=np.float64)
-        rn2 = float(r @ r)
-        k = self.mu / (rn2 * math.sqrt(rn2))
-        out = _CARTESIAN_A_TEMPLATE.copy()
-        grad = (3.0 * k / rn2) * (r[:, None] * r[None, :])
-        grad[_DIAG3] -= k
-        out[3:6, 0:3] = grad
-        return out
+        return self.two_body_a_many(np.array([t]), np.asarray(y, dtype=np.float64)[None])[0]
 
-    def two_body_stm_rate(
-        self, t: float, y: Vector, phi: Matrix, out: Matrix | None = None
-    ) -> Matrix:
-        """``[[Phi_v], [G Phi_r]]`` with ``G Phi_r = 3 k r (r^T Phi_r) / r^2 - k Phi_r``.
-
-        ``out`` (6, 6), optional, receives the result (e.g. a view of the RHS vector).
-        """
-        r = np.asarray(y[0:3], dtype=np.float64)
-        rn2 = float(r @ r)
-        k = self.mu / (rn2 * math.sqrt(rn2))
-        out = np.empty((6, 6)) if out is None else out
-        out[0:3] = phi[3:6]
-        phi_r = phi[0:3]
-        # r[:, None] * u is np.outer(r, u) without its argument handling (same bits)
-        np.subtract((3.0 * k / rn2) * (r[:, None] * (r @ phi_r)), k * phi_r, out=out[3:6])
+    def two_body_a_many(self, t: Vector, y: Vector) -> Matrix:
+        """``two_body_a`` at (N,) times and (N, 6) states, vectorised, (N, 6, 6)."""
+        r = np.asarray(y, dtype=np.float64)[:, 0:3]
+        rn2 = np.einsum("ni,ni->n", r, r)
+        k = self.mu / (rn2 * np.sqrt(rn2))
+        out = np.repeat(_CARTESIAN_A_TEMPLATE[None], r.shape[0], axis=0)
+        grad = out[:, 3:6, 0:3]
+        np.multiply((3.0 * k / rn2)[:, None, None], r[:, :, None] * r[:, None, :], out=grad)
+        grad[:, _DIAG3[0], _DIAG3[1]] -= k[:, None]
         return out
 
 

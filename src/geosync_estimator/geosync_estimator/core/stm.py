@@ -17,6 +17,14 @@ jointly with the variational equation (the paper's Eq. 9)::
   and changes by ~n h = 4e-3 of itself over a 60 s step, so holding it costs ~4e-8
   relative in A, and the full STM costs six extra rate evaluations per step, not per stage.
 
+Except in the hybrid first-row form (below) Phi is not integrated with the state: A
+depends on the trajectory only, so the state alone is integrated (6 equations, the bits of
+a plain propagation) while every stage's (t, y) is kept; each RK5 step of the linear
+equation then is a 6x6 map ``Phi_{j+1} = M_j Phi_j``, all ``M_j`` of a leg come from one
+vectorised RK5 step from the identity (``_phi_at_nodes``), and 6x6 products chain them.
+In real arithmetic this is the joint 42-equation RK5; in floats it agrees within 1e-13 of
+each entry's scale (tested) and moves the fits by < 2e-6 formal sigma.
+
 Hybrid two-body STM in closed form. The two-body A of the hybrid set has only its first
 row (``lambda' = h / r(s)^2 - omega_E`` with ``s = lambda + G(t)``; the other five
 elements are constant), so ``Phi`` is the identity except its first row ``phi``, which obeys
@@ -38,7 +46,8 @@ with ``force.prepare`` (one vectorised ERFA / ephemeris pass per integration leg
 Nothing is evaluated twice at a node: the first RK5 stage of step j is at node j, so its
 evaluation (``model.rates_and_cartesian``, or ``space.rates_and_a_row`` for the first-row
 form, which shares the hub, r, p and h between the rates and A) supplies the node's GCRF
-state, acceleration and ``A Phi``; only the two end nodes are evaluated apart. The
+state, acceleration and A (the full STM's perturbation part ``A_num - A_two_body`` is
+taken there and held over the step); only the two end nodes are evaluated apart. The
 results are the bits of recomputing them (tested; the first-row A Phi within 2 ulp).
 """
 
@@ -148,9 +157,9 @@ class Trajectory:
         idx, s = self._locate(t)
         need = np.unique(np.concatenate([idx, idx + 1]))
         need = need[np.isnan(self._sens[need, 0, 0])]
-        for i in need.tolist():
-            jac = self.space.cartesian_jacobian(float(self.nodes[i]), self.elements[i])
-            self._sens[i] = jac @ self.phi[i]
+        if need.size:  # one vectorised Jacobian call for all the new nodes
+            jac = self.space.cartesian_jacobian(self.nodes[need], self.elements[need])
+            self._sens[need] = jac @ self.phi[need]
         s = s[:, None, None]
         h = self.step
         h00 = (1 + 2 * s) * (1 - s) ** 2
@@ -175,6 +184,32 @@ def _numerical_a(model, force, t: float, y: Vector, f0: Vector, steps: Vector) -
         yj[j] += steps[j]
         out[:, j] = (model.rates(t, yj, force) - f0) / steps[j]
     return out
+
+
+def _phi_at_nodes(a: NDArray[np.float64], h: float, n_steps: int) -> NDArray[np.float64]:
+    """Phi and A Phi at the nodes of one leg, (2, n_steps + 1, 6, 6), from the stage A's.
+
+    ``a`` (6 n_steps + 1, 6, 6): A at every RK5 stage of the leg in call order, then at the
+    end node. The variational equation is linear, so one RK5 step maps Phi_j to
+    ``Phi_{j+1} = M_j Phi_j`` with ``M_j`` the RK5 step of ``Phi' = A Phi`` from the identity
+    (exactly, in real arithmetic). All the ``M_j`` come from one vectorised ``rk5_fixed``
+    step over every step of the leg (the same tableau), then 6x6 products chain them.
+    """
+    stage_a = a[: RK5_STAGES * n_steps].reshape(n_steps, RK5_STAGES, 6, 6)
+    stage = itertools.count()
+
+    def linear(_t: float, m: Vector) -> Vector:
+        return (stage_a[:, next(stage)] @ m.reshape(n_steps, 6, 6)).reshape(-1)
+
+    eye = np.broadcast_to(np.eye(6), (n_steps, 6, 6)).reshape(-1)
+    maps = rk5_fixed(linear, 0.0, eye, h, 1)[1][-1].reshape(n_steps, 6, 6)
+    phi = np.empty((n_steps + 1, 6, 6))
+    phi[0] = np.eye(6)
+    for j in range(n_steps):
+        np.matmul(maps[j], phi[j], out=phi[j + 1])
+    # A at each node: the first stage of its step, the end node last
+    node_a = np.concatenate([stage_a[:, 0], a[-1:]])
+    return np.stack([phi, node_a @ phi])
 
 
 def propagate_trajectory(
@@ -224,34 +259,22 @@ def propagate_trajectory(
     steps = space.fd_steps
     reduced = stm == "two-body" and first_row and space.a_first_row_only
 
-    held: dict[int, Vector] = {}
-    # (rhs, GCRF state, perturbation) of each step's first stage, i.e. at each node (t_j, z_j)
+    # (rates, GCRF state, perturbation) of each step's first stage, i.e. at each node
     records: list[tuple[Vector, Vector, Vector]] = []
+    stage_t: list[float] = []  # every evaluation (t, y) of a leg: the A matrices' arguments
+    stage_y: list[Vector] = []
+    held: list[Vector] = []  # full STM: A_num - A_two_body at each node of a leg
     calls = itertools.count()
 
-    def a_matrix(t: float, y: Vector, f0: Vector) -> Vector:
-        a2b = space.two_body_a(t, y)
-        key = math.floor(abs(t - t0) / step + 1e-9) * (1 if t >= t0 else -1)
-        if key not in held:
-            held.clear()
-            held[key] = _numerical_a(model, force, t, y, f0, steps) - a2b
-        return a2b + held[key]
-
-    def phi_rate(t: float, y: Vector, f0: Vector, phi: Vector, out: Vector | None = None
-                 ) -> Vector:  # fmt: skip
-        if stm == "two-body":
-            return space.two_body_stm_rate(t, y, phi, out)
-        return np.matmul(a_matrix(t, y, f0), phi, out=out)
-
-    def rhs(t: float, z: Vector) -> Vector:
-        y = z[:6]
+    def rhs(t: float, y: Vector) -> Vector:
         f0, x, pert = model.rates_and_cartesian(t, y, force)
-        out = np.empty(42)
-        out[:6] = f0
-        phi_rate(t, y, f0, z[6:].reshape(6, 6), out[6:].reshape(6, 6))  # written in place
+        stage_t.append(t)
+        stage_y.append(y)
         if next(calls) % RK5_STAGES == 0:
-            records.append((out, x, pert))
-        return out
+            records.append((f0, x, pert))
+            if stm == "full":
+                held.append(_numerical_a(model, force, t, y, f0, steps) - space.two_body_a(t, y))
+        return f0
 
     def rhs_row(t: float, z: Vector) -> Vector:
         # Phi = I except row 0 (= z[6:12]); (A Phi)[0] = A00 Phi[0] + A[0] with A[0, 0] -> 0
@@ -268,23 +291,32 @@ def propagate_trajectory(
     if reduced:
         f, z0 = rhs_row, np.concatenate([y0, [1.0, 0, 0, 0, 0, 0]])
     else:
-        f, z0 = rhs, np.concatenate([y0, np.eye(6).reshape(36)])
+        f, z0 = rhs, y0
     prepare = getattr(force, "prepare", None)
     k0 = int(np.argmin(np.abs(nodes - t0)))
 
-    def leg(h: float, n_steps: int, t_end: float) -> tuple[Vector, list]:
-        """States of one leg from t0 and the records of its nodes (t0 first)."""
+    def leg(h: float, n_steps: int, t_end: float) -> tuple[Vector, list, Vector | None]:
+        """States of one leg from t0, the records of its nodes (t0 first) and Phi.
+
+        Phi and A Phi at the leg's nodes, (2, n_steps + 1, 6, 6); None when ``reduced``.
+        """
         nonlocal calls
-        records.clear()
+        for memo in (records, stage_t, stage_y, held):
+            memo.clear()
         calls = itertools.count()
         _, zs = rk5_fixed(f, t0, z0, h, n_steps, prepare=prepare)
         # rk5_fixed calls f RK5_STAGES times per step, the first at the step's start node
         calls = itertools.count()
         f(t_end, zs[-1])  # the end node: no step starts there
-        return zs, list(records)
+        if reduced:
+            return zs, list(records), None
+        a = space.two_body_a_many(np.array(stage_t), np.array(stage_y))
+        if stm == "full":  # each node's perturbation part, held over its step
+            a += np.repeat(np.array(held), RK5_STAGES, axis=0)[: a.shape[0]]
+        return zs, list(records), _phi_at_nodes(a, h, n_steps)
 
-    back, rec_back = leg(-step, k0, float(nodes[0]))
-    ahead, rec_ahead = leg(step, nodes.size - 1 - k0, float(nodes[-1]))
+    back, rec_back, phi_back = leg(-step, k0, float(nodes[0]))
+    ahead, rec_ahead, phi_ahead = leg(step, nodes.size - 1 - k0, float(nodes[-1]))
     z = np.concatenate([back[:0:-1], ahead])
     derivs, states, pert = (np.array(c) for c in zip(*(rec_back[:0:-1] + rec_ahead),
                                                      strict=True))  # fmt: skip
@@ -295,8 +327,7 @@ def propagate_trajectory(
         phi_dot = np.zeros_like(phi)  # A has its first row only
         phi_dot[:, 0, :] = derivs[:, 6:]
     else:
-        phi = z[:, 6:].reshape(-1, 6, 6)
-        phi_dot = derivs[:, 6:].reshape(-1, 6, 6)
+        phi, phi_dot = np.concatenate([phi_back[:, :0:-1], phi_ahead], axis=1)
     if space.name == "cartesian":
         accel = derivs[:, 3:6]
     else:  # ForceModel.acceleration's bits: central term + the perturbation the rates used

@@ -22,48 +22,72 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .constants import A_GEO, GM_DEFAULT
-from .elements import equinoctial_frame, hub_from_cartesian, hub_from_hybrid
+from .elements import hub_from_cartesian, hub_from_hybrid
 
 
-def _frame_derivatives(q1: float, q2: float) -> tuple[NDArray[np.float64], ...]:
-    """f, g and their derivatives df/dq1, df/dq2, dg/dq1, dg/dq2 (each (3,))."""
-    fr = np.array(equinoctial_frame(q1, q2))
-    f, g = fr[0:3], fr[3:6]
-    k = 1.0 / (1.0 + q1 * q1 + q2 * q2)
-    df1 = (np.array([-2.0 * q1, 2.0 * q2, -2.0]) - 2.0 * q1 * f) * k
-    df2 = (np.array([2.0 * q2, 2.0 * q1, 0.0]) - 2.0 * q2 * f) * k
-    dg1 = (np.array([2.0 * q2, 2.0 * q1, 0.0]) - 2.0 * q1 * g) * k
-    dg2 = (np.array([2.0 * q1, -2.0 * q2, 2.0]) - 2.0 * q2 * g) * k
+def _frame_derivatives(q1: ArrayLike, q2: ArrayLike) -> tuple[NDArray[np.float64], ...]:
+    """f, g and df/dq1, df/dq2, dg/dq1, dg/dq2, each (..., 3) for q1, q2 of shape (...).
+
+    ``f`` and ``g`` are ``elements.equinoctial_frame``'s expressions, elementwise.
+    """
+    q1, q2 = np.asarray(q1, dtype=np.float64), np.asarray(q2, dtype=np.float64)
+    q11, q22, q12 = q1 * q1, q2 * q2, q1 * q2
+    k = 1.0 / (1.0 + q11 + q22)
+    f = np.stack([(1.0 - q11 + q22) * k, 2.0 * q12 * k, -2.0 * q1 * k], axis=-1)
+    g = np.stack([2.0 * q12 * k, (1.0 + q11 - q22) * k, 2.0 * q2 * k], axis=-1)
+    zero, two, k = np.zeros_like(q1), np.full_like(q1, 2.0), k[..., None]
+    t1, t2 = (2.0 * q1)[..., None], (2.0 * q2)[..., None]
+    df1 = (np.stack([-2.0 * q1, 2.0 * q2, -two], axis=-1) - t1 * f) * k
+    df2 = (np.stack([2.0 * q2, 2.0 * q1, zero], axis=-1) - t2 * f) * k
+    dg1 = (np.stack([2.0 * q2, 2.0 * q1, zero], axis=-1) - t1 * g) * k
+    dg2 = (np.stack([2.0 * q1, -2.0 * q2, two], axis=-1) - t2 * g) * k
     return f, g, df1, df2, dg1, dg2
 
 
 def cartesian_wrt_hybrid(
-    y: ArrayLike, g: float, mu: float = GM_DEFAULT
+    y: ArrayLike, g: ArrayLike, mu: float = GM_DEFAULT
 ) -> NDArray[np.float64]:
-    """Jacobian d(x y z vx vy vz)/d(lambda delta_a ex ey q1 q2), shape (6, 6).
+    """Jacobian d(x y z vx vy vz)/d(lambda delta_a ex ey q1 q2), shape (6, 6) or (N, 6, 6).
 
     Parameters
     ----------
-    y : array_like (6,)
-        Hybrid elements (rad, -, -, -, -, -).
-    g : float
-        Greenwich sidereal angle G(t) (rad).
+    y : array_like (6,) or (N, 6)
+        Hybrid elements (rad, -, -, -, -, -); one row per Jacobian.
+    g : float or array_like (N,)
+        Greenwich sidereal angle G(t) (rad) of each row.
     mu : float
         Gravitational parameter (m^3/s^2).
 
     Returns
     -------
-    ndarray (6, 6)
-        Rows GCRF position (m) and velocity (m/s); columns hybrid elements.
+    ndarray (6, 6) or (N, 6, 6)
+        Rows GCRF position (m) and velocity (m/s); columns hybrid elements. One NumPy
+        pass serves all N rows (e.g. every node of a trajectory); tested equal to
+        row-by-row calls within 1e-15 relative.
+
+    Raises
+    ------
+    ElementError
+        For the first row outside the hybrid set's domain (``hub_from_hybrid``).
 
     """
-    s, a, ex, ey, q1, q2 = hub_from_hybrid(y, g)
-    da1 = 1.0 + float(y[1])
-    cs, sn = math.cos(s), math.sin(s)
+    y = np.asarray(y, dtype=np.float64)
+    if y.ndim == 1:
+        return cartesian_wrt_hybrid(y[None], g, mu)[0]
+    gs = np.broadcast_to(np.asarray(g, dtype=np.float64), y.shape[:1])
+    lam, da, ex, ey, q1, q2 = y.T
+    ok = (np.hypot(q1, q2) <= 1.0) & (np.hypot(ex, ey) < 1.0) & (da > -1.0)
+    if not np.all(ok):
+        bad = int(np.flatnonzero(~ok)[0])
+        hub_from_hybrid(y[bad], float(gs[bad]))  # raises the scalar form's error
+    s = lam + gs
+    a = A_GEO * (1.0 + da)
+    da1 = 1.0 + da
+    cs, sn = np.cos(s), np.sin(s)
     p = a * (1.0 - ex * ex - ey * ey)
     w = 1.0 + ex * cs + ey * sn
     r = p / w
-    k = math.sqrt(mu / p)
+    k = np.sqrt(mu / p)
     big_x, big_y = r * cs, r * sn
     u, v = -k * (ey + sn), k * (ex + cs)
     f, gv, df1, df2, dg1, dg2 = _frame_derivatives(q1, q2)
@@ -72,19 +96,21 @@ def cartesian_wrt_hybrid(
     dr_dex = (-2.0 * a * ex - r * cs) / w
     dr_dey = (-2.0 * a * ey - r * sn) / w
     dk_dex, dk_dey = k * a * ex / p, k * a * ey / p
-    plane = np.array([
-        [dr_dl * cs - big_y, big_x / da1, dr_dex * cs, dr_dey * cs],
-        [dr_dl * sn + big_x, big_y / da1, dr_dex * sn, dr_dey * sn],
-        [-k * cs, -0.5 * u / da1, -dk_dex * (ey + sn), -dk_dey * (ey + sn) - k],
-        [-k * sn, -0.5 * v / da1, dk_dex * (ex + cs) + k, dk_dey * (ex + cs)],
-    ])  # fmt: skip
-    jac = np.empty((6, 6))
-    jac[0:3, 0:4] = np.outer(f, plane[0]) + np.outer(gv, plane[1])
-    jac[3:6, 0:4] = np.outer(f, plane[2]) + np.outer(gv, plane[3])
-    jac[0:3, 4] = big_x * df1 + big_y * dg1
-    jac[0:3, 5] = big_x * df2 + big_y * dg2
-    jac[3:6, 4] = u * df1 + v * dg1
-    jac[3:6, 5] = u * df2 + v * dg2
+    plane = np.stack([
+        np.stack([dr_dl * cs - big_y, big_x / da1, dr_dex * cs, dr_dey * cs], axis=1),
+        np.stack([dr_dl * sn + big_x, big_y / da1, dr_dex * sn, dr_dey * sn], axis=1),
+        np.stack([-k * cs, -0.5 * u / da1, -dk_dex * (ey + sn), -dk_dey * (ey + sn) - k],
+                 axis=1),
+        np.stack([-k * sn, -0.5 * v / da1, dk_dex * (ex + cs) + k, dk_dey * (ex + cs)],
+                 axis=1),
+    ], axis=1)  # (N, 4, 4)  # fmt: skip
+    jac = np.empty((y.shape[0], 6, 6))
+    jac[:, 0:3, 0:4] = f[:, :, None] * plane[:, None, 0] + gv[:, :, None] * plane[:, None, 1]
+    jac[:, 3:6, 0:4] = f[:, :, None] * plane[:, None, 2] + gv[:, :, None] * plane[:, None, 3]
+    jac[:, 0:3, 4] = big_x[:, None] * df1 + big_y[:, None] * dg1
+    jac[:, 0:3, 5] = big_x[:, None] * df2 + big_y[:, None] * dg2
+    jac[:, 3:6, 4] = u[:, None] * df1 + v[:, None] * dg1
+    jac[:, 3:6, 5] = u[:, None] * df2 + v[:, None] * dg2
     return jac
 
 

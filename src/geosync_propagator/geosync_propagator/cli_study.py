@@ -21,27 +21,48 @@ from pathlib import Path
 STUDY_ENTRY_POINT_GROUP = "geosync.studies"
 
 
-def _run_propagation(args: argparse.Namespace) -> int:
-    from geosync_propagator.studies.propagation import write_study  # matplotlib: lazy
+def add_study_command(
+    studies: argparse._SubParsersAction,
+    name: str,
+    write_study: Callable[[], Callable[..., list[Path]]],
+    help_text: str,
+    description: str,
+    quick_help: str,
+) -> None:
+    """Add ``geosync study NAME --out DIR [--quick]``.
 
-    for path in write_study(args.out, quick=args.quick):
-        print(path)
-    return 0
+    ``write_study()`` returns the study's ``write_study(out, quick=...)`` (imported only when
+    the study runs, so ``geosync --help`` does not load matplotlib); it returns the paths it
+    wrote, which are printed.
+    """
+
+    def run(args: argparse.Namespace) -> int:
+        for path in write_study()(args.out, quick=args.quick):
+            print(path)
+        return 0
+
+    p = studies.add_parser(name, help=help_text, description=description)
+    p.add_argument("--out", required=True, type=Path, metavar="DIR",
+                   help="output directory (created if missing)")  # fmt: skip
+    p.add_argument("--quick", action="store_true", help=quick_help)
+    p.set_defaults(func=run)
+
+
+def _propagation_writer() -> Callable[..., list[Path]]:
+    from geosync_propagator.studies.propagation import write_study
+
+    return write_study
 
 
 def add_propagation_study(studies: argparse._SubParsersAction) -> None:
     """``geosync study propagation --out DIR [--quick]`` (paper Sec. III, Figs. 2-8)."""
-    p = studies.add_parser(
-        "propagation",
-        help="accuracy and precision of the element-set models (paper Figs. 2-8)",
+    add_study_command(
+        studies, "propagation", _propagation_writer,
+        help_text="accuracy and precision of the element-set models (paper Figs. 2-8)",
         description="Reproduce the paper's Sec. III propagation study for the Table 1 case; "
         "writes PNG figures and DIR/summary.md. The full run takes several minutes.",
+        quick_help="3 h spans and no 1 s steps (for tests; about 15 s)",
     )
-    p.add_argument("--out", required=True, type=Path, metavar="DIR",
-                   help="output directory (created if missing)")  # fmt: skip
-    p.add_argument("--quick", action="store_true",
-                   help="3 h spans and no 1 s steps (for tests; about 15 s)")  # fmt: skip
-    p.set_defaults(func=_run_propagation)
 
 
 STUDIES: tuple[Callable[[argparse._SubParsersAction], None], ...] = (add_propagation_study,)

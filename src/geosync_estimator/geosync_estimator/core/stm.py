@@ -81,6 +81,11 @@ STM_KINDS = ("two-body", "full")
 Vector = NDArray[np.float64]
 
 
+
+def _cubic_hermite_basis(s: NDArray[np.float64]) -> tuple[NDArray[np.float64], ...]:
+    """Cubic Hermite basis h00, h10, h01, h11 at fraction ``s`` of a step (h10, h11 per h)."""
+    return ((1 + 2 * s) * (1 - s) ** 2, s * (1 - s) ** 2, s * s * (3 - 2 * s), s * s * (s - 1))
+
 class Trajectory:
     """States and Phi(t, t0) of one propagation, at grid nodes and interpolated.
 
@@ -135,12 +140,8 @@ class Trajectory:
         """Phi(t, t0) (N, 6, 6) in the state space, cubic Hermite."""
         t = np.asarray(t, dtype=np.float64).reshape(-1)
         idx, s = self._locate(t)
-        s = s[:, None, None]
+        h00, h10, h01, h11 = _cubic_hermite_basis(s[:, None, None])
         h = self.step
-        h00 = (1 + 2 * s) * (1 - s) ** 2
-        h10 = s * (1 - s) ** 2
-        h01 = s * s * (3 - 2 * s)
-        h11 = s * s * (s - 1)
         return (h00 * self.phi[idx] + h10 * h * self._phi_dot[idx]
                 + h01 * self.phi[idx + 1] + h11 * h * self._phi_dot[idx + 1])  # fmt: skip
 
@@ -160,12 +161,8 @@ class Trajectory:
         if need.size:  # one vectorised Jacobian call for all the new nodes
             jac = self.space.cartesian_jacobian(self.nodes[need], self.elements[need])
             self._sens[need] = jac @ self.phi[need]
-        s = s[:, None, None]
+        h00, h10, h01, h11 = _cubic_hermite_basis(s[:, None, None])
         h = self.step
-        h00 = (1 + 2 * s) * (1 - s) ** 2
-        h10 = s * (1 - s) ** 2
-        h01 = s * s * (3 - 2 * s)
-        h11 = s * s * (s - 1)
         left, right = self._sens[idx], self._sens[idx + 1]
         return (h00 * left[:, :3] + h10 * h * left[:, 3:]
                 + h01 * right[:, :3] + h11 * h * right[:, 3:])  # fmt: skip

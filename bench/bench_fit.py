@@ -138,7 +138,7 @@ def ours(spec: str, truth, obs, start) -> dict[tuple[str, str], FitResult]:
 # --- Orekit ----------------------------------------------------------------------------------
 def orekit_fit(spec: str, obs: Observations, start: np.ndarray, optimizer: str = "lm"):
     """Orekit BatchLSEstimator on ``obs`` from ``start``; (GCRF state, iterations, wall s)."""
-    from bench_propagation import start_orekit
+    from bench_propagation import add_orekit_forces, start_orekit
 
     provider = start_orekit()
     from org.hipparchus.geometry.euclidean.threed import Vector3D
@@ -147,14 +147,9 @@ def orekit_fit(spec: str, obs: Observations, start: np.ndarray, optimizer: str =
         GaussNewtonOptimizer,
         LevenbergMarquardtOptimizer,
     )
-    from org.orekit.bodies import CelestialBodyFactory, GeodeticPoint, OneAxisEllipsoid
+    from org.orekit.bodies import GeodeticPoint, OneAxisEllipsoid
     from org.orekit.estimation.leastsquares import BatchLSEstimator
     from org.orekit.estimation.measurements import AngularAzEl, GroundStation, ObservableSatellite
-    from org.orekit.forces.gravity import HolmesFeatherstoneAttractionModel, ThirdBodyAttraction
-    from org.orekit.forces.radiation import (
-        IsotropicRadiationSingleCoefficient,
-        SolarRadiationPressure,
-    )
     from org.orekit.frames import FramesFactory, TopocentricFrame
     from org.orekit.orbits import CartesianOrbit, PositionAngleType
     from org.orekit.propagation.conversion import (
@@ -164,7 +159,6 @@ def orekit_fit(spec: str, obs: Observations, start: np.ndarray, optimizer: str =
     from org.orekit.time import AbsoluteDate, TimeScalesFactory
     from org.orekit.utils import Constants, IERSConventions, PVCoordinates
 
-    from geosync_propagator.core.constants import R_EARTH_SHADOW
 
     utc = TimeScalesFactory.getUTC()
     gcrf = FramesFactory.getGCRF()
@@ -177,18 +171,8 @@ def orekit_fit(spec: str, obs: Observations, start: np.ndarray, optimizer: str =
         orbit, DormandPrince853IntegratorBuilder(1e-3, 3600.0, 1e-3), PositionAngleType.TRUE,
         1.0)
     builder.setMass(SRP["mass"])
-    tokens = spec.lower().split(",")
-    sun = CelestialBodyFactory.getSun()
-    if any(t.startswith("gravity") for t in tokens):
-        builder.addForceModel(HolmesFeatherstoneAttractionModel(itrf, provider))
-    if "sun" in tokens:
-        builder.addForceModel(ThirdBodyAttraction(sun))
-    if "moon" in tokens:
-        builder.addForceModel(ThirdBodyAttraction(CelestialBodyFactory.getMoon()))
-    if "srp" in tokens:
-        builder.addForceModel(SolarRadiationPressure(
-            sun, OneAxisEllipsoid(R_EARTH_SHADOW, 0.0, itrf),
-            IsotropicRadiationSingleCoefficient(SRP["area"], SRP["cr"])))
+    tokens = {"gravity" if t.startswith("gravity") else t for t in spec.lower().split(",")}
+    add_orekit_forces(builder, tokens, itrf, provider, SRP["area"], SRP["cr"])
     opt = (LevenbergMarquardtOptimizer() if optimizer == "lm"
            else GaussNewtonOptimizer(QRDecomposer(1e-11), False))  # fmt: skip
     estimator = BatchLSEstimator(opt, [builder])

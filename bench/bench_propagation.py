@@ -125,6 +125,33 @@ def start_orekit():
     return GravityFieldFactory.getNormalizedProvider(4, 4)
 
 
+def add_orekit_forces(target, forces, itrf, provider, area: float, cr: float) -> None:
+    """Add geosync's force model to an Orekit propagator or propagator builder.
+
+    ``forces`` holds some of ``gravity``, ``sun``, ``moon``, ``srp``: HolmesFeatherstone on
+    ``provider``, point-mass Sun/Moon, isotropic SRP (area m^2, C_r) with a spherical Earth
+    shadow like geosync's.
+    """
+    from org.orekit.bodies import CelestialBodyFactory, OneAxisEllipsoid
+    from org.orekit.forces.gravity import HolmesFeatherstoneAttractionModel, ThirdBodyAttraction
+    from org.orekit.forces.radiation import (
+        IsotropicRadiationSingleCoefficient,
+        SolarRadiationPressure,
+    )
+
+    sun = CelestialBodyFactory.getSun()
+    if "gravity" in forces:
+        target.addForceModel(HolmesFeatherstoneAttractionModel(itrf, provider))
+    if "sun" in forces:
+        target.addForceModel(ThirdBodyAttraction(sun))
+    if "moon" in forces:
+        target.addForceModel(ThirdBodyAttraction(CelestialBodyFactory.getMoon()))
+    if "srp" in forces:
+        earth = OneAxisEllipsoid(R_EARTH_SHADOW, 0.0, itrf)
+        target.addForceModel(SolarRadiationPressure(
+            sun, earth, IsotropicRadiationSingleCoefficient(area, cr)))
+
+
 def orekit_propagate(provider, x0: np.ndarray, times: np.ndarray, integrator: str,
                      forces: tuple[str, ...]) -> tuple[np.ndarray, float]:  # fmt: skip
     """Orekit NumericalPropagator (Cartesian) of x0 (GCRF, m, m/s); states on ``times``.
@@ -137,12 +164,6 @@ def orekit_propagate(provider, x0: np.ndarray, times: np.ndarray, integrator: st
     from org.hipparchus.ode.nonstiff import (
         ClassicalRungeKuttaIntegrator,
         DormandPrince853Integrator,
-    )
-    from org.orekit.bodies import CelestialBodyFactory, OneAxisEllipsoid
-    from org.orekit.forces.gravity import HolmesFeatherstoneAttractionModel, ThirdBodyAttraction
-    from org.orekit.forces.radiation import (
-        IsotropicRadiationSingleCoefficient,
-        SolarRadiationPressure,
     )
     from org.orekit.frames import FramesFactory
     from org.orekit.orbits import CartesianOrbit, OrbitType
@@ -164,17 +185,7 @@ def orekit_propagate(provider, x0: np.ndarray, times: np.ndarray, integrator: st
     prop = NumericalPropagator(integ)
     prop.setOrbitType(OrbitType.CARTESIAN)
     prop.setInitialState(SpacecraftState(orbit).withMass(TABLE1.mass_kg))
-    sun = CelestialBodyFactory.getSun()
-    if "gravity" in forces:
-        prop.addForceModel(HolmesFeatherstoneAttractionModel(itrf, provider))
-    if "sun" in forces:
-        prop.addForceModel(ThirdBodyAttraction(sun))
-    if "moon" in forces:
-        prop.addForceModel(ThirdBodyAttraction(CelestialBodyFactory.getMoon()))
-    if "srp" in forces:
-        earth = OneAxisEllipsoid(R_EARTH_SHADOW, 0.0, itrf)  # spherical, as geosync's shadow
-        prop.addForceModel(SolarRadiationPressure(
-            sun, earth, IsotropicRadiationSingleCoefficient(TABLE1.area_m2, TABLE1.cr)))
+    add_orekit_forces(prop, forces, itrf, provider, TABLE1.area_m2, TABLE1.cr)
     gen = prop.getEphemerisGenerator()
     tic = time.perf_counter()
     prop.propagate(date0.shiftedBy(float(times[-1])))

@@ -15,11 +15,12 @@ import pytest
 
 from geosync_estimator.core.state_store import (
     FILE_NAME,
+    SCHEMA_VERSION,
     PendingFit,
     StateStore,
     StateStoreError,
 )
-from geosync_estimator.core.tracking import TrackedObservation, TrackingStore
+from geosync_estimator.core.tracking import TrackedObservation, TrackingConfig, TrackingStore
 from geosync_estimator.core.window_fit import PriorEstimate
 from geosync_propagator.core.observation import Site
 from geosync_propagator.core.timescales import Epoch
@@ -244,7 +245,8 @@ PRAGMA user_version = 1;
 
 def test_a_version_1_file_is_migrated_to_azel_observations(tmp_path):
     """A file of the az/el-only layout opens: its observations and pending windows read as
-    the AZEL / geometric observations they were, the file is version 2 afterwards, and new
+    the AZEL / geometric observations they were (pending windows estimated at their last
+    observation), the file is of the current version afterwards, and new
     RA/Dec observations are stored beside the old ones."""
     old = [_obs(600.0 * k) for k in range(3)]
     with sqlite3.connect(tmp_path / FILE_NAME) as db:
@@ -266,11 +268,53 @@ def test_a_version_1_file_is_migrated_to_azel_observations(tmp_path):
     assert all(o.angle_type == "AZEL" and o.reduction == "geometric"
                for _, o in saved.observations)
     assert [o for p in saved.pending for o in p.window.observations] == old
+    assert [p.window.epoch for p in saved.pending] == [None]
     tracking = _tracking()
     tracking.restore(saved.reference, saved.marks, saved.observations)
     assert tracking.add(_radec(1800.0)).accepted
     state.commit(tracking.reference, tracking.pop_changes())
     state.close()
     with sqlite3.connect(tmp_path / FILE_NAME) as db:
-        assert db.execute("PRAGMA user_version").fetchone()[0] == 2
+        assert db.execute("PRAGMA user_version").fetchone()[0] == SCHEMA_VERSION == 3
     assert [o for _, o in StateStore(tmp_path).load().observations] == [*old, _radec(1800.0)]
+
+
+def _fixed_tracking() -> TrackingStore:
+    store = TrackingStore(TrackingConfig(window_mode="fixed", close_latency=0.0))
+    store.set_site("AMOS", AMOS)
+    return store
+
+
+def test_fixed_windows_round_trip_their_boundary_and_epochs(tmp_path):
+    """Fixed mode: the closed boundary and each pending window's epoch (the boundary) come
+    back exactly; the restored store closes the next boundary as the uninterrupted one."""
+    whole, first = _fixed_tracking(), _fixed_tracking()
+    _nights(whole, range(3))
+    _nights(first, range(2))
+    settings = first.config.window_settings()
+    state = StateStore(tmp_path, settings=settings)
+    emitted = [PendingFit(w, "hybrid") for w in first.pop_ready()]
+    state.commit(first.reference, first.pop_changes(), emitted)
+    state.close()
+    saved = StateStore(tmp_path, settings=settings).load()
+    assert saved.closed_boundary == first.closed_boundary is not None
+    assert [p.window for p in saved.pending] == [p.window for p in emitted]
+    assert all(p.window.epoch is not None for p in saved.pending)
+    second = _fixed_tracking()
+    second.restore(saved.reference, saved.marks, saved.observations, saved.closed_boundary)
+    _nights(second, range(2, 3))
+    assert second.pop_ready() == whole.pop_ready()[1:]
+
+
+def test_a_file_of_the_other_window_mode_is_refused(tmp_path):
+    silence = TrackingConfig().window_settings()
+    fixed = TrackingConfig(window_mode="fixed").window_settings()
+    StateStore(tmp_path / "a", settings=silence).close()
+    StateStore(tmp_path / "b", settings=fixed).close()
+    with pytest.raises(StateStoreError, match="night_gap"):
+        StateStore(tmp_path / "a", settings=fixed)
+    with pytest.raises(StateStoreError, match="night_gap"):
+        StateStore(tmp_path / "b", settings=silence)
+    other_period = TrackingConfig(window_mode="fixed", window_period=43_200.0)
+    with pytest.raises(StateStoreError, match="window_period"):
+        StateStore(tmp_path / "b", settings=other_period.window_settings())

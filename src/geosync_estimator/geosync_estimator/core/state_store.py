@@ -10,7 +10,8 @@ The model is rosbag2's own sqlite3 storage: WAL journal, one transaction per bat
 - ``pending``: windows emitted but not yet fitted (one row per window and state space),
   with their observations (they may already be pruned from ``observations``);
 - ``priors``: the latest converged estimate per object (:class:`~.window_fit.PriorEstimate`);
-- ``meta``: the tracking store's reference epoch.
+- ``meta``: the tracking store's reference epoch and, in fixed-window mode, the index of
+  its latest closed boundary (``closed_boundary``; :mod:`~.tracking`).
 
 Durability: ``synchronous=NORMAL`` in WAL mode. A committed transaction is in the WAL file
 (the OS page cache) before ``commit`` returns, so it survives the death of the process
@@ -21,7 +22,9 @@ can lose the last transactions, and never corrupts the file (SQLite's documentat
 Schema version 2 stores each observation's angle type, reduction and RA/Dec frame and the
 RA/Dec pair beside az/el. A version-1 file (az/el only) is migrated in place when opened, in
 one transaction: its observations become AZEL, "geometric" (what version 1 meant); its pending
-windows keep their 7-value rows, read the same way.
+windows keep their 7-value rows, read the same way. Version 3 stores a pending window's
+estimate epoch (fixed windows: the closing boundary; NULL: its last observation, what
+versions 1 and 2 meant); older files gain the two columns when opened.
 
 Epochs are stored exactly as their TT two-part Julian date (two REAL columns); times within
 the tracking store as its float seconds since the reference, so a restored store compares
@@ -49,7 +52,7 @@ from .tracking import Changes, TrackedObservation, TrackMarks, Window
 from .window_fit import PriorEstimate
 
 #: Version of the layout below (``PRAGMA user_version``); a file with a higher one is refused.
-SCHEMA_VERSION = 2
+SCHEMA_VERSION = 3
 FILE_NAME = "estimator_state.db3"
 #: s, longest a commit waits for a writer outside this store (e.g. an inspection tool holding
 #: the file) before it fails; the node then retries the batch at its next flush.
@@ -73,7 +76,7 @@ CREATE TABLE IF NOT EXISTS tracks (
     windows INTEGER NOT NULL, horizon REAL);
 CREATE TABLE IF NOT EXISTS pending (
     object_id TEXT NOT NULL, sequence INTEGER NOT NULL, space TEXT NOT NULL,
-    night_sizes TEXT NOT NULL, observations TEXT NOT NULL,
+    night_sizes TEXT NOT NULL, observations TEXT NOT NULL, tt1 REAL, tt2 REAL,
     PRIMARY KEY (object_id, sequence, space));
 CREATE TABLE IF NOT EXISTS priors (
     object_id TEXT PRIMARY KEY, tt1 REAL NOT NULL, tt2 REAL NOT NULL, cartesian TEXT NOT NULL,
@@ -88,6 +91,11 @@ ALTER TABLE observations ADD COLUMN right_ascension REAL NOT NULL DEFAULT 0;
 ALTER TABLE observations ADD COLUMN declination REAL NOT NULL DEFAULT 0;
 ALTER TABLE observations ADD COLUMN sigma_right_ascension REAL NOT NULL DEFAULT 0;
 ALTER TABLE observations ADD COLUMN sigma_declination REAL NOT NULL DEFAULT 0;
+"""
+#: Version 2 -> 3: the estimate epoch of a pending window (NULL: its last observation).
+_MIGRATE_2_TO_3 = """
+ALTER TABLE pending ADD COLUMN tt1 REAL;
+ALTER TABLE pending ADD COLUMN tt2 REAL;
 """
 _OBSERVATION_COLUMNS = ("object_id, t, site_id, tt1, tt2, azimuth, elevation, sigma_azimuth, "
                         "sigma_elevation, angle_type, reduction, frame, right_ascension, "
@@ -120,6 +128,7 @@ class SavedState:
     observations: list[tuple[float, TrackedObservation]]
     pending: list[PendingFit]
     priors: dict[str, PriorEstimate]
+    closed_boundary: int | None = None
 
 
 def _finite_or_none(value: float) -> float | None:
@@ -207,7 +216,8 @@ class StateStore:
             if mode != "wal":
                 raise StateStoreError(f"cannot use WAL journal mode (got {mode!r})", self.path)
             self._db.execute("PRAGMA synchronous=NORMAL")
-            migration = _MIGRATE_1_TO_2 if version == 1 else ""
+            migration = ((_MIGRATE_1_TO_2 if version == 1 else "")
+                         + (_MIGRATE_2_TO_3 if version in (1, 2) else ""))  # fmt: skip
             self._db.executescript(f"BEGIN IMMEDIATE; {migration} {_SCHEMA} "
                                    f"PRAGMA user_version = {SCHEMA_VERSION}; COMMIT;")
             self._keep_settings(dict(settings or {}))
@@ -254,6 +264,9 @@ class StateStore:
                 db.executemany("INSERT OR REPLACE INTO meta VALUES (?, ?)",
                                zip(("reference_tt1", "reference_tt2"), reference.tt_jd(),
                                    strict=True))  # fmt: skip
+            if changes.closed_boundary is not None:
+                db.execute("INSERT OR REPLACE INTO meta VALUES ('closed_boundary', ?)",
+                           (changes.closed_boundary,))
             db.executemany(
                 f"INSERT INTO observations ({_OBSERVATION_COLUMNS}) "
                 f"VALUES ({', '.join('?' * len(_OBSERVATION_COLUMNS.split(',')))})",
@@ -266,10 +279,11 @@ class StateStore:
                            (oid, _finite_or_none(mark.closed_through), mark.emitted_nights,
                             mark.windows, _finite_or_none(mark.horizon)))  # fmt: skip
             db.executemany(
-                "INSERT OR REPLACE INTO pending VALUES (?, ?, ?, ?, ?)",
+                "INSERT OR REPLACE INTO pending VALUES (?, ?, ?, ?, ?, ?, ?)",
                 ((p.window.object_id, p.window.sequence, p.space,
                   json.dumps(p.window.night_sizes),
-                  json.dumps([_observation_row(o) for o in p.window.observations]))
+                  json.dumps([_observation_row(o) for o in p.window.observations]),
+                  *(p.window.epoch.tt_jd() if p.window.epoch is not None else (None, None)))
                  for p in emitted))  # fmt: skip
 
     def save_site(self, site_id: str, site: Site) -> None:
@@ -318,15 +332,19 @@ class StateStore:
                 f"SELECT {_OBSERVATION_COLUMNS} FROM observations ORDER BY id")]
             pending = [
                 PendingFit(Window(oid, tuple(_observation(oid, r) for r in json.loads(rows)),
-                                  tuple(json.loads(sizes)), sequence), space)
-                for oid, sequence, space, sizes, rows in db.execute(
-                    "SELECT * FROM pending ORDER BY rowid")]  # fmt: skip
+                                  tuple(json.loads(sizes)), sequence,
+                                  None if tt1 is None else Epoch.from_tt_jd(tt1, tt2)), space)
+                for oid, sequence, space, sizes, rows, tt1, tt2 in db.execute(
+                    "SELECT object_id, sequence, space, night_sizes, observations, tt1, tt2 "
+                    "FROM pending ORDER BY rowid")]  # fmt: skip
             priors = {
                 oid: PriorEstimate(Epoch.from_tt_jd(tt1, tt2), np.array(json.loads(state)),
                                    None if cov is None
                                    else np.reshape(json.loads(cov), (6, 6)), method)
                 for oid, tt1, tt2, state, cov, method in db.execute("SELECT * FROM priors")}
-        return SavedState(reference, sites, marks, observations, pending, priors)
+        boundary = meta.get("closed_boundary")
+        return SavedState(reference, sites, marks, observations, pending, priors,
+                          None if boundary is None else int(boundary))
 
     def close(self) -> None:
         """Close the connection and release the file (everything committed is durable)."""

@@ -1,15 +1,51 @@
-"""Per-object, time-ordered store of angles-only observations, split into nights.
+"""Per-object, time-ordered store of angles-only observations, split into fit windows.
 
 The estimator node feeds every incoming observation to :class:`TrackingStore`. The store
 validates it (the edge checks of STYLE.md section 2), keeps each object's accepted
-observations sorted by epoch (a late arrival is inserted in order and counted), splits them
-into nights wherever two consecutive observations are more than ``gap_s`` apart, and hands
-out a :class:`Window` (the last ``nights_per_window`` closed nights) each time a night closes.
+observations sorted by epoch (a late arrival is inserted in order and counted), groups them
+into nights (``window_mode``, below) and hands out a :class:`Window` (the last
+``nights_per_window`` closed nights) each time a night closes.
 
-A night closes when an observation of the same object arrives more than ``gap_s`` after the
-night's last one, or on demand (:meth:`TrackingStore.close_nights`, e.g. end of a replay).
-Windows slide by one night: with N = 2 the windows are nights (1, 2), (2, 3), ... Any
-silence between nights (a cloudy night, a week of maintenance) only delays the next window.
+``window_mode = "silence"`` (the default: one site, or sites that share the night). A night
+of an object ends wherever two consecutive observations of it are more than ``gap_s``
+apart: it closes when an observation of the same object arrives more than ``gap_s`` after
+the night's last one, or on demand (:meth:`TrackingStore.close_nights`, e.g. end of a
+replay). Windows slide by one night: with N = 2 the windows are nights (1, 2), (2, 3), ...
+Any silence between nights (a cloudy night, a week of maintenance) only delays the next
+window. The estimate's epoch is the window's last observation.
+
+``window_mode = "fixed"`` (a network). Sites on several continents watch an object around
+the clock, so no silence ever separates two of its nights and the silence mode never closes
+one. Per-site nights would close, but a window per site night is an orbit from one site
+(the weak geometry the network exists to avoid) and one object's site nights overlap, so
+windows would not slide cleanly. Fixed windows instead: the time axis is cut into periods
+of ``window_period`` seconds (SI) at the boundaries ``ORIGIN + window_alignment + k
+window_period`` (``ORIGIN`` = 2000-01-01T00:00:00 UTC; boundaries are SI seconds apart, so
+they drift from UTC midnight by the leap seconds since 2000, 5 s in 2017-2026), the same
+for every object and site. A window is the last ``nights_per_window`` periods. Period k
+(ending at boundary k) closes when
+
+- the caller's clock (:meth:`TrackingStore.advance_clock`, the node's ROS time) passes the
+  boundary + ``close_latency``,
+- an observation of ANY object stamped later than the boundary + ``close_latency`` arrives
+  (a replay at rate 0 has no useful clock: its stamps are its only clock), or
+- on demand (:meth:`TrackingStore.close_nights`: every period up to the one holding the
+  latest observation).
+
+When a boundary closes, every object with observations in the window ending there gets its
+window, and the estimate's epoch is the boundary itself (:attr:`Window.epoch`): every
+window closed at one boundary shares one epoch and one propagation grid, which is what lets
+the estimator fit them as one batch. ``close_latency`` is how late an observation may still
+come in (sensor reduction and network delays; 30 min by default). A gap of days only
+closes the empty periods in one step: no window is made for an object with no observation
+in it. A bogus far-future stamp would close every period up to it; with the node's clock,
+``max_future_s`` refuses it first, but a replay at rate 0 (no clock) trusts its stamps.
+
+Late observations (stamped in a closed period, ``late_into_closed``) are never dropped
+silently: one stamped in a period that a window still to close covers (with N = 2 the
+period that just closed) is accepted, counted, and fitted in that next window (the window
+already fitted lacked it); an older one is refused as ``before_retained_history``
+(counted). The closed boundary is part of the durable state (:class:`Changes`).
 
 "Too far in the future" is judged against the caller's clock (``now``, the node's ROS time),
 never against other observations, so one bogus early stamp cannot poison later ones.
@@ -32,6 +68,7 @@ or the one restored with :meth:`TrackingStore.restore`).
 from __future__ import annotations
 
 import bisect
+import itertools
 import math
 from collections import Counter
 from collections.abc import Iterable
@@ -39,10 +76,12 @@ from dataclasses import dataclass, field, replace
 
 from geosync_propagator.core.constants import HALF_PI, TWO_PI
 from geosync_propagator.core.observation import ANGLE_TYPES, FRAMES, Site
-from geosync_propagator.core.prediction import DEFAULT_REDUCTIONS
+from geosync_propagator.core.prediction import DEFAULT_REDUCTIONS as DEFAULT_REDUCTIONS
 from geosync_propagator.core.prediction import RADEC_FRAME_IDS as RADEC_FRAME_IDS
 from geosync_propagator.core.reductions import REDUCTIONS
 from geosync_propagator.core.timescales import Epoch
+
+from .tracking_records import Changes, TrackedObservation, TrackMarks, Verdict, Window
 
 # Rejection reasons (the keys of ``TrackingStore.rejected``).
 REASON_NON_FINITE = "non_finite"
@@ -63,6 +102,10 @@ REASON_OBJECT_FULL = "object_full"
 REASON_STORE_FULL = "store_full"
 REASON_BAD_STAMP = "bad_stamp"  # counted by the node (a stamp it could not convert)
 REASON_EOP = "outside_eop_table"  # counted by the node (no IERS EOP for the stamp)
+#: ``TrackingConfig.window_mode`` values (module docstring).
+WINDOW_MODES = ("silence", "fixed")
+#: Origin of the fixed periods' boundaries (plus ``window_alignment``): 2000-01-01T00:00 UTC.
+PERIOD_ORIGIN = Epoch.from_utc_iso("2000-01-01T00:00:00Z")
 REASONS = (REASON_NON_FINITE, REASON_AZIMUTH_RANGE, REASON_ELEVATION_RANGE, REASON_RA_RANGE,
            REASON_DEC_RANGE, REASON_SIGMA, REASON_ANGLE_TYPE, REASON_FRAME, REASON_REDUCTION,
            REASON_EMPTY_ID, REASON_UNKNOWN_SITE, REASON_DUPLICATE, REASON_FUTURE,
@@ -86,8 +129,19 @@ class TrackingConfig:
     ----------
     gap_s : float
         s, a silence longer than this separates two nights (default 3 h); > 0.
+        ``window_mode`` "silence" only.
     nights_per_window : int
-        Closed nights per fit window (default 2); >= 1.
+        Closed nights (fixed mode: periods) per fit window (default 2); >= 1.
+    window_mode : str
+        "silence" (default) or "fixed" (``WINDOW_MODES``, module docstring).
+    window_period : float
+        s, length of a fixed period (default 1 day); > 0. Fixed mode only.
+    window_alignment : float
+        s, boundaries are at ``PERIOD_ORIGIN + window_alignment + k window_period``
+        (default 0: UTC midnights); finite. Fixed mode only.
+    close_latency : float
+        s, a period closes once the clock or a stamp passes its end by this (default
+        1800); >= 0. Fixed mode only.
     max_future_s : float
         s, reject an observation stamped more than this after the caller's clock ``now``
         (default 1 day); > 0.
@@ -110,9 +164,21 @@ class TrackingConfig:
     duplicate_tol_s: float = 1e-6
     max_per_object: int = 50_000
     max_total: int = 1_000_000
+    window_mode: str = "silence"
+    window_period: float = 86_400.0
+    window_alignment: float = 0.0
+    close_latency: float = 1800.0
 
     def __post_init__(self) -> None:
-        for name in ("gap_s", "max_future_s", "duplicate_tol_s"):
+        if self.window_mode not in WINDOW_MODES:
+            raise TrackingConfigError(f"window_mode must be one of {WINDOW_MODES}",
+                                      self.window_mode)  # fmt: skip
+        if not math.isfinite(self.window_alignment):
+            raise TrackingConfigError("window_alignment must be finite seconds",
+                                      self.window_alignment)  # fmt: skip
+        if not (math.isfinite(self.close_latency) and self.close_latency >= 0.0):
+            raise TrackingConfigError("close_latency must be >= 0 s", self.close_latency)
+        for name in ("gap_s", "max_future_s", "duplicate_tol_s", "window_period"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0.0):
                 raise TrackingConfigError(f"{name} must be a positive number of seconds", value)
@@ -120,129 +186,19 @@ class TrackingConfig:
             if getattr(self, name) < 1:
                 raise TrackingConfigError(f"{name} must be >= 1", getattr(self, name))
 
+    def window_settings(self) -> dict[str, float]:
+        """Return the values saved nights and windows depend on (``state_store``).
 
-@dataclass(frozen=True)
-class TrackedObservation:
-    """One angles-only observation (rad), azimuth/elevation or right ascension/declination.
-
-    Attributes
-    ----------
-    object_id, site_id : str
-        Observed object and observing site.
-    epoch : Epoch
-        Reception time.
-    azimuth, elevation, sigma_azimuth, sigma_elevation : float
-        rad; AZEL only (0 for RADEC): azimuth from north toward east, site ENU, and 1-sigma.
-    angle_type : str
-        "AZEL" or "RADEC" (``observation.ANGLE_TYPES``).
-    reduction : str
-        ``reductions.REDUCTIONS``; "" becomes the type's default (``DEFAULT_REDUCTIONS``).
-    frame : str
-        RA/Dec frame, "GCRF" or "EME2000" (``observation.FRAMES``); "GCRF" for AZEL.
-    right_ascension, declination, sigma_right_ascension, sigma_declination : float
-        rad; RADEC only (0 for AZEL): topocentric RA/Dec in ``frame`` and their 1-sigma (of
-        the angle itself, not RA cos(dec)).
-
-    """
-
-    object_id: str
-    site_id: str
-    epoch: Epoch
-    azimuth: float
-    elevation: float
-    sigma_azimuth: float
-    sigma_elevation: float
-    angle_type: str = "AZEL"
-    reduction: str = ""
-    frame: str = "GCRF"
-    right_ascension: float = 0.0
-    declination: float = 0.0
-    sigma_right_ascension: float = 0.0
-    sigma_declination: float = 0.0
-
-    def __post_init__(self) -> None:
-        if not self.reduction and self.angle_type in DEFAULT_REDUCTIONS:
-            object.__setattr__(self, "reduction", DEFAULT_REDUCTIONS[self.angle_type])
-
-    @property
-    def angles(self) -> tuple[float, float, float, float]:
-        """``(angle_1, angle_2, sigma_1, sigma_2)`` of the type: az, el or RA, Dec, rad."""
-        if self.angle_type == "RADEC":
-            return (self.right_ascension, self.declination, self.sigma_right_ascension,
-                    self.sigma_declination)  # fmt: skip
-        return self.azimuth, self.elevation, self.sigma_azimuth, self.sigma_elevation
-
-
-@dataclass(frozen=True)
-class Verdict:
-    """Outcome of :meth:`TrackingStore.add`: ``reason`` is empty when accepted."""
-
-    accepted: bool
-    reason: str = ""
-    out_of_order: bool = False
-
-
-@dataclass(frozen=True)
-class Window:
-    """Observations of the last ``len(nights)`` closed nights of one object, time-ordered."""
-
-    object_id: str
-    observations: tuple[TrackedObservation, ...]
-    night_sizes: tuple[int, ...]
-    sequence: int  # 1 for the first window of the object, then 2, 3, ...
-
-    @property
-    def start(self) -> Epoch:
-        """Epoch of the first observation."""
-        return self.observations[0].epoch
-
-    @property
-    def end(self) -> Epoch:
-        """Epoch of the last observation."""
-        return self.observations[-1].epoch
-
-
-@dataclass(frozen=True)
-class TrackMarks:
-    """The window bookkeeping of one object (what a restart must restore besides data).
-
-    Attributes
-    ----------
-    closed_through : float
-        s since the store's reference; every night ending at or before it is closed
-        (-inf: none closed on demand).
-    emitted_nights : int
-        Retained closed nights already used as the last night of a window.
-    windows : int
-        Windows emitted so far (the last window's ``sequence``).
-    horizon : float
-        s since the reference; observations before it were pruned and later arrivals
-        there are refused as ``before_retained_history`` (-inf: nothing pruned).
-
-    """
-
-    closed_through: float = -math.inf
-    emitted_nights: int = 0
-    windows: int = 0
-    horizon: float = -math.inf
-
-
-@dataclass(frozen=True)
-class Changes:
-    """What changed in a :class:`TrackingStore` since the last :meth:`~TrackingStore.pop_changes`.
-
-    Attributes
-    ----------
-    added : list[tuple[float, TrackedObservation]]
-        Accepted observations (s since ``reference``, observation), in arrival order.
-    marks : dict[str, TrackMarks]
-        The current bookkeeping of every object whose bookkeeping changed; observations of
-        such an object before ``marks.horizon`` were pruned.
-
-    """
-
-    added: list[tuple[float, TrackedObservation]]
-    marks: dict[str, TrackMarks]
+        Silence mode: ``night_gap`` and ``nights_per_window`` (what files written before
+        fixed windows hold). Fixed mode: ``night_gap`` 0 (no silence splits: a file of
+        either mode refuses the other) and the periods' ``window_period`` and
+        ``window_alignment``.
+        """
+        settings = {"night_gap": self.gap_s, "nights_per_window": self.nights_per_window}
+        if self.window_mode == "fixed":
+            settings.update(night_gap=0.0, window_period=self.window_period,
+                            window_alignment=self.window_alignment)
+        return settings
 
 
 @dataclass
@@ -298,10 +254,19 @@ class TrackingStore:
         self.retained = 0
         self.rejected: Counter[str] = Counter()
         self.reference: Epoch | None = None
+        #: fixed mode: accepted observations stamped in a closed period (module docstring)
+        self.late_into_closed = 0
+        #: fixed mode: index k of the latest closed boundary (None before any observation)
+        self.closed_boundary: int | None = None
+        self._fixed = self.config.window_mode == "fixed"
+        # silence mode: the gap that splits nights; fixed mode: none (periods split them)
+        self._gap = math.inf if self._fixed else self.config.gap_s
+        self._origin_t = 0.0  # fixed mode: s from the reference to boundary 0
         self._tracks: dict[str, _Track] = {}
         self._ready: list[Window] = []
         self._added: list[tuple[float, TrackedObservation]] = []
         self._touched: set[str] = set()
+        self._boundary_changed = False
 
     # --- input ---------------------------------------------------------------------------
     def set_site(self, site_id: str, site: Site) -> None:
@@ -333,7 +298,7 @@ class TrackingStore:
         reference = obs.epoch if self.reference is None else self.reference
         t = obs.epoch - reference
         track = self._tracks.get(obs.object_id, _Track())
-        if t < track.marks.horizon:
+        if t < max(track.marks.horizon, self._fixed_horizon()):
             return self.count_rejection(REASON_STALE)
         k = bisect.bisect_left(track.times, t - self.config.duplicate_tol_s)
         while k < len(track.times) and track.times[k] <= t + self.config.duplicate_tol_s:
@@ -344,15 +309,21 @@ class TrackingStore:
             return self.count_rejection(REASON_OBJECT_FULL)
         if self.retained >= self.config.max_total:
             return self.count_rejection(REASON_STORE_FULL)
-        self.reference = reference
+        if self.reference is None:
+            self._set_reference(reference)
         self._tracks.setdefault(obs.object_id, track)
         late = bool(track.times) and t < track.times[-1]
-        track.insert(t, obs, self.config.gap_s)
+        track.insert(t, obs, self._gap)
         self.accepted += 1
         self.retained += 1
         self.out_of_order += late
         self._added.append((t, obs))
-        self._collect(obs.object_id, track)
+        if not self._fixed:
+            self._collect(obs.object_id, track)
+            return Verdict(True, "", late)
+        if self.closed_boundary is not None and t < self._boundary_t(self.closed_boundary):
+            self.late_into_closed += 1
+        self._advance(t - self.config.close_latency)
         return Verdict(True, "", late)
 
     def _check_values(self, obs: TrackedObservation) -> str:
@@ -378,8 +349,27 @@ class TrackingStore:
             return REASON_UNKNOWN_SITE
         return ""
 
+    def advance_clock(self, now: Epoch) -> None:
+        """Close the periods whose end + ``close_latency`` is before ``now`` (fixed mode).
+
+        ``now`` is the caller's clock (the node's ROS time). Silence mode: nothing to do.
+        """
+        if self._fixed and self.reference is not None:
+            self._advance((now - self.reference) - self.config.close_latency)
+
     def close_nights(self, object_id: str | None = None) -> None:
-        """Close the open night of ``object_id`` (default: of every object) now."""
+        """Close the open night of ``object_id`` (default: of every object) now.
+
+        Fixed mode: periods are shared, so this closes every period up to the one holding
+        the latest observation of any object (``object_id`` must be None).
+        """
+        if self._fixed:
+            if object_id is not None:
+                raise ValueError("fixed windows close for every object: object_id must be None")
+            latest = [track.times[-1] for track in self._tracks.values() if track.times]
+            if latest:
+                self._advance(self._boundary_t(self._period_of(max(latest)) + 1))
+            return
         ids = list(self._tracks) if object_id is None else [object_id]
         for oid in ids:
             track = self._tracks.get(oid)
@@ -389,21 +379,25 @@ class TrackingStore:
                 self._collect(oid, track)
 
     def restore(self, reference: Epoch | None, marks: dict[str, TrackMarks],
-                observations: Iterable[tuple[float, TrackedObservation]]) -> int:
+                observations: Iterable[tuple[float, TrackedObservation]],
+                closed_boundary: int | None = None) -> int:
         """Rebuild the state saved from :meth:`pop_changes` (start-up after a restart).
 
         Restored observations are not validated again and not counted as accepted; their
-        sites must be set first. Call on an empty store only. Returns how many were restored.
+        sites must be set first. ``closed_boundary``: fixed mode, the last one saved. Call
+        on an empty store only. Returns how many were restored.
         """
         if self._tracks or self.reference is not None:
             raise RuntimeError("TrackingStore.restore needs an empty store")
-        self.reference = reference
+        if reference is not None:
+            self._set_reference(reference)
+        self.closed_boundary = closed_boundary
         for oid, mark in marks.items():
             self._tracks[oid] = _Track(marks=mark)
         count = 0
         for t, obs in observations:
             track = self._tracks.setdefault(obs.object_id, _Track())
-            track.insert(t, obs, self.config.gap_s)
+            track.insert(t, obs, self._gap)
             count += 1
         self.retained += count
         return count
@@ -416,8 +410,9 @@ class TrackingStore:
 
     def pop_changes(self) -> Changes:
         """Return what changed since the last call (what a durable copy must write)."""
-        changes = Changes(self._added, {oid: self._tracks[oid].marks for oid in self._touched})
-        self._added, self._touched = [], set()
+        changes = Changes(self._added, {oid: self._tracks[oid].marks for oid in self._touched},
+                          self.closed_boundary if self._boundary_changed else None)
+        self._added, self._touched, self._boundary_changed = [], set(), False
         return changes
 
     def object_ids(self) -> list[str]:
@@ -425,10 +420,18 @@ class TrackingStore:
         return [oid for oid, track in self._tracks.items() if track.times]
 
     def nights(self, object_id: str) -> list[tuple[TrackedObservation, ...]]:
-        """Retained nights of ``object_id`` (the last one may still be open)."""
+        """Retained nights of ``object_id`` (the last one may still be open).
+
+        Fixed mode: the retained periods holding observations of it.
+        """
         track = self._tracks.get(object_id)
         if track is None:
             return []
+        if self._fixed:
+            periods: dict[int, list[TrackedObservation]] = {}
+            for t, obs in zip(track.times, track.items, strict=True):
+                periods.setdefault(self._period_of(t), []).append(obs)
+            return [tuple(night) for night in periods.values()]
         ranges = (track.night_bounds(k) for k in range(track.night_count()))
         return [tuple(track.items[a:b]) for a, b in ranges]
 
@@ -467,3 +470,62 @@ class TrackingStore:
             self.retained -= cut
             emitted -= drop
         self._mark(object_id, track, emitted_nights=emitted, windows=windows, horizon=horizon)
+
+    # --- fixed windows -------------------------------------------------------------------
+    def _set_reference(self, reference: Epoch) -> None:
+        self.reference = reference
+        self._origin_t = (PERIOD_ORIGIN + self.config.window_alignment) - reference
+
+    def _boundary_t(self, k: int) -> float:
+        """Return boundary ``k`` (the end of period ``k - 1``), s since the reference."""
+        return self._origin_t + k * self.config.window_period
+
+    def _period_of(self, t: float) -> int:
+        """Index of the period holding ``t`` (s since the reference): its start boundary."""
+        return math.floor((t - self._origin_t) / self.config.window_period)
+
+    def _fixed_horizon(self) -> float:
+        """s; fixed mode: observations before it belong to no window still to close."""
+        if self.closed_boundary is None:
+            return -math.inf
+        return self._boundary_t(self.closed_boundary - self.config.nights_per_window + 1)
+
+    def _advance(self, t: float) -> None:
+        """Close every boundary at or before ``t`` (s since the reference), oldest first.
+
+        Boundaries whose windows hold no observation of any object are skipped in one step
+        (a gap of days costs one pass over the objects, not one per period).
+        """
+        target = self._period_of(t)
+        if self.closed_boundary is None:  # the first observation: earlier periods are empty
+            self.closed_boundary, self._boundary_changed = target, True
+            return
+        while self.closed_boundary < target:
+            firsts = [track.times[0] for track in self._tracks.values() if track.times]
+            boundary = self.closed_boundary + 1
+            if firsts:  # the first boundary whose window holds an observation
+                boundary = max(boundary, self._period_of(min(firsts)) + 1)
+            if not firsts or boundary > target:
+                self.closed_boundary, self._boundary_changed = target, True
+                return
+            self._close_boundary(boundary)
+            self.closed_boundary, self._boundary_changed = boundary, True
+
+    def _close_boundary(self, k: int) -> None:
+        """Emit the window ending at boundary ``k`` of every object that has one; prune."""
+        n = self.config.nights_per_window
+        edges = [self._boundary_t(k - n + j) for j in range(n + 1)]
+        epoch = self.reference + edges[-1]
+        for oid, track in self._tracks.items():
+            cuts = [bisect.bisect_left(track.times, edge) for edge in edges]
+            windows = track.marks.windows
+            if cuts[-1] > cuts[0]:
+                windows += 1
+                sizes = tuple(b - a for a, b in itertools.pairwise(cuts))
+                self._ready.append(Window(oid, tuple(track.items[cuts[0]:cuts[-1]]), sizes,
+                                          windows, epoch))  # fmt: skip
+            drop = cuts[1]  # the next window starts at edges[1]
+            if drop or windows != track.marks.windows:
+                track.drop_before(drop)
+                self.retained -= drop
+                self._mark(oid, track, windows=windows, horizon=edges[1])

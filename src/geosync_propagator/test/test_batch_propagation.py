@@ -50,10 +50,16 @@ def test_gravity_batch_equals_scalar_point_by_point() -> None:
     points[0] = [0.0, 0.0, 7e6]  # on the pole
     batch = gravity_acceleration_batch(gravity, points)
     scalar = np.array([gravity.acceleration(p) for p in points])
-    # Bound 0: the batch applies the same IEEE operations (+, -, *, /, sqrt, each correctly
-    # rounded in numpy and in Python floats alike) to the same operands in the same order,
-    # so every rounding is identical; any reordering would show here as a few u.
-    assert np.array_equal(batch, scalar)
+    # The V/W recursion applies the scalar path's IEEE operations to the same operands (bit
+    # for bit); the term sum of eq. (3.33) is one product with ``term_matrix`` instead of the
+    # scalar loop's order. Two orders of a sum of T terms differ by at most 2 gamma_T times
+    # the sum of the terms' magnitudes (Higham 2002, eq. 3.5), T = 2 * rows * cols, plus one
+    # rounding of the scale factor each.
+    vw = gravity.recursion_many(points).reshape(-1, points.shape[0])
+    magnitude = np.abs(gravity.term_matrix) @ np.abs(vw) * (gravity.gm / gravity.radius**2)
+    terms = gravity.term_matrix.shape[1]
+    bound = (2 * terms + 2) * U * magnitude.T
+    assert np.all(np.abs(batch - scalar) <= bound)
 
 
 def test_batch_equals_one_at_a_time() -> None:
@@ -70,7 +76,13 @@ def test_batch_equals_one_at_a_time() -> None:
     # at most 1 + 1.5 n (T - t_j) (position) and 2/n + 1.5 (T - t_j) (velocity -> along-
     # track drift). Summed over the steps with the worst case T - t_j = T:
     span = step * n_steps
-    eps_r, eps_v = 6 * U * step * 3.08e3, 6 * U * step * 0.224
+    # The batched force terms may also differ from the scalar ones by round-off: the
+    # harmonics' term sum in another order (<= (2 T + 2) u of the terms' magnitudes, T = 72
+    # for 4x4, each term below |a_J2| = 8.3e-6 m/s^2 at GEO) and the 3x3 rotations by
+    # matmul (3 u |r| in position, through a gravity gradient < 1e-12 s^-2: negligible);
+    # 3e-5 m/s^2 bounds every perturbation at GEO (J2 + Moon + Sun + SRP).
+    eps_force = (2 * 72 + 2) * U * 3e-5
+    eps_r, eps_v = 6 * U * step * 3.08e3, 6 * step * (U * 0.224 + eps_force)
     bound_r = n_steps * (eps_r * (1 + 1.5 * N_MEAN * span) + eps_v * (2 / N_MEAN + 1.5 * span))
     bound_v = 2 * N_MEAN * bound_r  # orbital motion: velocity error <= 2 n x position error
     for i in range(4):
@@ -99,7 +111,13 @@ def test_states_at_any_time_equal_hermite_trajectory() -> None:
     # steps here); the Hermite weights of positions are in [0, 1] and sum to 1, those of
     # velocities <= h/4, of accelerations <= h^2/100, and the node accelerations differ by
     # a few u |a| (central term formed as -mu/r^3 r + a_D there, a_D - mu/r^3 r here):
-    eps_r, eps_v = 6 * U * step * 3.08e3, 6 * U * step * 0.224
+    # The batched force terms may also differ from the scalar ones by round-off: the
+    # harmonics' term sum in another order (<= (2 T + 2) u of the terms' magnitudes, T = 72
+    # for 4x4, each term below |a_J2| = 8.3e-6 m/s^2 at GEO) and the 3x3 rotations by
+    # matmul (3 u |r| in position, through a gravity gradient < 1e-12 s^-2: negligible);
+    # 3e-5 m/s^2 bounds every perturbation at GEO (J2 + Moon + Sun + SRP).
+    eps_force = (2 * 72 + 2) * U * 3e-5
+    eps_r, eps_v = 6 * U * step * 3.08e3, 6 * step * (U * 0.224 + eps_force)
     bound_r = n_steps * (eps_r * (1 + 1.5 * N_MEAN * span) + eps_v * (2 / N_MEAN + 1.5 * span))
     bound_v = 2 * N_MEAN * bound_r
     bound = 2 * (bound_r + step / 4 * bound_v + step**2 / 100 * 8 * U * 0.224)

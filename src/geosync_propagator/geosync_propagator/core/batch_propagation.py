@@ -29,6 +29,8 @@ The constant RIC acceleration of ``ForceModel`` is not supported (refused).
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -45,18 +47,22 @@ from geosync_propagator.core.ephemeris import quintic_hermite
 from geosync_propagator.core.forces import ForceModel
 from geosync_propagator.core.gravity import SphericalHarmonicGravity
 from geosync_propagator.core.integrators import (
-    _A,
-    _B,
     PREPARE_BLOCK_STEPS,
+    RK5_A,
+    RK5_B,
     rk5_stage_times,
 )
 
 __all__ = [
+    "BatchEnvironment",
     "BatchPropagationError",
     "batch_derivatives",
+    "batch_environment",
+    "batch_rates",
     "gravity_acceleration_batch",
     "propagate_batch",
     "propagate_batch_at",
+    "rk5_step_batch",
     "srp_acceleration_batch",
     "third_body_batch",
 ]
@@ -75,57 +81,13 @@ class BatchPropagationError(ValueError):
 def gravity_acceleration_batch(gravity: SphericalHarmonicGravity, r_itrf: ArrayLike) -> F64:
     """Perturbing harmonic acceleration (N, 3), m/s^2 ITRF, at ITRF points (N, 3), m.
 
-    The recursion and term sum of ``SphericalHarmonicGravity.acceleration_xyz`` (same
-    un-normalised coefficient and recursion tables, same operation order), each operation
-    applied to all N points at once.
+    ``SphericalHarmonicGravity.acceleration_many``: the recursion of the scalar model
+    (same tables) over all points at once, the terms summed as one matrix product.
     """
     r = np.asarray(r_itrf, dtype=np.float64)
     if r.ndim != 2 or r.shape[1] != 3:
         raise BatchPropagationError("r_itrf must have shape (N, 3)", r.shape)
-    out = np.zeros_like(r)
-    terms = gravity._terms  # noqa: SLF001 - the scalar model's own tables, not a copy
-    if not terms:
-        return out
-    nmax, mmax, radius = gravity._nmax, gravity._mmax, gravity.radius  # noqa: SLF001
-    x, y, z = r[:, 0], r[:, 1], r[:, 2]
-    r2 = x * x + y * y + z * z
-    rho = radius * radius / r2
-    x0, y0, z0 = radius * x / r2, radius * y / r2, radius * z / r2
-    v = np.zeros((nmax + 1, mmax + 1, r.shape[0]))
-    w = np.zeros_like(v)
-    vmm, wmm = radius / np.sqrt(r2), np.zeros_like(r2)
-    for m in range(mmax + 1):
-        if m > 0:
-            k = 2 * m - 1
-            vmm, wmm = k * (x0 * vmm - y0 * wmm), k * (x0 * wmm + y0 * vmm)
-        v[m, m], w[m, m] = vmm, wmm
-        if m + 1 <= nmax:
-            k = 2 * m + 1
-            v1, w1 = k * z0 * vmm, k * z0 * wmm
-            v[m + 1, m], w[m + 1, m] = v1, w1
-            v2, w2 = vmm, wmm
-            for n, a, b in gravity._rec[m]:  # noqa: SLF001
-                if n > nmax:
-                    break
-                v1, v2 = a * z0 * v1 - b * rho * v2, v1
-                w1, w2 = a * z0 * w1 - b * rho * w2, w1
-                v[n, m], w[n, m] = v1, w1
-    ax = np.zeros_like(x)
-    ay = np.zeros_like(x)
-    az = np.zeros_like(x)
-    for n1, m, c, s, f, k in terms:
-        vn, wn = v[n1], w[n1]
-        if m == 0:
-            ax = ax - c * vn[1]
-            ay = ay - c * wn[1]
-        else:
-            vp, wp, vm, wm = vn[m + 1], wn[m + 1], vn[m - 1], wn[m - 1]
-            ax = ax + 0.5 * ((-c * vp - s * wp) + f * (c * vm + s * wm))
-            ay = ay + 0.5 * ((-c * wp + s * vp) + f * (-c * wm + s * vm))
-        az = az + k * (-c * vn[m] - s * wn[m])
-    scale = gravity.gm / (radius * radius)
-    out[:, 0], out[:, 1], out[:, 2] = ax * scale, ay * scale, az * scale
-    return out
+    return gravity.acceleration_many(r)
 
 
 def third_body_batch(r: F64, body: F64, gm: float) -> F64:
@@ -134,17 +96,25 @@ def third_body_batch(r: F64, body: F64, gm: float) -> F64:
     ``r`` (N, 3) satellites and ``body`` (3,) or (N, 3) the body, geocentric GCRF, m;
     ``third_body.point_mass_perturbation_xyz`` element-wise.
     """
-    s = np.broadcast_to(body, r.shape)
+    s = np.asarray(body, dtype=np.float64)
     d = s - r
     dn = np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1] + d[:, 2] * d[:, 2])
-    sn = np.sqrt(s[:, 0] * s[:, 0] + s[:, 1] * s[:, 1] + s[:, 2] * s[:, 2])
     kd = dn * dn * dn
+    if s.ndim == 1:  # one body for all: its indirect term once (the same floats)
+        sn = math.sqrt(s[0] * s[0] + s[1] * s[1] + s[2] * s[2])
+        return gm * (d / kd[:, None] - s / (sn * sn * sn))
+    sn = np.sqrt(s[:, 0] * s[:, 0] + s[:, 1] * s[:, 1] + s[:, 2] * s[:, 2])
     ks = sn * sn * sn
     return gm * (d / kd[:, None] - s / ks[:, None])
 
 
 def _conical(r: F64, s: F64) -> F64:
-    """``srp._conical`` element-wise: illuminated fraction (N,) in [0, 1]."""
+    """``srp._conical`` element-wise: illuminated fraction (N,) in [0, 1].
+
+    The full-Sun test ``c >= a + b`` is made first on ``cos c`` (with a 1e-9 margin, so no
+    object near the boundary is decided by it) and the disc-overlap formulae are evaluated
+    only for the others (near or in the Earth's shadow): the same values, fewer operations.
+    """
     x, y, z = r[:, 0], r[:, 1], r[:, 2]
     tx, ty, tz = s[:, 0] - x, s[:, 1] - y, s[:, 2] - z
     d_sun = np.sqrt(tx * tx + ty * ty + tz * tz)
@@ -152,7 +122,12 @@ def _conical(r: F64, s: F64) -> F64:
     a = np.arcsin(np.minimum(1.0, R_SUN / d_sun))
     b = np.arcsin(np.minimum(1.0, R_EARTH_SHADOW / d_earth))
     cos_c = -(x * tx + y * ty + z * tz) / (d_earth * d_sun)
-    c = np.arccos(np.maximum(-1.0, np.minimum(1.0, cos_c)))
+    out = np.ones_like(x)
+    near = np.flatnonzero(cos_c > np.cos(a + b) - 1e-9)  # a, b <= pi/2: cos monotonic
+    if near.size == 0:
+        return out
+    a, b = a[near], b[near]
+    c = np.arccos(np.maximum(-1.0, np.minimum(1.0, cos_c[near])))
     with np.errstate(divide="ignore", invalid="ignore"):  # c = 0 only in the umbra branch
         u = (c * c + a * a - b * b) / (2.0 * c)
         v = np.sqrt(np.maximum(0.0, a * a - u * u))
@@ -163,9 +138,10 @@ def _conical(r: F64, s: F64) -> F64:
         )
         partial = 1.0 - area / (math.pi * a * a)
     annular = 1.0 - (b * b) / (a * a)
-    return np.where(
+    out[near] = np.where(
         c >= a + b, 1.0, np.where(c <= b - a, 0.0, np.where(c <= a - b, annular, partial))
     )
+    return out
 
 
 def _cylindrical(r: F64, s: F64) -> F64:
@@ -199,39 +175,122 @@ def srp_acceleration_batch(
     return np.where(nu[:, None] <= 0.0, 0.0, d * k[:, None])
 
 
+@dataclass(frozen=True)
+class BatchEnvironment:
+    """The state-independent environment of N objects: one time for all, or one each.
+
+    Attributes
+    ----------
+    matrix : ndarray (3, 3) or (N, 3, 3), or None
+        GCRF -> ITRF rotation (None without harmonics).
+    sun, moon : ndarray (3,) or (N, 3), or None
+        Geocentric Sun and Moon, m, GCRF.
+
+    """
+
+    matrix: F64 | None
+    sun: F64 | None
+    moon: F64 | None
+
+
+def batch_environment(force: ForceModel, t: float | ArrayLike) -> BatchEnvironment:
+    """Return the force model's environment at ``t`` (s after ``force.epoch0``), float or (N,).
+
+    Memoised in the force model (``force.prepare`` the times first for many of them).
+    """
+    if np.ndim(t) == 0:
+        env = force.environment(float(t))
+        return BatchEnvironment(*(None if v is None else np.array(v) for v in
+                                  (env.matrix, env.sun, env.moon)))  # fmt: skip
+    envs = [force.environment(x) for x in np.asarray(t, dtype=np.float64).tolist()]
+    first = envs[0]
+    return BatchEnvironment(*(None if getattr(first, name) is None else
+                              np.array([getattr(e, name) for e in envs])
+                              for name in ("matrix", "sun", "moon")))  # fmt: skip
+
+
+def batch_rates(
+    force: ForceModel, env: BatchEnvironment, states: F64, cr_area_over_mass: F64 | None = None
+) -> F64:
+    """Cowell rates (N, 6) ``(v, -mu r/|r|^3 + a_D)`` of N GCRF states in ``env``.
+
+    Same sum order as ``ForceModel.perturbation`` and ``CartesianModel.rates``.
+    """
+    r, vel = states[:, 0:3], states[:, 3:6]
+    if env.matrix is not None and force.gravity is not None:
+        if env.matrix.size == 9:
+            m = env.matrix.reshape(3, 3)
+            pert = gravity_acceleration_batch(force.gravity, r @ m.T) @ m
+        else:
+            m = env.matrix.reshape(-1, 3, 3)
+            g = gravity_acceleration_batch(force.gravity, np.einsum("nij,nj->ni", m, r))
+            pert = np.einsum("nji,nj->ni", m, g)
+    else:
+        pert = np.zeros_like(r)
+    if force.sun:
+        pert += third_body_batch(r, env.sun, GM_SUN)
+    if force.moon:
+        pert += third_body_batch(r, env.moon, GM_MOON)
+    if force.srp:
+        pert += srp_acceleration_batch(r, env.sun, cr_area_over_mass, force.shadow)
+    rn2 = r[:, 0] * r[:, 0] + r[:, 1] * r[:, 1] + r[:, 2] * r[:, 2]
+    out = np.empty_like(states)
+    out[:, 0:3] = vel
+    out[:, 3:6] = pert - (force.mu / (rn2 * np.sqrt(rn2)))[:, None] * r
+    return out
+
+
 def batch_derivatives(
     force: ForceModel, t: float, states: F64, cr_area_over_mass: F64 | None = None
 ) -> F64:
     """Cowell rates (N, 6) ``(v, -mu r/|r|^3 + a_D)`` of N GCRF states at ``t``.
 
     The environment at ``t`` is the force model's (memoised; call ``force.prepare`` first
-    for many ``t``). Same sum order as ``ForceModel.perturbation`` and
-    ``CartesianModel.rates``.
+    for many ``t``); :func:`batch_rates` in it.
     """
-    env = force.environment(float(t))
-    r, vel = states[:, 0:3], states[:, 3:6]
-    pert = np.zeros_like(r)
-    if env.matrix is not None and force.gravity is not None:
-        m = np.array(env.matrix).reshape(3, 3)
-        x, y, z = r[:, 0], r[:, 1], r[:, 2]
-        r_itrf = np.stack(
-            [m[i, 0] * x + m[i, 1] * y + m[i, 2] * z for i in range(3)], axis=1
-        )
-        g = gravity_acceleration_batch(force.gravity, r_itrf)
-        gx, gy, gz = g[:, 0], g[:, 1], g[:, 2]
-        pert = np.stack([m[0, i] * gx + m[1, i] * gy + m[2, i] * gz for i in range(3)], axis=1)
-    if force.sun:
-        pert = pert + third_body_batch(r, np.array(env.sun), GM_SUN)
-    if force.moon:
-        pert = pert + third_body_batch(r, np.array(env.moon), GM_MOON)
-    if force.srp:
-        pert = pert + srp_acceleration_batch(r, np.array(env.sun), cr_area_over_mass,
-                                             force.shadow)  # fmt: skip
-    rn2 = r[:, 0] * r[:, 0] + r[:, 1] * r[:, 1] + r[:, 2] * r[:, 2]
-    out = np.empty_like(states)
-    out[:, 0:3] = vel
-    out[:, 3:6] = pert - (force.mu / (rn2 * np.sqrt(rn2)))[:, None] * r
-    return out
+    return batch_rates(force, batch_environment(force, t), states, cr_area_over_mass)
+
+
+def rk5_step_batch(
+    rates: Callable[[float | F64, tuple[F64, ...]], tuple[F64, ...]],
+    stage_times: Sequence[float] | Sequence[F64],
+    step: float | F64,
+    pieces: tuple[F64, ...],
+) -> tuple[F64, ...]:
+    """One Dormand-Prince fifth-order step (``integrators.rk5_fixed``'s) of ``pieces``.
+
+    Parameters
+    ----------
+    rates : callable
+        ``rates(t, pieces) -> derivatives`` (same shapes), e.g. states (N, 6) and STMs
+        (N, 6, 6) with objects on the first axis.
+    stage_times : sequence of 6
+        The stage times, s: floats (one grid for all) or arrays (N,) (one per object).
+    step : float or ndarray (N,)
+        h, s: one for all, or per object.
+    pieces : tuple of ndarray
+        The values at the start of the step.
+
+    """
+
+    def weighted(row: F64, p: F64) -> F64 | float:
+        w = row * step if np.ndim(step) == 0 else np.multiply.outer(step, row)
+        return w if np.ndim(step) == 0 else w.reshape((-1,) + (1,) * (p.ndim - 1) + (row.size,))
+
+    def combine(row: F64, k: list[tuple[F64, ...]]) -> tuple[F64, ...]:
+        out = []
+        for index, p in enumerate(pieces):
+            w = weighted(row, p)
+            total = w[..., 0] * k[0][index]
+            for j in range(1, row.size):
+                total += w[..., j] * k[j][index]
+            out.append(p + total)
+        return tuple(out)
+
+    k = [rates(stage_times[0], pieces)]
+    for i in range(1, 6):
+        k.append(rates(stage_times[i], combine(RK5_A[i - 1], k)))
+    return combine(RK5_B, k)
 
 
 def _srp_parameters(force: ForceModel, mass, area, cr, n: int) -> F64 | None:
@@ -321,19 +380,14 @@ def propagate_batch(
     n_out = n_steps // every + 1
     out = np.empty((n_out, n, 6))
     out[0] = y
-    a = [row * h for row in _A]
-    b = _B * h
-    k = np.empty((6, n, 6))
+
+    def rates(t: float, pieces: tuple[F64, ...]) -> tuple[F64, ...]:
+        return (batch_derivatives(force, t, pieces[0], cram),)
+
     for j in range(1, n_steps + 1):
         if (j - 1) % prepare_block == 0:
-            times = rk5_stage_times(t0, h, min(prepare_block, n_steps - j + 1), j - 1)
-            force.prepare(times)
-        stage_t = rk5_stage_times(t0, h, 1, j - 1)[0].tolist()
-        k[0] = batch_derivatives(force, stage_t[0], y, cram)
-        for i in range(1, 6):
-            k[i] = batch_derivatives(force, stage_t[i], y + np.tensordot(a[i - 1], k[:i], 1),
-                                     cram)  # fmt: skip
-        y = y + np.tensordot(b, k, 1)
+            force.prepare(rk5_stage_times(t0, h, min(prepare_block, n_steps - j + 1), j - 1))
+        (y,) = rk5_step_batch(rates, rk5_stage_times(t0, h, 1, j - 1)[0].tolist(), h, (y,))
         if j % every == 0:
             out[j // every] = y
     return t0 + np.arange(n_out) * (every * h), out

@@ -215,6 +215,91 @@ class SphericalHarmonicGravity:
             for m in range(min(n, order) + 1)
         ]
 
+        # The same recursion and terms as numpy tables for many points at once
+        # (:meth:`acceleration_many`): per degree n the orders m with n >= m + 2 and their
+        # (2n-1)/(n-m), (n+m-1)/(n-m); the terms as one matrix on the stacked V, W values.
+        self.recursion_rows = [
+            (n, np.array([a for m in range(mmax + 1) for nn, a, _ in self._rec[m] if nn == n]),
+             np.array([b for m in range(mmax + 1) for nn, _, b in self._rec[m] if nn == n]))
+            for n in range(2, nmax + 1)
+        ]  # fmt: skip
+        self.term_matrix = self._term_matrix()
+
+    @property
+    def table_shape(self) -> tuple[int, int]:
+        """(degree + 2, order + 2) (capped at degree + 2): the V, W rows and columns."""
+        return self._nmax + 1, self._mmax + 1
+
+    def _term_matrix(self) -> NDArray[np.float64]:
+        """(3, 2 * rows * cols) K with ``a / (gm / R^2) = K @ [V; W].reshape(-1, N)``.
+
+        Eq. (3.33) as a linear map of the stacked V and W tables.
+        """
+        rows, cols = self.table_shape
+        k = np.zeros((3, 2, rows, cols))
+        v, w = 0, 1
+        for n1, m, c, s, f, kz in self._terms:
+            if m == 0:
+                k[0, v, n1, 1] -= c
+                k[1, w, n1, 1] -= c
+            else:
+                k[0, v, n1, m + 1] -= 0.5 * c
+                k[0, w, n1, m + 1] -= 0.5 * s
+                k[0, v, n1, m - 1] += 0.5 * f * c
+                k[0, w, n1, m - 1] += 0.5 * f * s
+                k[1, w, n1, m + 1] -= 0.5 * c
+                k[1, v, n1, m + 1] += 0.5 * s
+                k[1, w, n1, m - 1] -= 0.5 * f * c
+                k[1, v, n1, m - 1] += 0.5 * f * s
+            k[2, v, n1, m] -= kz * c
+            k[2, w, n1, m] -= kz * s
+        return k.reshape(3, -1)
+
+    def recursion_many(self, r_itrf: NDArray[np.float64]) -> NDArray[np.float64]:
+        """[V, W] (2, rows, cols, N) at ITRF points (N, 3), m: :meth:`_recursion` vectorised.
+
+        The same operations on the same operands as the scalar recursion, each applied to
+        all points (and, along a degree, to all orders) at once.
+        """
+        x, y, z = r_itrf[:, 0], r_itrf[:, 1], r_itrf[:, 2]
+        radius = self.radius
+        r2 = x * x + y * y + z * z
+        rho = radius * radius / r2
+        x0, y0, z0 = radius * x / r2, radius * y / r2, radius * z / r2
+        rows, cols = self.table_shape
+        vw = np.zeros((2, rows, cols, x.size))
+        v, w = vw
+        v[0, 0] = radius / np.sqrt(r2)
+        for m in range(1, cols):
+            k = 2 * m - 1
+            vmm, wmm = v[m - 1, m - 1], w[m - 1, m - 1]
+            v[m, m], w[m, m] = k * (x0 * vmm - y0 * wmm), k * (x0 * wmm + y0 * vmm)
+        for m in range(min(cols, rows - 1)):
+            vw[:, m + 1, m] = ((2 * m + 1) * z0) * vw[:, m, m]
+        for n, a, b in self.recursion_rows:
+            k = a.size
+            vw[:, n, :k] = (a[:, None] * z0) * vw[:, n - 1, :k] - (b[:, None] * rho) * vw[
+                :, n - 2, :k]  # fmt: skip
+        return vw
+
+    def acceleration_many(self, r_itrf: ArrayLike) -> NDArray[np.float64]:
+        """Perturbing acceleration (N, 3), m/s^2 ITRF, at ITRF points (N, 3), m.
+
+        :meth:`acceleration_xyz` for all points at once: the same recursion
+        (:meth:`recursion_many`), the term sum of eq. (3.33) as one product with
+        ``term_matrix`` (``einsum``, no threaded BLAS for these small products), which
+        sums the terms in another order: within ``2 * rows * cols`` units of round-off of
+        the sum of the terms' magnitudes (Higham 2002, eq. 3.5).
+        """
+        r = np.asarray(r_itrf, dtype=np.float64)
+        if r.ndim != 2 or r.shape[1] != 3:
+            raise ValueError(f"r_itrf must have shape (N, 3), got {r.shape}")
+        if not self._terms:
+            return np.zeros_like(r)
+        vw = self.recursion_many(r).reshape(-1, r.shape[0])
+        scale = self.gm / (self.radius * self.radius)
+        return np.einsum("in,ji->nj", vw, self.term_matrix) * scale
+
     def _recursion(self, x: float, y: float, z: float, nmax: int, mmax: int) -> None:
         """Fill V_nm, W_nm (n <= nmax, m <= mmax) at ITRF point (x, y, z), m."""
         v, w, radius = self._v, self._w, self.radius

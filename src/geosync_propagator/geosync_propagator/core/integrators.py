@@ -24,9 +24,10 @@ from .dynamics import Perturbation
 
 RHS = Callable[[float, NDArray[np.float64]], NDArray[np.float64]]
 
-# Dormand-Prince 5(4): nodes c, coupling a (strictly lower triangle), fifth-order weights b.
-_C = np.array([0.0, 1.0 / 5.0, 3.0 / 10.0, 4.0 / 5.0, 8.0 / 9.0, 1.0])
-_A = (
+# Dormand-Prince 5(4) (Table 2 of the paper above): nodes c, coupling a (rows of the strictly
+# lower triangle), fifth-order weights b. Public: the batched propagation uses the same tableau.
+RK5_C = np.array([0.0, 1.0 / 5.0, 3.0 / 10.0, 4.0 / 5.0, 8.0 / 9.0, 1.0])
+RK5_A = (
     np.array([1.0 / 5.0]),
     np.array([3.0 / 40.0, 9.0 / 40.0]),
     np.array([44.0 / 45.0, -56.0 / 15.0, 32.0 / 9.0]),
@@ -34,7 +35,7 @@ _A = (
     np.array([9017.0 / 3168.0, -355.0 / 33.0, 46732.0 / 5247.0, 49.0 / 176.0,
               -5103.0 / 18656.0]),
 )  # fmt: skip
-_B = np.array([35.0 / 384.0, 0.0, 500.0 / 1113.0, 125.0 / 192.0, -2187.0 / 6784.0,
+RK5_B = np.array([35.0 / 384.0, 0.0, 500.0 / 1113.0, 125.0 / 192.0, -2187.0 / 6784.0,
                11.0 / 84.0])  # fmt: skip
 
 RK5_STAGES = 6  # evaluations of f per ``rk5_fixed`` step
@@ -55,7 +56,7 @@ def rk5_stage_times(
     expressions (so the floats are identical to the loop's).
     """
     h = float(step)
-    return (t0 + np.arange(first, first + n_steps) * h)[:, None] + (_C * h)[None, :]
+    return (t0 + np.arange(first, first + n_steps) * h)[:, None] + (RK5_C * h)[None, :]
 
 
 def rk5_fixed(
@@ -106,9 +107,9 @@ def rk5_fixed(
     states = np.empty((n_out, y.size))
     states[0] = y
     h = float(step)
-    ch = _C * h
-    a = [row * h for row in _A]
-    b = _B * h
+    ch = RK5_C * h
+    a = [row * h for row in RK5_A]
+    b = RK5_B * h
     for j in range(1, n_steps + 1):
         if prepare is not None and (j - 1) % prepare_block == 0:
             prepare(rk5_stage_times(t0, h, min(prepare_block, n_steps - j + 1), j - 1))

@@ -32,6 +32,16 @@ objects:
     # Force model of the truth (ForceModel.from_spec tokens: twobody, gravityNxM, sun,
     # moon, srp). Default "twobody,gravity4x4,sun,moon,srp" (integrated with DOP853).
     forces: "twobody,gravity4x4,sun,moon,srp"
+    # Impulsive burns (a list, time order, after `epoch` and inside the scenario span):
+    # {utc: UTC ISO 8601, dv_ric_mps: [r, i, c]}, the velocity change in m/s along the
+    # radial, in-track and cross-track axes of the pre-burn state. Default [] (none).
+    maneuvers: []
+    # Stationkeeping policy, or null (uncontrolled): {longitude_deg: box centre, deg east
+    # (required); box_deg: half width of the mean-longitude box, default 0.05;
+    # inclination_max_deg: N-S burn above this, null = no N-S control, default 0.05;
+    # check_hour_utc: daily check time, h UTC, default 12.0}. A daily planner adds
+    # east-west (in-track) and north-south (cross-track, at a node) burns. Default null.
+    stationkeeping: null
 
 # When observations are taken: every `cadence_s` from `start` for `nights` x 24 h, at the
 # instants where the site is dark, the object above the mask and sunlit, outside `gaps`,
@@ -68,3 +78,15 @@ model:
   aberration: false               # bool, annual + diurnal aberration. Default false.
   eop_policy: raise               # "raise" outside the IERS EOP table, or "zero" (dUT1 = xp =
                                   # yp = 0). Default raise.
+
+# How detections are issued.
+detections:
+  labelled: true                  # bool, false = every observation and tracklet without an
+                                  # object id; `geosync simulate` writes a truth file naming
+                                  # the object (or `clutter`) behind each. Default true.
+  false_per_hour: 0.0             # clutter (false) tracklets per site and observing hour:
+                                  # stars, fixed in RA/Dec, with the real tracklets' sigmas
+                                  # and cadence. >= 0. Default 0.0.
+  clutter_points: 0               # int, observations per clutter tracklet; 0 = the track
+                                  # length (track_s / cadence_s; 4 if observing
+                                  # continuously). Default 0.

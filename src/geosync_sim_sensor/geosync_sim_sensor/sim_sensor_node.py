@@ -59,9 +59,10 @@ _SECTIONS = {
 }
 #: ROS parameters cannot be null: these stand for the scenario's None.
 _NONE_AS = {"schedule.start": "", "schedule.night_length_h": 0.0}
-#: Only in scenario files: the gaps, and (until config/sim_sensor.yaml lists them) the RA/Dec
-#: measurement keys of a site and their noise.
-_NOT_PARAMETERS = {"schedule.gaps", "site.measurement", "site.reduction", "site.frame",
+#: Only in scenario files: the gaps, an object's burns and stationkeeping, and (until
+#: config/sim_sensor.yaml lists them) the RA/Dec measurement keys of a site and their noise.
+_NOT_PARAMETERS = {"schedule.gaps", "object.maneuvers", "object.stationkeeping",
+                   "site.measurement", "site.reduction", "site.frame",
                    "noise.sigma_right_ascension_arcsec", "noise.sigma_declination_arcsec",
                    "noise.bias_right_ascension_arcsec", "noise.bias_declination_arcsec"}
 

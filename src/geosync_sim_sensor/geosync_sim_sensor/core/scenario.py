@@ -1,10 +1,11 @@
 """Observation scenarios: sites, objects, schedule and noise, from YAML or code.
 
 A scenario file (``config/default_scenario.yaml`` documents every key with its unit and
-default) has the sections ``sites`` (list), ``objects`` (list), ``schedule``, ``noise`` and
-``model``; every key is optional and defaults to the values below, which reproduce the
-paper's TDRS 8 case observed from AMOS (Maui) for two nights. Unknown keys are refused, so a
-typo is an error rather than a silently ignored setting.
+default) has the sections ``sites`` (list), ``objects`` (list), ``schedule``, ``noise``,
+``model`` and ``detections`` (objects may list ``maneuvers`` and a ``stationkeeping`` policy:
+:mod:`.scenario_sections`); every key is optional and defaults to the values below, which
+reproduce the paper's TDRS 8 case observed from AMOS (Maui) for two nights. Unknown keys are
+refused, so a typo is an error rather than a silently ignored setting.
 
 Defaults
 --------
@@ -22,6 +23,8 @@ schedule two nights (48 h from the object epoch), an observation every 120 s whi
          e.g. its weather; without ``site`` for every site), fully sunlit object required.
 noise    Gaussian, 2 arcsec 1-sigma on each angle (az/el and RA/Dec alike), no bias, seed 1.
 model    light time on, aberration off (as the paper and the estimator).
+detections labelled (every observation names its object), no clutter.
+maneuvers none; no stationkeeping.
 """
 
 from __future__ import annotations
@@ -29,7 +32,7 @@ from __future__ import annotations
 import math
 import os
 from collections.abc import Mapping
-from dataclasses import asdict, dataclass, field, fields, replace
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -41,8 +44,19 @@ from geosync_propagator.core.observation import ANGLE_TYPES, FRAMES
 from geosync_propagator.core.prediction import DEFAULT_REDUCTIONS
 from geosync_propagator.core.reductions import REDUCTIONS
 from geosync_propagator.core.timescales import Epoch
+from geosync_sim_sensor.core.scenario_fields import ScenarioError, fields_of, parse_epoch
+from geosync_sim_sensor.core.scenario_sections import (
+    Burn,
+    DetectionsSpec,
+    StationkeepingSpec,
+    burns_from_yaml,
+    detections_from_yaml,
+    stationkeeping_from_yaml,
+)
 
 __all__ = [
+    "Burn",
+    "DetectionsSpec",
     "Gap",
     "ModelSpec",
     "NoiseSpec",
@@ -51,6 +65,7 @@ __all__ = [
     "ScenarioError",
     "ScheduleSpec",
     "SiteSpec",
+    "StationkeepingSpec",
     "default_scenario",
     "load_scenario",
     "scenario_from_dict",
@@ -58,16 +73,6 @@ __all__ = [
     "site_reduction",
 ]
 
-
-
-class ScenarioError(ValueError):
-    """A scenario key has a bad value; ``key`` is its dotted path, ``value`` the value."""
-
-    def __init__(self, key: str, value: object, reason: str) -> None:
-        super().__init__(f"scenario {key}: {reason} (got {value!r})")
-        self.key = key
-        self.value = value
-        self.reason = reason
 
 
 @dataclass(frozen=True)
@@ -110,6 +115,8 @@ class ObjectSpec:
     mass_kg: float = DEFAULT_MASS  # kg
     cr: float = DEFAULT_CR  # SRP reflectivity coefficient
     forces: str = DEFAULT_FORCES  # ForceModel.from_spec spelling
+    maneuvers: tuple[Burn, ...] = ()  # impulsive burns, time order (scenario_sections)
+    stationkeeping: StationkeepingSpec | None = None  # None = no stationkeeping burns
 
     @property
     def keplerian(self) -> tuple[float, ...]:
@@ -189,6 +196,7 @@ class Scenario:
     schedule: ScheduleSpec = field(default_factory=ScheduleSpec)
     noise: NoiseSpec = field(default_factory=NoiseSpec)
     model: ModelSpec = field(default_factory=ModelSpec)
+    detections: DetectionsSpec = field(default_factory=DetectionsSpec)
 
     @property
     def start(self) -> Epoch:
@@ -206,50 +214,6 @@ def default_scenario() -> Scenario:
     return Scenario()
 
 
-def _fields_of(cls: type, data: Any, key: str) -> dict[str, Any]:
-    if data is None:
-        return {}
-    if not isinstance(data, Mapping):
-        raise ScenarioError(key, data, "must be a mapping")
-    known = {f.name for f in fields(cls)}
-    unknown = sorted(set(data) - known)
-    if unknown:
-        raise ScenarioError(f"{key}.{unknown[0]}", data[unknown[0]],
-                            f"unknown key (known: {', '.join(sorted(known))})")
-    result = {}
-    for f in fields(cls):
-        if f.name not in data:
-            continue
-        value = data[f.name]
-        default = f.default
-        name = f"{key}.{f.name}"
-        if isinstance(default, bool):
-            if not isinstance(value, bool):
-                raise ScenarioError(name, value, "must be true or false")
-        elif isinstance(default, int) and not isinstance(default, bool):
-            if isinstance(value, bool) or not isinstance(value, int):
-                raise ScenarioError(name, value, "must be an integer")
-        elif isinstance(default, float) or (default is None and f.name != "start"):
-            if value is not None and (isinstance(value, bool)
-                                      or not isinstance(value, int | float)):
-                raise ScenarioError(name, value, "must be a number")
-            value = None if value is None else float(value)
-            if value is not None and not math.isfinite(value):
-                raise ScenarioError(name, value, "must be finite")
-        elif isinstance(default, str) or f.name == "start":
-            if value is not None and not isinstance(value, str):
-                raise ScenarioError(name, value, "must be a string")
-        result[f.name] = value
-    return result
-
-
-def _epoch(key: str, text: str) -> Epoch:
-    try:
-        return Epoch.from_utc_iso(text)
-    except ValueError as error:
-        raise ScenarioError(key, text, f"not a UTC ISO 8601 time ({error})") from None
-
-
 def _gaps(items: Any, key: str) -> tuple[Gap, ...]:
     """Validate a YAML list of ``{start, end}`` gaps (``key`` its dotted path)."""
     if not isinstance(items, list | tuple):
@@ -260,7 +224,7 @@ def _gaps(items: Any, key: str) -> tuple[Gap, ...]:
         if not isinstance(gap, Mapping) or not {"start", "end"} <= set(gap) <= {
                 "start", "end", "site"}:
             raise ScenarioError(gap_key, gap, "must be a mapping with start, end [, site]")
-        start, end = _epoch(f"{gap_key}.start", str(gap["start"])), _epoch(
+        start, end = parse_epoch(f"{gap_key}.start", str(gap["start"])), parse_epoch(
             f"{gap_key}.end", str(gap["end"]))
         if not start < end:
             raise ScenarioError(gap_key, gap, "end must be after start")
@@ -269,7 +233,7 @@ def _gaps(items: Any, key: str) -> tuple[Gap, ...]:
 
 
 def _site(data: Any, key: str) -> SiteSpec:
-    site = SiteSpec(**_fields_of(SiteSpec, data, key))
+    site = SiteSpec(**fields_of(SiteSpec, data, key))
     if not site.id:
         raise ScenarioError(f"{key}.id", site.id, "must not be empty")
     if abs(site.latitude_deg) > 90.0:
@@ -297,10 +261,15 @@ def _site(data: Any, key: str) -> SiteSpec:
 
 
 def _object(data: Any, key: str) -> ObjectSpec:
-    obj = ObjectSpec(**_fields_of(ObjectSpec, data, key))
+    nested = dict(data) if isinstance(data, Mapping) else data
+    burns = nested.pop("maneuvers", None) if isinstance(nested, dict) else None
+    control = nested.pop("stationkeeping", None) if isinstance(nested, dict) else None
+    obj = ObjectSpec(**fields_of(ObjectSpec, nested, key),
+                     maneuvers=burns_from_yaml(burns, f"{key}.maneuvers"),
+                     stationkeeping=stationkeeping_from_yaml(control, f"{key}.stationkeeping"))
     if not obj.id:
         raise ScenarioError(f"{key}.id", obj.id, "must not be empty")
-    _epoch(f"{key}.epoch", obj.epoch)
+    parse_epoch(f"{key}.epoch", obj.epoch)
     if not obj.a_m > 6.5e6:
         raise ScenarioError(f"{key}.a_m", obj.a_m, "must be above the Earth's surface (m)")
     if not 0.0 <= obj.e < 0.9:
@@ -314,11 +283,11 @@ def _object(data: Any, key: str) -> ObjectSpec:
 
 
 def _schedule(data: Any, key: str) -> ScheduleSpec:
-    values = _fields_of(ScheduleSpec, data, key)
+    values = fields_of(ScheduleSpec, data, key)
     gaps = _gaps(values.pop("gaps", None) or [], f"{key}.gaps")
     schedule = ScheduleSpec(**values, gaps=gaps)
     if schedule.start is not None:
-        _epoch(f"{key}.start", schedule.start)
+        parse_epoch(f"{key}.start", schedule.start)
     checks = (
         ("nights", 1 <= schedule.nights <= 366, "must be in [1, 366]"),
         ("cadence_s", schedule.cadence_s >= 1.0, "must be >= 1 s"),
@@ -339,7 +308,7 @@ def _schedule(data: Any, key: str) -> ScheduleSpec:
 
 
 def _noise(data: Any, key: str) -> NoiseSpec:
-    noise = NoiseSpec(**_fields_of(NoiseSpec, data, key))
+    noise = NoiseSpec(**fields_of(NoiseSpec, data, key))
     for name in ("sigma_azimuth_arcsec", "sigma_elevation_arcsec",
                  "sigma_right_ascension_arcsec", "sigma_declination_arcsec"):
         if not getattr(noise, name) > 0.0:
@@ -351,7 +320,7 @@ def _noise(data: Any, key: str) -> NoiseSpec:
 
 
 def _model(data: Any, key: str) -> ModelSpec:
-    model = ModelSpec(**_fields_of(ModelSpec, data, key))
+    model = ModelSpec(**fields_of(ModelSpec, data, key))
     if model.eop_policy not in ("raise", "zero"):
         raise ScenarioError(f"{key}.eop_policy", model.eop_policy, "must be raise or zero")
     return model
@@ -367,7 +336,7 @@ def scenario_from_dict(data: Mapping[str, Any] | None) -> Scenario:
 
     """
     data = dict(data or {})
-    sections = {"sites", "objects", "schedule", "noise", "model"}
+    sections = {"sites", "objects", "schedule", "noise", "model", "detections"}
     unknown = sorted(set(data) - sections)
     if unknown:
         raise ScenarioError(unknown[0], data[unknown[0]],
@@ -386,7 +355,9 @@ def scenario_from_dict(data: Mapping[str, Any] | None) -> Scenario:
         scenario = replace(scenario, **{name: built})
     scenario = replace(scenario, schedule=_schedule(data.get("schedule"), "schedule"),
                        noise=_noise(data.get("noise"), "noise"),
-                       model=_model(data.get("model"), "model"))
+                       model=_model(data.get("model"), "model"),
+                       detections=detections_from_yaml(data.get("detections"), "detections"))
+    _check_burn_times(scenario)
     site_ids = {site.id for site in scenario.sites}
     for k, gap in enumerate(scenario.schedule.gaps):
         if gap.site and gap.site not in site_ids:
@@ -398,6 +369,21 @@ def scenario_from_dict(data: Mapping[str, Any] | None) -> Scenario:
             raise ScenarioError(f"sites[{k}].reduction", site.reduction, "contradicts "
                                 "model.aberration true (the apparent reduction); give one")
     return scenario
+
+
+def _check_burn_times(scenario: Scenario) -> None:
+    """Refuse burns before their object's epoch or outside the scenario span."""
+    start = scenario.start
+    end = start + scenario.span_s
+    for k, obj in enumerate(scenario.objects):
+        epoch = Epoch.from_utc_iso(obj.epoch)
+        for j, burn in enumerate(obj.maneuvers):
+            at = Epoch.from_utc_iso(burn.utc)
+            if not (at - epoch > 0.0 and at - start >= 0.0 and end - at > 0.0):
+                raise ScenarioError(f"objects[{k}].maneuvers[{j}].utc", burn.utc,
+                                    f"must lie after the object's epoch {obj.epoch} and in "
+                                    f"the scenario span [{start.utc_iso(0)}, "
+                                    f"{end.utc_iso(0)})")
 
 
 def site_reduction(site: SiteSpec, model: ModelSpec) -> str:
@@ -441,6 +427,16 @@ def scenario_to_dict(scenario: Scenario) -> dict[str, Any]:
     """Return the YAML mapping of ``scenario`` (round-trips through ``scenario_from_dict``)."""
     data = asdict(scenario)
     data["sites"] = list(data["sites"])
-    data["objects"] = list(data["objects"])
+    data["objects"] = [_object_to_dict(obj) for obj in data["objects"]]
     data["schedule"]["gaps"] = list(data["schedule"]["gaps"])
     return data
+
+
+def _object_to_dict(obj: dict[str, Any]) -> dict[str, Any]:
+    """Return an ``asdict`` object entry as YAML: burns as lists; no burns or policy, no key."""
+    obj["maneuvers"] = [{"utc": b["utc"], "dv_ric_mps": list(b["dv_ric_mps"])}
+                        for b in obj["maneuvers"]]
+    for name in ("maneuvers", "stationkeeping"):
+        if not obj[name]:
+            del obj[name]
+    return obj

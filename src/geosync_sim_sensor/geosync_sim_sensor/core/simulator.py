@@ -54,6 +54,12 @@ from geosync_propagator.core.srp import shadow_fraction
 from geosync_propagator.core.third_body import SunMoonEphemeris
 from geosync_propagator.core.timescales import Epoch
 from geosync_sim_sensor.core.bag_io import write_bag
+from geosync_sim_sensor.core.maneuvers import (
+    ExecutedBurn,
+    PendingBurn,
+    constant,
+    propagate_with_burns,
+)
 from geosync_sim_sensor.core.records import ObservationRecord, SiteRecord
 from geosync_sim_sensor.core.scenario import (
     Gap,
@@ -69,6 +75,7 @@ from geosync_sim_sensor.core.schedule import (
     outside_gaps,
     topocentric_elevation,
 )
+from geosync_sim_sensor.core.stationkeeping import StationkeepingPlanner
 
 __all__ = [
     "PairDiagnostics", "Simulation", "TruthTrajectory", "perfect", "simulate", "write_simulation",
@@ -107,12 +114,27 @@ class TruthTrajectory:
         self.epochs = _epochs(self.stamps_ns)
         self.t = np.array([epoch - self.epoch0 for epoch in self.epochs])
         self.states = np.empty((self.t.size, 6))
+
+        def segment(t0: float, x0: NDArray[np.float64],
+                    times: NDArray[np.float64]) -> NDArray[np.float64]:
+            return propagate(model, self.force, x0, times, t0=t0, integrator="dop853")
+
         ahead = self.t >= 0.0
+        burns = [PendingBurn(Epoch.from_utc_iso(b.utc) - self.epoch0, constant(b.dv_ric_mps),
+                             "scenario") for b in obj.maneuvers]
+        planner = (None if obj.stationkeeping is None
+                   else StationkeepingPlanner(obj.stationkeeping, self.force))
+        #: The burns executed (the scenario's and the planner's), time order.
+        self.burns: list[ExecutedBurn] = []
         for part in (ahead, ~ahead):  # DOP853 runs away from t0 in each direction
             if part.any():
                 order = np.argsort(np.abs(self.t[part]))
                 times = self.t[part][order]
-                states = propagate(model, self.force, self.state0, times, integrator="dop853")
+                if part is ahead:  # burns lie after the epoch (scenario validation)
+                    states, self.burns = propagate_with_burns(segment, self.state0, times,
+                                                              burns, planner)
+                else:
+                    states = segment(0.0, self.state0, times)
                 self.states[np.flatnonzero(part)[order]] = states
         self.force.prepare(self.t)  # one vectorised environment pass for the accelerations
         self.accelerations = np.array([self.force.acceleration(t, x[:3], x[3:])

@@ -120,10 +120,14 @@ class Host:
                 for entry in json.loads(_ip("-n", self.namespace, "-j", "netns", "list-id"))]
 
 
+def namespace_names() -> list[str]:
+    """Names of this machine's named network namespaces (``ip netns list``)."""
+    return [entry["name"] for entry in json.loads(_ip("-j", "netns", "list") or "[]")]
+
+
 def _remove_stale() -> None:
     """Delete ``two_hosts`` namespaces whose creating process no longer exists."""
-    for entry in json.loads(_ip("-j", "netns", "list") or "[]"):
-        name = entry["name"]
+    for name in namespace_names():
         if not name.startswith(NAME_PREFIX):
             continue
         pid = name[len(NAME_PREFIX):].split("-")[0]

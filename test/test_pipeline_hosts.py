@@ -28,7 +28,9 @@ from flood_support import nights_by_object
 from geosync_bringup.cli_pipeline import GraphSpec, graph_commands
 from netns_support import (
     INTERFACE,
+    NAME_PREFIX,
     PEERS_PROFILE,
+    namespace_names,
     peers_environment,
     profile_peers,
     two_hosts,
@@ -50,14 +52,32 @@ CDR_PADDING = 3
 PREDICTION_SPAN_S, PREDICTION_STEP_S = 21_600, 600.0  # 6 h at 10 min: 37 points
 
 
-@pytest.fixture
-def hosts():
-    """Two namespaces at the profile's peer addresses; removed whatever happens."""
+def _skip_without_namespaces() -> None:
     reason = unavailable_reason()
     if reason is not None:
         pytest.skip(f"two hosts need Linux network namespaces: {reason}")
+
+
+@pytest.fixture
+def hosts():
+    """Two namespaces at the profile's peer addresses; removed whatever happens."""
+    _skip_without_namespaces()
     with two_hosts(profile_peers()) as pair:
         yield pair
+
+
+def test_two_hosts_are_removed_whatever_happens_and_sweep_a_killed_runs_namespaces():
+    _skip_without_namespaces()
+    assert profile_peers() == ["10.77.0.1", "10.77.0.2"]  # the addresses the README names
+    gone = subprocess.Popen(["true"])
+    gone.wait()
+    stale = f"{NAME_PREFIX}{gone.pid}-000000-0"  # as left by a run killed with SIGKILL
+    subprocess.run(["ip", "netns", "add", stale], check=True)
+    with pytest.raises(RuntimeError, match="inside"), two_hosts(profile_peers()) as pair:
+        names = namespace_names()
+        assert stale not in names and {h.namespace for h in pair} <= set(names)
+        raise RuntimeError("a failure inside the block")
+    assert not {h.namespace for h in pair} & set(namespace_names())
 
 
 def _observe(first, second, params: Path, bag: Path, out: Path, predict: str) -> dict:

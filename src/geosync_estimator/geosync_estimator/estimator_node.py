@@ -8,7 +8,7 @@ a site not known yet is held up to ``site_grace`` for its ``SensorSite``, then r
 is the writers' flow control (they wait for this reader's acknowledgements, see
 ``ros_common.OBSERVATION_KEEP_ALL_QOS``). Each time a night of an object closes and its
 window (the last ``nights_per_window`` closed nights) is ready, the window is fitted by
-``core.window_fit.fit_window`` in one worker thread (callbacks keep receiving meanwhile)
+``core.window_batch.fit_window`` in one worker thread (callbacks keep receiving meanwhile)
 from the object's previous estimate propagated across the gap, or from the circular GEO
 IOD when there is none, it is too old, or the first attempt fails. Every fit,
 converged or not, is published on ``orbit_estimates`` (latched); ``/diagnostics`` carries the
@@ -119,7 +119,8 @@ from .core.tracking import (
     TrackingStore,
     Window,
 )
-from .core.window_fit import PriorEstimate, WindowFitConfig, fit_window
+from .core.window_batch import fit_window
+from .core.window_fit import PriorEstimate, WindowFitConfig
 
 METHODS = ("hybrid", "cartesian", "both")  # "both": one fit and one estimate per space
 DIAGNOSTICS_TOPIC = "/diagnostics"
@@ -577,7 +578,7 @@ class EstimatorNode(Node):
     def _fit_and_publish(self, window: Window, sites: list[Site], space: str) -> None:
         """Fit one window and publish the estimate, whatever happens (worker thread).
 
-        ``core.window_fit.fit_window`` never raises; an exception while turning its outcome
+        ``core.window_batch.fit_window`` never raises; an exception while turning its outcome
         into a message is reported (``worker_errors``) and published as
         STATUS_INTERNAL_ERROR with its class and message. Only publishing itself can still
         raise: ``_forget`` reports that from the future, which is always read.

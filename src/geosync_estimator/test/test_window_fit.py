@@ -28,6 +28,7 @@ from geosync_estimator.core.iod import IodError, circular_geo_iod
 from geosync_estimator.core.measurements import Observations
 from geosync_estimator.core.stm import map_covariance, unscented_covariance
 from geosync_estimator.core.tracking import TrackedObservation, TrackingConfig, TrackingStore
+from geosync_estimator.core.window_batch import fit_window
 from geosync_estimator.core.window_fit import (
     START_IOD,
     START_PREVIOUS,
@@ -35,7 +36,6 @@ from geosync_estimator.core.window_fit import (
     WindowFitConfig,
     WindowFitOutcome,
     bridge_prior,
-    fit_window,
     gap_process_noise,
 )
 from geosync_propagator.core.constants import GM_DEFAULT

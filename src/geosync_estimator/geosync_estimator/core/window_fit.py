@@ -1,11 +1,12 @@
-"""Fit one tracking window: choose the start, bridge the gap, never raise.
+"""Fitting one tracking window: its prior, the start, the gap's bridge, the outcome.
 
-What the estimator node runs for each ready window, without ROS. The previous converged
-estimate of the object (:class:`PriorEstimate`) is the state the node keeps per object,
-durably, between windows and across restarts.
+What the estimator node runs for each ready window, without ROS (the fits themselves:
+``window_batch.fit_window`` and, for many windows at once, ``window_batch.fit_windows``).
+The previous converged estimate of the object (:class:`PriorEstimate`) is the state the
+node keeps per object, durably, between windows and across restarts.
 
-Start (:func:`fit_window`): with a prior no older than ``max_prior_age``, the prior is
-propagated across the gap to the window's epoch (the last observation) with its
+Start: with a prior no older than ``max_prior_age``, the prior is propagated across the
+gap to the window's epoch (the last observation, or a fixed window's boundary) with its
 covariance and used as the start and the a priori of the batch; if that fit fails, or
 there is no usable prior, the fit starts from ``iod.circular_geo_iod`` without a priori.
 A prior not older than the window's end (the other space's fit of the same window with the
@@ -41,15 +42,12 @@ Time: epochs are :class:`Epoch`; durations are SI seconds; states GCRF (m, m/s).
 
 from __future__ import annotations
 
-import math
-import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
 
-from geosync_propagator.core.elements import ElementError
 from geosync_propagator.core.forces import (
     DEFAULT_AREA,
     DEFAULT_CR,
@@ -57,24 +55,14 @@ from geosync_propagator.core.forces import (
     DEFAULT_MASS,
     ForceModel,
 )
-from geosync_propagator.core.observation import Site
 from geosync_propagator.core.timescales import Epoch
 
 from .batch import (
-    STATUS_DIVERGED,
-    STATUS_INSUFFICIENT_DATA,
-    STATUS_INTERNAL_ERROR,
     STATUS_OK,
     BatchSettings,
-    EstimationError,
     FitResult,
-    InsufficientDataError,
-    fit_batch,
     fit_space,
-    force_cache_size,
 )
-from .iod import circular_geo_iod
-from .measurements import Observations
 from .stm import map_covariance, propagate_trajectory
 from .tracking import TrackedObservation
 
@@ -85,8 +73,9 @@ __all__ = [
     "WindowFitConfig",
     "WindowFitOutcome",
     "bridge_prior",
-    "fit_window",
+    "failure_text",
     "gap_process_noise",
+    "prior_gap",
 ]
 
 START_PREVIOUS = "previous estimate"
@@ -128,7 +117,7 @@ class PriorEstimate:
 
 @dataclass(frozen=True)
 class WindowFitConfig:
-    """How :func:`fit_window` fits (units in brackets; module docstring for the weighting).
+    """How windows are fitted (units in brackets; module docstring for the weighting).
 
     Attributes
     ----------
@@ -174,7 +163,7 @@ class WindowFitConfig:
 
 @dataclass(frozen=True)
 class WindowFitOutcome:
-    """What :func:`fit_window` did.
+    """What ``window_batch.fit_window`` did.
 
     Attributes
     ----------
@@ -183,7 +172,8 @@ class WindowFitOutcome:
     message : str
         The fit's message, with why an earlier start failed; an exception's class and text.
     epoch : Epoch or None
-        Epoch of the estimate: the window's last observation (None for an empty window).
+        Epoch of the estimate: the window's epoch (``WindowJob.epoch``, a fixed window's
+        boundary), else its last observation (None for an empty window).
     result : FitResult or None
         The fit reported (None when no fit ran to its end).
     initial_guess : str
@@ -227,7 +217,7 @@ def gap_process_noise(dt: float, psd: float) -> NDArray[np.float64]:
                            [t**2 / 2.0 * eye, t * eye]])  # fmt: skip
 
 
-def _gap(prior: PriorEstimate, observations: Sequence[TrackedObservation]) -> float:
+def prior_gap(prior: PriorEstimate, observations: Sequence[TrackedObservation]) -> float:
     """[s] Prior epoch to the first observation after it (the window end if none is)."""
     after = [o.epoch - prior.epoch for o in observations if o.epoch - prior.epoch > 0.0]
     return min(after) if after else observations[-1].epoch - prior.epoch
@@ -269,94 +259,8 @@ def bridge_prior(prior: PriorEstimate, space: str, force: ForceModel, config: Wi
     return x, map_covariance(fit_space(space, force).state_jacobian(0.0, x), p_x)
 
 
-def _failure_text(name: str, error: Exception | FitResult) -> str:
+def failure_text(name: str, error: Exception | FitResult) -> str:
+    """Say why the fit from start ``name`` failed (a fit's status, or an exception)."""
     if isinstance(error, FitResult):
         return f"fit from {name} {error.status_name}: {error.message}"
     return f"fit from {name} failed: {error}"
-
-
-def fit_window(observations: Sequence[TrackedObservation], sites: Sequence[Site], space: str,
-               prior: PriorEstimate | None, config: WindowFitConfig) -> WindowFitOutcome:
-    """Fit one window of one object (module docstring); never raises.
-
-    Parameters
-    ----------
-    observations : sequence of TrackedObservation
-        The window's observations, time-ordered (``tracking.Window.observations``).
-    sites : sequence of Site
-        The site of each observation.
-    space : {"hybrid", "cartesian"}
-        State space solved in.
-    prior : PriorEstimate or None
-        The object's latest converged estimate.
-    config : WindowFitConfig
-        Options.
-
-    Returns
-    -------
-    WindowFitOutcome
-        The status, the fit and how it was started.
-
-    """
-    started = time.perf_counter()
-    epoch: Epoch | None = None
-    gap = math.nan
-    notes: list[str] = []
-    force: ForceModel | None = None
-    initial_guess, weighted, result = "", False, None
-
-    def outcome(status: int, message: str) -> WindowFitOutcome:
-        text = "; ".join([message, *notes])
-        return WindowFitOutcome(status, text, epoch, result, initial_guess, weighted, gap,
-                                time.perf_counter() - started, force)  # fmt: skip
-
-    try:
-        if not observations:
-            raise InsufficientDataError("empty window", len(observations))
-        epoch = observations[-1].epoch
-        if prior is not None:
-            gap = _gap(prior, observations)
-        angle_1, angle_2, sigma_1, sigma_2 = zip(*(o.angles for o in observations),
-                                                 strict=True)
-        obs = Observations.build(
-            [o.epoch for o in observations], angle_1, angle_2, sigma_1, sigma_2, list(sites),
-            angle_types=[o.angle_type for o in observations],
-            frames=[o.frame for o in observations],
-            reductions=[o.reduction for o in observations])  # fmt: skip
-        # Stage times memoised: the window at the fit's step (None: the smallest default
-        # step, Cartesian 60 s), the gap at gap_step.
-        cache = force_cache_size(epoch - observations[0].epoch, config.settings.step or 60.0)
-        if prior is not None:
-            cache += force_cache_size(epoch - prior.epoch, config.gap_step)
-        force = ForceModel.from_spec(epoch, config.forces, mass=config.mass, area=config.area,
-                                     cr=config.cr, cache_size=cache)  # fmt: skip
-        if prior is not None and gap > config.max_prior_age:
-            notes.append(f"previous estimate not used: gap {gap:.0f} s > max_prior_age "
-                         f"{config.max_prior_age:.0f} s")  # fmt: skip
-        elif prior is not None:
-            try:
-                x0, p_ap = bridge_prior(prior, space, force, config)
-                if p_ap is not None and not prior.epoch < epoch:
-                    p_ap = None
-                    notes.append("previous estimate not weighted: not older than the window's "
-                                 "end, its information is this window's")  # fmt: skip
-                initial_guess, weighted = START_PREVIOUS, p_ap is not None
-                result = fit_batch(obs, space, force, epoch, x0, config.settings,
-                                   apriori_covariance=p_ap)  # fmt: skip
-                if result.converged:
-                    return outcome(result.status, result.message)
-                notes.append(_failure_text(START_PREVIOUS, result))
-            except InsufficientDataError:
-                raise
-            except (EstimationError, ElementError) as error:
-                notes.append(_failure_text(START_PREVIOUS, error))
-        initial_guess, weighted, result = START_IOD, False, None
-        x0 = circular_geo_iod(obs, epoch, force.mu, force.eop_policy).cartesian
-        result = fit_batch(obs, space, force, epoch, x0, config.settings)
-        return outcome(result.status, result.message)
-    except InsufficientDataError as error:
-        return outcome(STATUS_INSUFFICIENT_DATA, str(error))
-    except EstimationError as error:
-        return outcome(STATUS_DIVERGED, _failure_text(initial_guess or "the start", error))
-    except Exception as error:  # noqa: BLE001 - any fault becomes a status, never escapes
-        return outcome(STATUS_INTERNAL_ERROR, f"internal error: {type(error).__name__}: {error}")

@@ -216,6 +216,26 @@ def _predict(pipeline: Pipeline, records: list[Any], object_id: str, span_s: int
                                   + response.estimate_epoch.nanosec)}
 
 
+def _netns_of_nodes(pipeline: Pipeline, timeout_s: float = 30.0) -> dict[str, str]:
+    """Each node's ``/proc/<pid>/ns/net`` once ``ip netns exec`` has executed the node.
+
+    ``exited`` for a node that ended before it could be read (none should: the source waits
+    for its subscribers, the others run until stopped).
+    """
+    ip = os.path.realpath(shutil.which("ip") or "ip")
+    found: dict[str, str] = {}
+    deadline = time.monotonic() + timeout_s
+    for name, child in pipeline.processes.items():
+        proc = Path(f"/proc/{child.pid}")
+        while os.path.realpath(proc / "exe") == ip and time.monotonic() < deadline:
+            time.sleep(0.01)
+        try:
+            found[name] = os.readlink(proc / "ns" / "net")
+        except FileNotFoundError:  # gone, or a zombie
+            found[name] = "exited"
+    return found
+
+
 def observe(args: argparse.Namespace) -> dict[str, Any]:
     """Run the placed graph of ``args.bag`` to its last fit; return what was seen."""
     prefixes = {name: json.loads(value) for name, value in args.place}
@@ -224,14 +244,12 @@ def observe(args: argparse.Namespace) -> dict[str, Any]:
     context = ros_context()
     try:
         with PlacedPipeline(spec, context, args.out / "logs", prefixes) as pipeline:
+            netns = _netns_of_nodes(pipeline)
             try:
                 records = pipeline.run(args.timeout)
             except PipelineError as error:
                 return {"error": str(error)}
             run_s = time.monotonic() - started
-            netns = {name: os.readlink(f"/proc/{child.pid}/ns/net")
-                     for name, child in pipeline.processes.items()
-                     if child.process.poll() is None}
             account = pipeline.account()
             prediction = _predict(pipeline, records, args.predict, args.span, args.step)
     finally:

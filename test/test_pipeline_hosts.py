@@ -144,10 +144,11 @@ def test_two_hosts_split_the_catalogue_and_estimate_every_object_once(tmp_path, 
     assert prediction["points"] == PREDICTION_SPAN_S // PREDICTION_STEP_S + 1, prediction
     assert prediction["estimate_epoch_ns"] == latest, prediction
 
-    # every node ran inside its host (the source has exited: it runs as the propagator does)
+    # every node ran inside its host, and so did the supervision
     assert result["observer_netns"] == first.netns
     assert result["netns"] == {"propagator": first.netns, "estimator_shard0": first.netns,
-                               "estimator_shard1": second.netns}, result["netns"]
+                               "estimator_shard1": second.netns, "source": first.netns}, (
+        result["netns"])
 
     # traffic stays inside: each host has only its loopback and its end of the veth, which
     # leads to the other host (no route to this machine's namespace or its network)

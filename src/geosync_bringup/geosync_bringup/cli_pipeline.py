@@ -52,7 +52,7 @@ import signal
 import subprocess
 import sys
 import time
-from collections.abc import Callable, Iterator, Mapping
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -346,12 +346,23 @@ class Pipeline:
 
     ``log_dir`` receives ``<name>.log`` per node (stdout and stderr); without it the nodes'
     output is discarded except for the last words of a node that fails (kept in memory).
+    ``prefixes`` places nodes elsewhere: node name -> argv prefix put before its command
+    (e.g. ``["ip", "netns", "exec", "hostB"]``); the prefix must execute the node in place
+    (same pid) so that stopping and ``PR_SET_PDEATHSIG`` still reach it.
     """
 
     def __init__(self, spec: GraphSpec, context: Any, log_dir: Path | None = None,
-                 env: Mapping[str, str] | None = None) -> None:
+                 env: Mapping[str, str] | None = None,
+                 prefixes: Mapping[str, Sequence[str]] | None = None) -> None:
         self.spec = spec
-        self.commands = graph_commands(spec)
+        prefixes = prefixes or {}
+        commands = graph_commands(spec)
+        unknown = sorted(set(prefixes) - set(commands))
+        if unknown:
+            raise PipelineError(f"prefixes for nodes not in the graph: {unknown} "
+                                f"(nodes: {sorted(commands)})")  # fmt: skip
+        self.commands = {name: [*prefixes.get(name, ()), *argv]
+                         for name, argv in commands.items()}  # fmt: skip
         self.namespaces = estimator_namespaces(spec.shards)
         self.supervisor = Supervisor(context, self.namespaces)
         self.processes: dict[str, NodeProcess] = {}

@@ -23,6 +23,7 @@ __all__ = [
     "InvalidRecordError",
     "ObservationRecord",
     "SiteRecord",
+    "TrackletRecord",
     "angle_type_name",
     "observation_problems",
     "site_problems",
@@ -61,7 +62,8 @@ class ObservationRecord:
     stamp_sec, stamp_nanosec : int
         UTC POSIX time the light was received (``header.stamp``); ``0 <= nanosec < 1e9``.
     object_id, site_id : str
-        Observed object and observing site (non-empty).
+        Observed object ("" = unidentified: a survey sensor does not know it; data
+        association decides) and observing site (non-empty).
     azimuth : float
         rad, from north toward east, in [0, 2*pi) (AZEL; 0 for RADEC).
     elevation : float
@@ -129,6 +131,25 @@ class ObservationRecord:
 
 
 @dataclass(frozen=True)
+class TrackletRecord:
+    """A tracklet (``geosync_msgs/Tracklet``): one site's consecutive observations of one object.
+
+    ``object_id`` "" = unidentified; every observation has the tracklet's ``object_id`` and
+    ``site_id``; ``tracklet_id`` is unique per sensor (non-empty). Observations oldest first.
+    """
+
+    tracklet_id: str
+    object_id: str
+    site_id: str
+    observations: tuple[ObservationRecord, ...]
+
+    @property
+    def stamp_ns(self) -> int:
+        """UTC POSIX ns of the first observation (the message's ``header.stamp``)."""
+        return self.observations[0].stamp_ns
+
+
+@dataclass(frozen=True)
 class SiteRecord:
     """A ground site on the WGS84 ellipsoid (``SensorSite``).
 
@@ -183,8 +204,6 @@ def _stamp_problems(sec: int | None, nanosec: int) -> list[str]:
 def observation_problems(obs: ObservationRecord) -> list[str]:
     """Return the reasons ``obs`` is invalid (empty if it is valid)."""
     problems = _stamp_problems(obs.stamp_sec, obs.stamp_nanosec)
-    if not obs.object_id:
-        problems.append("empty object_id")
     if not obs.site_id:
         problems.append("empty site_id")
     if obs.angle_type not in ANGLE_TYPE_CODES:

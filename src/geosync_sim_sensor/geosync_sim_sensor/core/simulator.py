@@ -36,7 +36,7 @@ import csv
 import math
 import os
 from collections.abc import Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -54,13 +54,21 @@ from geosync_propagator.core.srp import shadow_fraction
 from geosync_propagator.core.third_body import SunMoonEphemeris
 from geosync_propagator.core.timescales import Epoch
 from geosync_sim_sensor.core.bag_io import write_bag
+from geosync_sim_sensor.core.detections import (
+    CLUTTER,
+    clutter_points,
+    clutter_tracklets,
+    issued,
+    number_tracklets,
+    write_detection_truth,
+)
 from geosync_sim_sensor.core.maneuvers import (
     ExecutedBurn,
     PendingBurn,
     constant,
     propagate_with_burns,
 )
-from geosync_sim_sensor.core.records import ObservationRecord, SiteRecord
+from geosync_sim_sensor.core.records import ObservationRecord, SiteRecord, TrackletRecord
 from geosync_sim_sensor.core.scenario import (
     Gap,
     ObjectSpec,
@@ -71,6 +79,7 @@ from geosync_sim_sensor.core.scenario import (
 )
 from geosync_sim_sensor.core.schedule import (
     candidate_stamps,
+    dark_runs,
     night_mask,
     outside_gaps,
     topocentric_elevation,
@@ -186,6 +195,8 @@ class Simulation:
     truth: dict[str, TruthTrajectory]  # by object id
     truth_stamps_ns: NDArray[np.int64]  # the truth.csv grid
     pairs: list[PairDiagnostics]
+    tracklets: list[TrackletRecord] = field(default_factory=list)  # as issued, time order
+    detection_truth: dict[str, str] = field(default_factory=dict)  # tracklet id -> object
 
 
 def _site_model(spec: SiteSpec) -> Site:
@@ -230,7 +241,7 @@ def simulate(scenario: Scenario) -> Simulation:
     tdb = np.array([epoch.tdb_jd() for epoch in epochs])
     r_sun = ephemeris.sun_moon(tdb[:, 0], tdb[:, 1])[0]
     light_time_tol = 1e-9 if model.light_time else math.inf  # inf: one geometric pass
-    pairs, observations = [], []
+    pairs, runs = [], []
     for i_site, site_spec in enumerate(scenario.sites):
         site_allowed = outside_gaps(candidates, _gaps_ns(
             [g for g in schedule.gaps if g.site in ("", site_spec.id)]))
@@ -240,6 +251,25 @@ def simulate(scenario: Scenario) -> Simulation:
         in_night = night_mask(candidates, dark, None if schedule.night_length_h is None
                               else schedule.night_length_h * 3600.0, schedule.track_s,
                               schedule.track_gap_s)
+        observing = site_allowed & in_night & dark
+        reduction = site_reduction(site_spec, model)
+        radec = site_spec.measurement == "RADEC"
+        sigma, bias = ((noise.radec_sigma_rad, noise.radec_bias_rad) if radec
+                       else (noise.sigma_rad, noise.bias_rad))
+        scale = 1.0 if noise.enabled else 0.0
+
+        def record(k: int, first: float, second: float, object_id: str,
+                   site_spec: SiteSpec = site_spec, reduction: str = reduction,
+                   radec: bool = radec, sigma: tuple[float, float] = sigma,
+                   ) -> ObservationRecord:
+            sec, nanosec = divmod(int(candidates[k]), NANOSECONDS_PER_SECOND)
+            first, second = float(np.mod(first, TWO_PI)), float(second)
+            return (ObservationRecord(sec, nanosec, object_id, site_spec.id, 0.0, 0.0, 0.0,
+                                      0.0, site_spec.frame.lower(), "RADEC", reduction,
+                                      first, second, sigma[0], sigma[1]) if radec
+                    else ObservationRecord(sec, nanosec, object_id, site_spec.id, first,
+                                           second, sigma[0], sigma[1], reduction=reduction))
+
         for i_obj, obj in enumerate(scenario.objects):
             truth = truths[obj.id]
             idx = truth.index(candidates)
@@ -251,8 +281,6 @@ def simulate(scenario: Scenario) -> Simulation:
                     raise ValueError("state provider called for other epochs")
                 return truth.shifted(idx, offsets)
 
-            reduction = site_reduction(site_spec, model)
-            radec = site_spec.measurement == "RADEC"
             prediction = geometry.predict(provider, light_time_tol=light_time_tol,
                                           reduction="geometric" if radec else reduction)
             needed = (site_allowed & in_night & dark
@@ -267,33 +295,41 @@ def simulate(scenario: Scenario) -> Simulation:
             pairs.append(PairDiagnostics(site_spec.id, obj.id, candidates, prediction.azimuth,
                                          prediction.elevation, prediction.light_time,
                                          sun_altitude, illumination, selected, draws))
-            scale = 1.0 if noise.enabled else 0.0
             if radec:
-                sigma, bias = noise.radec_sigma_rad, noise.radec_bias_rad
                 angles = geometry.predict_radec(provider, reduction, site_spec.frame,
                                                 light_time_tol).values()
             else:
-                sigma, bias = noise.sigma_rad, noise.bias_rad
                 angles = np.stack([prediction.azimuth, prediction.elevation], axis=1)
             observed = angles + scale * (np.asarray(bias) + np.asarray(sigma) * draws)
-            for k in np.flatnonzero(selected):
-                sec, nanosec = divmod(int(candidates[k]), NANOSECONDS_PER_SECOND)
-                first, second = float(np.mod(observed[k, 0], TWO_PI)), float(observed[k, 1])
-                observations.append(
-                    ObservationRecord(sec, nanosec, obj.id, site_spec.id, 0.0, 0.0, 0.0, 0.0,
-                                      site_spec.frame.lower(), "RADEC", reduction, first,
-                                      second, sigma[0], sigma[1]) if radec
-                    else ObservationRecord(sec, nanosec, obj.id, site_spec.id, first, second,
-                                           sigma[0], sigma[1], reduction=reduction))
-    observations.sort(key=lambda o: (o.stamp_ns, o.site_id, o.object_id))
+            runs += [(site_spec.id, obj.id, [record(k, *observed[k], obj.id)
+                                             for k in range(i0, i1)])
+                     for i0, i1 in dark_runs(selected)]
+        if scenario.detections.false_per_hour > 0.0:
+            rng = np.random.default_rng([noise.seed, i_site, 0, 1])
+            for star in clutter_tracklets(rng, scenario.detections.false_per_hour,
+                                          clutter_points(scenario), candidates, observing,
+                                          schedule.cadence_s, geometry.gcrf_to_enu,
+                                          math.radians(site_spec.elevation_mask_deg)):
+                angles = (np.tile(star.radec, (star.index.size, 1)) if radec else star.azel)
+                observed = angles + scale * (np.asarray(bias) + np.asarray(sigma)
+                                             * rng.standard_normal(angles.shape))
+                runs.append((site_spec.id, CLUTTER, [record(k, *angle, "") for k, angle
+                                                     in zip(star.index, observed,
+                                                            strict=True)]))
+    labelled = number_tracklets(runs)
+    tracklets = [issued(tracklet, scenario.detections) for tracklet, _ in labelled]
+    observations = sorted((o for t in tracklets for o in t.observations),
+                          key=lambda o: (o.stamp_ns, o.site_id, o.object_id))
     # Sites are issued with the first observation, so a replay does not wait for dusk.
     issued_ns = observations[0].stamp_ns if observations else start_ns
     sites = [_site_record(spec, issued_ns) for spec in scenario.sites]
-    return Simulation(scenario, sites, observations, truths, truth_grid, pairs)
+    return Simulation(scenario, sites, observations, truths, truth_grid, pairs, tracklets,
+                      {t.tracklet_id: truth for t, truth in labelled})
 
 
 def write_simulation(sim: Simulation, out_dir: str | os.PathLike[str],
-                     storage: str = "mcap") -> list[Path]:
+                     storage: str = "mcap",
+                     truth_path: str | os.PathLike[str] | None = None) -> list[Path]:
     """Write the truth, the observations and the bag into ``out_dir``; return the paths.
 
     Files: ``truth.csv`` (``utc,x,y,z,vx,vy,vz``: ISO UTC, GCRF m and m/s, every
@@ -302,7 +338,11 @@ def write_simulation(sim: Simulation, out_dir: str | os.PathLike[str],
     sigma_right_ascension,sigma_declination`` for a RADEC site), ``bag/`` (rosbag2, every site and
     observation) and ``scenario.yaml`` (the complete scenario used). With several objects
     or sites the CSV files are per object (``truth_<object>.csv``) and per pair
-    (``observations_<object>_<site>.csv``), as the fit CSV holds one site and one object.
+    (``observations_<object>_<site>.csv``), as the fit CSV holds one site and one object;
+    they name the true object also in unlabelled mode (they are truth). Unlabelled or with
+    clutter: ``detections_truth.csv`` (or ``truth_path``; :mod:`.detections`). With burns:
+    ``maneuvers_truth.csv`` (``object_id,utc,dv_r,dv_i,dv_c,source``: m/s in the pre-burn
+    RIC axes; source ``scenario``, ``east-west`` or ``north-south``).
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -321,8 +361,9 @@ def write_simulation(sim: Simulation, out_dir: str | os.PathLike[str],
                 writer.writerow([utc, *map(repr, truth.states[k].tolist())])
         written.append(path)
     by_pair: dict[tuple[str, str], list[ObservationRecord]] = {}
-    for o in sim.observations:  # time order kept within each pair
-        by_pair.setdefault((o.site_id, o.object_id), []).append(o)
+    for tracklet in sim.tracklets:  # time order kept within each pair
+        key = (tracklet.site_id, sim.detection_truth[tracklet.tracklet_id])
+        by_pair.setdefault(key, []).extend(tracklet.observations)
     for site in sim.scenario.sites:
         for obj in sim.scenario.objects:
             path = out / ("observations.csv" if single else f"observations_{obj.id}_{site.id}.csv")
@@ -336,12 +377,30 @@ def write_simulation(sim: Simulation, out_dir: str | os.PathLike[str],
                     utc = Epoch.from_utc_posix(o.stamp_sec, o.stamp_nanosec).utc_iso(9)
                     writer.writerow([utc, *(repr(getattr(o, c)) for c in columns)])
             written.append(path)
+    detections = sim.scenario.detections
+    if not detections.labelled or detections.false_per_hour > 0.0:
+        written.append(write_detection_truth(
+            out / "detections_truth.csv" if truth_path is None else truth_path,
+            [(t, sim.detection_truth[t.tracklet_id]) for t in sim.tracklets]))
+    if any(truth.burns for truth in sim.truth.values()):
+        written.append(_write_burns(out / "maneuvers_truth.csv", sim.truth))
     written.append(write_bag(out / "bag", sim.observations, sim.sites, storage=storage))
     scenario_path = out / "scenario.yaml"
     scenario_path.write_text(yaml.safe_dump(scenario_to_dict(sim.scenario), sort_keys=False),
                              encoding="utf-8")
     written.append(scenario_path)
     return written
+
+
+def _write_burns(path: Path, truths: dict[str, TruthTrajectory]) -> Path:
+    with path.open("w", newline="", encoding="utf-8") as handle:
+        writer = csv.writer(handle)
+        writer.writerow(["object_id", "utc", "dv_r", "dv_i", "dv_c", "source"])
+        for object_id, truth in truths.items():
+            for burn in truth.burns:
+                writer.writerow([object_id, (truth.epoch0 + burn.t_s).utc_iso(6),
+                                 *map(repr, burn.dv_ric_mps), burn.source])
+    return path
 
 
 def perfect(scenario: Scenario) -> Scenario:

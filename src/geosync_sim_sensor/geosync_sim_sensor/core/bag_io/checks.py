@@ -164,8 +164,9 @@ def _decode(contents: BagContents, file: Path) -> None:
                                                                       message.msgtype)))
         kept.append(message)
         if isinstance(record, ObservationRecord):
-            key = (record.object_id, record.site_id, record.stamp_ns)
-            observation_keys[key] = observation_keys.get(key, 0) + 1
+            if record.object_id:  # unidentified ones at one stamp are different objects
+                key = (record.object_id, record.site_id, record.stamp_ns)
+                observation_keys[key] = observation_keys.get(key, 0) + 1
             contents.observations.append(record)
         else:
             contents.sites.append(record)

@@ -24,7 +24,7 @@ from pathlib import Path
 
 import pytest
 import yaml
-from flood_support import nights_by_object
+from flood_support import FIT, nights_by_object
 from geosync_bringup.cli_pipeline import GraphSpec, graph_commands
 from netns_support import (
     INTERFACE,
@@ -36,7 +36,7 @@ from netns_support import (
     two_hosts,
     unavailable_reason,
 )
-from pipeline_support import DATA_DIR, TWOBODY, pipeline_params
+from pipeline_support import DATA_DIR, pipeline_params
 
 from geosync_propagator.graph import NodeProcess
 from geosync_sim_sensor.core.bag_io.reader import read_bag
@@ -113,7 +113,8 @@ def test_two_hosts_split_the_catalogue_and_estimate_every_object_once(tmp_path, 
     shard_of = {i: zlib.crc32(i.encode()) % 2 for i in objects}
     assert sorted(set(shard_of.values())) == [0, 1]  # both hosts have objects to fit
     remote = min(i for i in objects if shard_of[i] == 1)
-    params = pipeline_params(tmp_path / "params.yaml", estimator=TWOBODY, propagator=TWOBODY)
+    # two-body fits at a 300 s step (the truth's dynamics; error bound in flood_support.FIT)
+    params = pipeline_params(tmp_path / "params.yaml", estimator=FIT, propagator=FIT)
     out = tmp_path / "out"
     result = _observe(first, second, params, bag, out, remote)
     print(f"two hosts: {len(result['estimates'])} estimates in {result['run_s']:.1f} s; "

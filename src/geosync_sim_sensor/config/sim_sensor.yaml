@@ -87,3 +87,10 @@
       light_time: true              # bool, light-time correction. Default true.
       aberration: false             # bool, annual + diurnal aberration. Default false.
       eop_policy: raise             # "raise" or "zero" outside the EOP table. Default raise.
+    detections:
+      labelled: true                # bool, false = publish Tracklets without object id on
+                                    # `tracklets` instead of observations. Default true.
+      false_per_hour: 0.0           # clutter (star) tracklets per site and observing hour,
+                                    # >= 0. Default 0.0.
+      clutter_points: 0             # int, observations per clutter tracklet; 0 = the track
+                                    # length (4 when observing continuously). Default 0.

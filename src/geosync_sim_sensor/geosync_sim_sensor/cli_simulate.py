@@ -6,7 +6,11 @@
 default scenario (``config/default_scenario.yaml``: TDRS 8 from AMOS, two nights) is used.
 The summary printed names each object's force model and spacecraft (mass, SRP area, C_r),
 which ``DIR/scenario.yaml`` records beside the CSV files; ``--eop FILE`` gives a newer
-IERS finals2000A table.
+IERS finals2000A table. With ``detections: {labelled: false}`` or clutter in the scenario the
+bag's observations are as the sensor issues them (unlabelled: empty object ids) and
+``DIR/detections_truth.csv`` (or ``--truth FILE``) names the object (or ``clutter``) behind
+each; with burns (``maneuvers:``, ``stationkeeping:``) ``DIR/maneuvers_truth.csv`` lists
+every burn executed.
 """
 
 from __future__ import annotations
@@ -20,6 +24,7 @@ from geosync_propagator.cli import add_eop_argument
 from geosync_propagator.core.constants import NANOSECONDS_PER_SECOND
 from geosync_propagator.core.timescales import Epoch
 from geosync_sim_sensor.core.bag_io import STORAGES
+from geosync_sim_sensor.core.detections import CLUTTER
 from geosync_sim_sensor.core.scenario import default_scenario, load_scenario
 from geosync_sim_sensor.core.schedule import dark_runs
 from geosync_sim_sensor.core.simulator import simulate, write_simulation
@@ -35,6 +40,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         help="bag storage (default mcap)")
     parser.add_argument("--seed", type=int, default=None, help="override noise.seed")
     parser.add_argument("--no-noise", action="store_true", help="perfect observations")
+    parser.add_argument("--truth", type=Path, default=None,
+                        help="detection truth CSV (default DIR/detections_truth.csv; written "
+                             "when the scenario is unlabelled or has clutter)")
     add_eop_argument(parser)
     parser.set_defaults(func=run_simulate)
 
@@ -53,8 +61,12 @@ def run_simulate(args: argparse.Namespace) -> int:
     started = time.perf_counter()
     sim = simulate(scenario)
     elapsed = time.perf_counter() - started
-    paths = write_simulation(sim, args.out, storage=args.storage)
-    print(f"geosync simulate: {len(sim.observations)} observations in {elapsed:.1f} s")
+    paths = write_simulation(sim, args.out, storage=args.storage, truth_path=args.truth)
+    clutter = sum(truth == CLUTTER for truth in sim.detection_truth.values())
+    burns = sum(len(truth.burns) for truth in sim.truth.values())
+    print(f"geosync simulate: {len(sim.observations)} observations in {elapsed:.1f} s; "
+          f"{len(sim.tracklets)} tracklets ({clutter} clutter, "
+          f"{'labelled' if scenario.detections.labelled else 'unlabelled'}), {burns} burns")
     for obj in scenario.objects:
         print(f"  {obj.id}: forces {obj.forces}; mass {obj.mass_kg} kg, area {obj.area_m2} "
               f"m^2, C_r {obj.cr}")

@@ -2,11 +2,12 @@
 
 from __future__ import annotations
 
-from geosync_msgs.msg import AngularObservation, SensorSite
+from geosync_msgs.msg import AngularObservation, SensorSite, Tracklet
 from geosync_sim_sensor.core.records import (
     ANGLE_TYPE_CODES,
     ObservationRecord,
     SiteRecord,
+    TrackletRecord,
     angle_type_name,
 )
 
@@ -35,6 +36,18 @@ def msg_to_observation(msg: AngularObservation) -> ObservationRecord:
                              angle_type_name(msg.angle_type), msg.reduction,
                              msg.right_ascension, msg.declination, msg.sigma_right_ascension,
                              msg.sigma_declination)  # fmt: skip
+
+
+def tracklet_to_msg(tracklet: TrackletRecord) -> Tracklet:
+    """Return the ``Tracklet`` of ``tracklet`` (stamp and frame of its first observation)."""
+    msg = Tracklet()
+    first = tracklet.observations[0]
+    msg.header.stamp.sec, msg.header.stamp.nanosec = first.stamp_sec, first.stamp_nanosec
+    msg.header.frame_id = first.frame_id
+    msg.tracklet_id, msg.object_id = tracklet.tracklet_id, tracklet.object_id
+    msg.site_id = tracklet.site_id
+    msg.observations = [observation_to_msg(o) for o in tracklet.observations]
+    return msg
 
 
 def site_to_msg(site: SiteRecord) -> SensorSite:

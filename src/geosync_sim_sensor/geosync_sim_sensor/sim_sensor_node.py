@@ -18,6 +18,12 @@ Bad scenario values are refused at start-up (exit code 2) naming the key. An RA/
 (``measurement: RADEC``, ``reduction``, ``frame``, ``noise.*_right_ascension_*`` /
 ``*_declination_*``) is set up in a scenario file only.
 
+Unlabelled mode (``detections: {labelled: false}`` in the scenario file, or the parameter
+``detections.labelled: false``): the node publishes ``Tracklet``s with an empty object id
+on ``tracklets`` (a survey sensor's output), one per track, instead of single observations;
+clutter (``detections.false_per_hour``) comes as tracklets too. Labelled, it publishes
+``AngularObservation``s as before (clutter observations then carry an empty object id).
+
 Playback parameters: see :mod:`geosync_sim_sensor.timed_playback` (exit_when_done defaults
 to false: the node stays up, its sites latched, until stopped).
 """
@@ -28,15 +34,18 @@ from dataclasses import fields
 from functools import partial
 from typing import Any
 
-from geosync_msgs.msg import AngularObservation, SensorSite
+from geosync_msgs.msg import AngularObservation, SensorSite, Tracklet
 from geosync_propagator.ros_common import (
     LATCHED_QOS,
     OBSERVATION_QOS,
     OBSERVATIONS_TOPIC,
     SENSOR_SITES_TOPIC,
+    TRACKLET_QOS,
+    TRACKLETS_TOPIC,
 )
-from geosync_sim_sensor.conversions import observation_to_msg, site_to_msg
+from geosync_sim_sensor.conversions import observation_to_msg, site_to_msg, tracklet_to_msg
 from geosync_sim_sensor.core.scenario import (
+    DetectionsSpec,
     ModelSpec,
     NoiseSpec,
     ObjectSpec,
@@ -56,6 +65,7 @@ _SECTIONS = {
     "schedule": ("schedule", ScheduleSpec, False),
     "noise": ("noise", NoiseSpec, False),
     "model": ("model", ModelSpec, False),
+    "detections": ("detections", DetectionsSpec, False),
 }
 #: ROS parameters cannot be null: these stand for the scenario's None.
 _NONE_AS = {"schedule.start": "", "schedule.night_length_h": 0.0}
@@ -82,18 +92,26 @@ class SimSensorNode(TimedPlaybackNode):
             raise ValueError(f"scenario_file: {error}") from None
         sim = simulate(scenario)
         sites = self.create_publisher(SensorSite, SENSOR_SITES_TOPIC, LATCHED_QOS)
-        observations = self.create_publisher(AngularObservation, OBSERVATIONS_TOPIC,
-                                             self.writer_qos(OBSERVATION_QOS))
         # Sites first (a stable sort keeps them ahead of observations with the same stamp).
         events = [Event(site.stamp_ns, sites.topic_name, partial(sites.publish,
                                                                  site_to_msg(site)))
                   for site in sim.sites]
-        events += [Event(obs.stamp_ns, observations.topic_name,
-                         partial(observations.publish, observation_to_msg(obs)))
-                   for obs in sim.observations]
+        if scenario.detections.labelled:
+            observations = self.create_publisher(AngularObservation, OBSERVATIONS_TOPIC,
+                                                 self.writer_qos(OBSERVATION_QOS))
+            events += [Event(obs.stamp_ns, observations.topic_name,
+                             partial(observations.publish, observation_to_msg(obs)))
+                       for obs in sim.observations]
+        else:
+            observations = self.create_publisher(Tracklet, TRACKLETS_TOPIC,
+                                                 self.writer_qos(TRACKLET_QOS))
+            events += [Event(t.stamp_ns, observations.topic_name,
+                             partial(observations.publish, tracklet_to_msg(t)))
+                       for t in sim.tracklets]
         self.scenario = scenario
         self.get_logger().info(
-            f"simulated {len(sim.observations)} observations of "
+            f"simulated {len(sim.observations)} observations "
+            f"({'labelled' if scenario.detections.labelled else 'unlabelled, as tracklets'}) of "
             f"{[o.id for o in scenario.objects]} from "
             f"{[s.id for s in scenario.sites]}"
             f"{' (' + scenario_file + ')' if scenario_file else ''}; publishing at rate "

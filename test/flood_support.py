@@ -11,11 +11,12 @@ offset, as in ``test/data/geo_cluster_scenario.yaml``.
 from __future__ import annotations
 
 import csv
+import math
 import re
 import subprocess
 import time
 from collections import defaultdict
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -70,19 +71,18 @@ def nights_by_object(sim: Simulation, gap_s: float = NIGHT_GAP_S) -> dict[str, i
 
 
 @dataclass
-class FloodRun:
-    """What one flood replay gave."""
+class Replay:
+    """What one ``geosync pipeline --bag ... --rate 0`` run gave."""
 
-    observations: int  #: in the bag
-    nights: dict[str, int]  #: per object (``nights_by_object``)
     returncode: int
     estimates: int  #: printed by the command
     published: int  #: observations, the player's report
     received: str  #: "name count" per estimator, the command's summary
     verdict: str  #: "none lost" | "LOST" | "MISMATCH"
     converged_objects: set[str]
-    simulate_s: float  #: wall time to simulate and write the bag
+    rows: list[dict[str, str]]  #: estimates.csv
     pipeline_s: float  #: wall time of the command
+    reported_s: float  #: the command's own figure: start of the graph to the last estimate
     output: str  #: the command's stdout + stderr
 
     @property
@@ -91,28 +91,44 @@ class FloodRun:
         return [int(n) for n in re.findall(r"\S+ (\d+)", self.received)]
 
 
+@dataclass
+class FloodRun(Replay):
+    """What one flood gave: the replay, plus the simulation behind it."""
+
+    observations: int = 0  #: in the bag
+    nights: dict[str, int] = field(default_factory=dict)  #: per object (``nights_by_object``)
+    simulate_s: float = 0.0  #: wall time to simulate and write the bag
+
+
+def replay(bag: Path, params: Path, out: Path, timeout_s: float, shards: int = 1) -> Replay:
+    """Replay ``bag`` at rate 0 through ``geosync pipeline --shards`` with ``params``."""
+    started = time.perf_counter()
+    result = subprocess.run([node_command("geosync")[0], "pipeline", "--params", str(params),
+                             "--bag", str(bag), "--rate", "0", "--out", str(out),
+                             "--shards", str(shards), "--timeout", str(timeout_s)],
+                            capture_output=True, text=True, timeout=timeout_s + 60.0)
+    elapsed = time.perf_counter() - started
+    output = result.stdout + result.stderr
+    match = _ESTIMATES.search(output)
+    rows: list[dict[str, str]] = []
+    if (out / "estimates.csv").exists():
+        with (out / "estimates.csv").open(encoding="utf-8") as handle:
+            rows = list(csv.DictReader(handle))
+    converged = {row["object_id"] for row in rows if row["converged"] == "True"}
+    return Replay(result.returncode, int(match[1]) if match else -1,
+                  int(match[4]) if match else -1, match[5] if match else "",
+                  match[6] if match else "", converged, rows, elapsed,
+                  float(match[2]) if match else math.nan, output)  # fmt: skip
+
+
 def run_flood(tmp_path: Path, objects: int, cadence_s: float,
               timeout_s: float = 1800.0) -> FloodRun:
     """Simulate the flood into a bag and replay it at rate 0 through `geosync pipeline`."""
     started = time.perf_counter()
     sim = simulate(scenario_from_dict(flood_scenario(objects, cadence_s)))
     bag = write_bag(tmp_path / "bag", sim.observations, sim.sites)
-    simulated = time.perf_counter()
+    simulated = time.perf_counter() - started
     params = pipeline_params(tmp_path / "params.yaml", estimator=FIT, propagator=FIT)
-    out = tmp_path / "out"
-    result = subprocess.run([node_command("geosync")[0], "pipeline", "--params", str(params),
-                             "--bag", str(bag), "--rate", "0", "--out", str(out),
-                             "--timeout", str(timeout_s)],
-                            capture_output=True, text=True, timeout=timeout_s + 60.0)
-    finished = time.perf_counter()
-    output = result.stdout + result.stderr
-    match = _ESTIMATES.search(output)
-    converged = set()
-    if (out / "estimates.csv").exists():
-        with (out / "estimates.csv").open(encoding="utf-8") as handle:
-            converged = {row["object_id"] for row in csv.DictReader(handle)
-                         if row["converged"] == "True"}
-    return FloodRun(len(sim.observations), nights_by_object(sim), result.returncode,
-                    int(match[1]) if match else -1, int(match[4]) if match else -1,
-                    match[5] if match else "", match[6] if match else "", converged,
-                    simulated - started, finished - simulated, output)
+    run = replay(bag, params, tmp_path / "out", timeout_s)
+    return FloodRun(**vars(run), observations=len(sim.observations),
+                    nights=nights_by_object(sim), simulate_s=simulated)

@@ -166,30 +166,6 @@ def two_hosts(addresses: Sequence[str], prefix_length: int = 24) -> Iterator[tup
 
 
 # ---- the observer (run inside the first host) ----------------------------------------------
-class PlacedPipeline(Pipeline):
-    """A :class:`Pipeline` whose node ``name`` starts as ``prefixes[name] + argv``.
-
-    Workaround until ``Pipeline`` takes a launch prefix per node itself (requested in
-    /tmp/s3/requests.md): the commands of :func:`graph_commands` are prefixed as
-    ``Pipeline.__init__`` stores them, before it starts any. A node without a prefix is an
-    error (every node is placed on a host).
-    """
-
-    def __init__(self, spec: GraphSpec, context: Any, log_dir: Path,
-                 prefixes: Mapping[str, Sequence[str]]) -> None:
-        self._prefixes = prefixes
-        super().__init__(spec, context, log_dir)
-
-    @property
-    def commands(self) -> dict[str, list[str]]:
-        """The placed command of every node, the source last."""
-        return self._commands
-
-    @commands.setter
-    def commands(self, argvs: Mapping[str, list[str]]) -> None:
-        self._commands = {name: [*self._prefixes[name], *argv] for name, argv in argvs.items()}
-
-
 def _estimate_record(msg: Any) -> dict[str, Any]:
     from rclpy.serialization import serialize_message
 
@@ -243,7 +219,7 @@ def observe(args: argparse.Namespace) -> dict[str, Any]:
     started = time.monotonic()
     context = ros_context()
     try:
-        with PlacedPipeline(spec, context, args.out / "logs", prefixes) as pipeline:
+        with Pipeline(spec, context, args.out / "logs", prefixes=prefixes) as pipeline:
             netns = _netns_of_nodes(pipeline)
             try:
                 records = pipeline.run(args.timeout)

@@ -24,7 +24,7 @@ from pathlib import Path
 
 import pytest
 import yaml
-from flood_support import FIT, nights_by_object
+from flood_support import FIT, NIGHT_GAP_S, nights_by_object
 from geosync_bringup.cli_pipeline import GraphSpec, graph_commands
 from netns_support import (
     INTERFACE,
@@ -45,7 +45,11 @@ from geosync_sim_sensor.core.scenario import scenario_from_dict
 from geosync_sim_sensor.core.simulator import simulate
 
 SCENARIO = DATA_DIR / "geo_cluster_scenario.yaml"
-NIGHTS_PER_WINDOW = 2  # the estimator's nights_per_window (config/pipeline.yaml)
+#: Windows as nights_by_object counts them: a night ends after a silence of NIGHT_GAP_S, a
+#: window is NIGHTS_PER_WINDOW nights sliding by one (pinned, whatever the defaults become).
+NIGHTS_PER_WINDOW = 2
+WINDOWS = {"window_mode": "silence", "night_gap": NIGHT_GAP_S,
+           "nights_per_window": NIGHTS_PER_WINDOW}
 #: Largest trailing padding of a CDR message: the bag's serialisation and Fast DDS's may
 #: differ only in padding the payload to a multiple of 4 bytes.
 CDR_PADDING = 3
@@ -114,7 +118,8 @@ def test_two_hosts_split_the_catalogue_and_estimate_every_object_once(tmp_path, 
     assert sorted(set(shard_of.values())) == [0, 1]  # both hosts have objects to fit
     remote = min(i for i in objects if shard_of[i] == 1)
     # two-body fits at a 300 s step (the truth's dynamics; error bound in flood_support.FIT)
-    params = pipeline_params(tmp_path / "params.yaml", estimator=FIT, propagator=FIT)
+    params = pipeline_params(tmp_path / "params.yaml", estimator={**FIT, **WINDOWS},
+                             propagator=FIT)
     out = tmp_path / "out"
     result = _observe(first, second, params, bag, out, remote)
     print(f"two hosts: {len(result['estimates'])} estimates in {result['run_s']:.1f} s; "

@@ -239,7 +239,7 @@ def _joint_vs_chained_bounds(space, traj, k: slice) -> tuple[np.ndarray, np.ndar
 @pytest.mark.parametrize(("name", "stm"), [("cartesian", "two-body"), ("cartesian", "full"),
                                            ("hybrid", "full")])  # fmt: skip
 def test_step_map_stm_equals_joint_variational_integration(name, stm):
-    """Phi chained from per-step RK5 maps M_j (``stm._phi_at_nodes``) equals RK5 of the
+    """Phi chained from per-step RK5 maps M_j (``stm.phi_at_nodes``) equals RK5 of the
     42 joint equations (y, Phi) with the same A at every stage, within the round-off bound
     derived below (the two are equal in real arithmetic).
 

@@ -282,10 +282,12 @@ class Observations:
     def subset(self, index: ArrayLike) -> Observations:
         """Return the observations at ``index`` (integer array), labels and sites kept."""
         k = np.asarray(index, dtype=np.intp)
+        sites = self.sites
         return Observations.build(
             [self.epochs[i] for i in k], self.angle_1[k], self.angle_2[k], self.sigma_1[k],
-            self.sigma_2[k], [self.site_list[i] for i in k], [self.angle_types[i] for i in k],
-            [self.frames[i] for i in k], [self.reductions[i] for i in k],
+            self.sigma_2[k], [sites[j] for j in self.site_index[k]],
+            [self.angle_types[i] for i in k], [self.frames[i] for i in k],
+            [self.reductions[i] for i in k],
             [self.tracks[self.track_index[i]] for i in k])  # fmt: skip
 
 
@@ -419,9 +421,10 @@ class MeasurementModel:
         keys = list(zip(observations.angle_types, observations.frames,
                         observations.reductions, strict=True))  # fmt: skip
         self.groups: list[tuple[NDArray[np.intp], str, str, str, ObservationGeometry]] = []
+        site_list = observations.site_list
         for key in dict.fromkeys(keys):
             index = np.array([k for k, other in enumerate(keys) if other == key], dtype=np.intp)
-            geometry = ObservationGeometry([observations.site_list[k] for k in index],
+            geometry = ObservationGeometry([site_list[k] for k in index],
                                            [observations.epochs[k] for k in index],
                                            eop_policy)  # fmt: skip
             self.groups.append((index, *key, geometry))

@@ -21,7 +21,7 @@ Except in the hybrid first-row form (below) Phi is not integrated with the state
 depends on the trajectory only, so the state alone is integrated (6 equations, the bits of
 a plain propagation) while every stage's (t, y) is kept; each RK5 step of the linear
 equation then is a 6x6 map ``Phi_{j+1} = M_j Phi_j``, all ``M_j`` of a leg come from one
-vectorised RK5 step from the identity (``_phi_at_nodes``), and 6x6 products chain them.
+vectorised RK5 step from the identity (``phi_at_nodes``), and 6x6 products chain them.
 In real arithmetic this is the joint 42-equation RK5; in floats it agrees with it to ~7e-15
 of each entry's scale when the perturbation part of A is held at the same states (tested
 against a bound derived from the per-step round-off carried by Phi) and moves the fits by
@@ -74,7 +74,10 @@ __all__ = [
     "STM_KINDS",
     "SrpScaledForce",
     "Trajectory",
+    "hermite_position_sensitivity",
+    "locate_on_grid",
     "map_covariance",
+    "phi_at_nodes",
     "propagate_covariance",
     "propagate_trajectory",
     "unscented_covariance",
@@ -83,7 +86,6 @@ __all__ = [
 StmKind = Literal["two-body", "full"]
 STM_KINDS = ("two-body", "full")
 Vector = NDArray[np.float64]
-
 
 
 class SrpScaledForce:
@@ -129,6 +131,34 @@ def _cubic_hermite_basis(s: NDArray[np.float64]) -> tuple[NDArray[np.float64], .
     """Cubic Hermite basis h00, h10, h01, h11 at fraction ``s`` of a step (h10, h11 per h)."""
     return ((1 + 2 * s) * (1 - s) ** 2, s * (1 - s) ** 2, s * s * (3 - 2 * s), s * s * (s - 1))
 
+
+def locate_on_grid(nodes: Vector, step: float, t: Vector) -> tuple[NDArray[np.intp], Vector]:
+    """Step index (N,) of each time ``t`` (N,) on the grid ``nodes`` and its fraction in it.
+
+    Raises
+    ------
+    ValueError
+        If a time lies outside ``[nodes[0], nodes[-1]]`` (1 ns tolerance).
+
+    """
+    if np.any(t < nodes[0] - 1e-9) or np.any(t > nodes[-1] + 1e-9):
+        raise ValueError(f"time outside the propagated span [{nodes[0]}, {nodes[-1]}] s")
+    idx = np.clip(((t - nodes[0]) // step).astype(int), 0, nodes.size - 2)
+    return idx, (t - nodes[idx]) / step
+
+
+def hermite_position_sensitivity(left: NDArray[np.float64], right: NDArray[np.float64],
+                                 s: Vector, step: float) -> NDArray[np.float64]:  # fmt: skip
+    """d(position)/d(y0) (N, 3, 6) at fraction ``s`` of a step, cubic Hermite.
+
+    ``left`` / ``right`` (N, 6, 6): ``d(state)/d(y0)`` at the step's two nodes, whose top
+    rows are the values and bottom rows their time derivatives
+    (``Trajectory.position_sensitivity_at``).
+    """
+    h00, h10, h01, h11 = _cubic_hermite_basis(s[:, None, None])
+    return (h00 * left[:, :3] + h10 * step * left[:, 3:]
+            + h01 * right[:, :3] + h11 * step * right[:, 3:])  # fmt: skip
+
 class Trajectory:
     """States and Phi(t, t0) of one propagation, at grid nodes and interpolated.
 
@@ -164,12 +194,7 @@ class Trajectory:
         self._phi_dot = phi_dot
 
     def _locate(self, t: Vector) -> tuple[NDArray[np.intp], Vector]:
-        if np.any(t < self.nodes[0] - 1e-9) or np.any(t > self.nodes[-1] + 1e-9):
-            raise ValueError(
-                f"time outside the propagated span [{self.nodes[0]}, {self.nodes[-1]}] s"
-            )
-        idx = np.clip(((t - self.nodes[0]) // self.step).astype(int), 0, self.nodes.size - 2)
-        return idx, (t - self.nodes[idx]) / self.step
+        return locate_on_grid(self.nodes, self.step, t)
 
     def state_at(self, t: ArrayLike) -> Vector:
         """GCRF states (N, 6) at times t (s since ``epoch0``), quintic Hermite."""
@@ -204,11 +229,7 @@ class Trajectory:
         if need.size:  # one vectorised Jacobian call for all the new nodes
             jac = self.space.cartesian_jacobian(self.nodes[need], self.elements[need])
             self._sens[need] = jac @ self.phi[need]
-        h00, h10, h01, h11 = _cubic_hermite_basis(s[:, None, None])
-        h = self.step
-        left, right = self._sens[idx], self._sens[idx + 1]
-        return (h00 * left[:, :3] + h10 * h * left[:, 3:]
-                + h01 * right[:, :3] + h11 * h * right[:, 3:])  # fmt: skip
+        return hermite_position_sensitivity(self._sens[idx], self._sens[idx + 1], s, self.step)
 
     def provider(self, epochs: Sequence[Epoch], offsets_s: Vector) -> Vector:
         """``observation.StateProvider``: GCRF states at ``epochs[k] + offsets_s[k]``."""
@@ -226,24 +247,26 @@ def _numerical_a(model, force, t: float, y: Vector, f0: Vector, steps: Vector) -
     return out
 
 
-def _phi_at_nodes(a: NDArray[np.float64], h: float, n_steps: int) -> NDArray[np.float64]:
-    """Phi and A Phi at the nodes of one leg, (2, n_steps + 1, 6, 6), from the stage A's.
+def phi_at_nodes(a: NDArray[np.float64], h: float, n_steps: int) -> NDArray[np.float64]:
+    """Phi and A Phi at the nodes of one leg, (2, n_steps + 1, [K,] 6, 6), from stage A's.
 
-    ``a`` (6 n_steps + 1, 6, 6): A at every RK5 stage of the leg in call order, then at the
-    end node. The variational equation is linear, so one RK5 step maps Phi_j to
-    ``Phi_{j+1} = M_j Phi_j`` with ``M_j`` the RK5 step of ``Phi' = A Phi`` from the identity
-    (exactly, in real arithmetic). All the ``M_j`` come from one vectorised ``rk5_fixed``
-    step over every step of the leg (the same tableau), then 6x6 products chain them.
+    ``a`` (6 n_steps + 1, [K,] 6, 6): A at every RK5 stage of the leg in call order, then
+    at the end node (K objects of a batch each have their own). The variational equation
+    is linear, so one RK5 step maps Phi_j to ``Phi_{j+1} = M_j Phi_j`` with ``M_j`` the RK5
+    step of ``Phi' = A Phi`` from the identity (exactly, in real arithmetic). All the
+    ``M_j`` come from one vectorised ``rk5_fixed`` step over every step of the leg (the
+    same tableau), then 6x6 products chain them.
     """
-    stage_a = a[: RK5_STAGES * n_steps].reshape(n_steps, RK5_STAGES, 6, 6)
+    batch = a.shape[1:-2]  # objects propagated together (``batch_trajectory``), or none
+    stage_a = a[: RK5_STAGES * n_steps].reshape(n_steps, RK5_STAGES, *batch, 6, 6)
     stage = itertools.count()
 
     def linear(_t: float, m: Vector) -> Vector:
-        return (stage_a[:, next(stage)] @ m.reshape(n_steps, 6, 6)).reshape(-1)
+        return (stage_a[:, next(stage)] @ m.reshape(n_steps, *batch, 6, 6)).reshape(-1)
 
-    eye = np.broadcast_to(np.eye(6), (n_steps, 6, 6)).reshape(-1)
-    maps = rk5_fixed(linear, 0.0, eye, h, 1)[1][-1].reshape(n_steps, 6, 6)
-    phi = np.empty((n_steps + 1, 6, 6))
+    eye = np.broadcast_to(np.eye(6), (n_steps, *batch, 6, 6)).reshape(-1)
+    maps = rk5_fixed(linear, 0.0, eye, h, 1)[1][-1].reshape(n_steps, *batch, 6, 6)
+    phi = np.empty((n_steps + 1, *batch, 6, 6))
     phi[0] = np.eye(6)
     for j in range(n_steps):
         np.matmul(maps[j], phi[j], out=phi[j + 1])
@@ -353,7 +376,7 @@ def propagate_trajectory(
         a = space.two_body_a_many(np.array(stage_t), np.array(stage_y))
         if stm == "full":  # each node's perturbation part, held over its step
             a += np.repeat(np.array(held), RK5_STAGES, axis=0)[: a.shape[0]]
-        return zs, list(records), _phi_at_nodes(a, h, n_steps)
+        return zs, list(records), phi_at_nodes(a, h, n_steps)
 
     back, rec_back, phi_back = leg(-step, k0, float(nodes[0]))
     ahead, rec_ahead, phi_ahead = leg(step, nodes.size - 1 - k0, float(nodes[-1]))

@@ -1,0 +1,242 @@
+"""Lock-step catalogue fits: fit_batch_many equals fit_batch, rates and trajectories likewise."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from geosync_estimator.core.batch import (
+    STATUS_DIVERGED,
+    STATUS_OK,
+    BatchSettings,
+    FitResult,
+    InsufficientDataError,
+    fit_batch,
+    fit_space,
+)
+from geosync_estimator.core.batch_dynamics import hybrid_rates_many, srp_parameters
+from geosync_estimator.core.batch_trajectory import propagate_trajectories
+from geosync_estimator.core.catalogue_fit import FitProblem, fit_batch_many
+from geosync_estimator.core.measurements import ARCSEC
+from geosync_estimator.core.stm import propagate_trajectory
+
+EPS = float(np.finfo(np.float64).eps)
+RHO_MIN = 3.5e7  # m, least range from a ground site to a GEO satellite
+R_MAX = 4.3e7  # m, largest geocentric radius of the scenarios' orbits (TDRS 8: 4.22e7 m)
+V_MAX = 3.6e3  # m/s, speed of a GEO satellite relative to a site (3.07e3 + 0.47e3)
+SIGMA = 2.0 * ARCSEC  # rad, the scenarios' observation sigma (conftest.make_scenario)
+SPAN_S = 2 * 86_400.0  # s, the scenarios' two nights (the grid covers them)
+# m, the perturbation recovered as a_total + mu r/|r|^3 (batch_dynamics docstring): <= 1e-6 m
+RECOVERY_M = 1e-6
+# Along-track growth of a position error over two days: a radial error e turns into a drift
+# of 3 n t e (the delta_a drift), 3 x 2 pi x 2 revolutions = 38 -> 40.
+DRIFT_GAIN = 40.0
+# Each RK5 step combines stages in another order in the batch (a (K n)-vector tensordot,
+# not a 6-vector matmul): sum |b_i| = 1.645 and the stage sums |a_ij| <= 24, so <= 8 eps
+# |r| per step for the position is generous for the rounding of ~7 terms of size |r|.
+STEP_ROUNDING = 8.0
+
+
+def position_round_off(step: float) -> float:
+    """m, the bound on one object's position difference between the two paths (above)."""
+    n_steps = SPAN_S / step + 4
+    return DRIFT_GAIN * n_steps * STEP_ROUNDING * EPS * R_MAX + RECOVERY_M
+
+
+def angle_round_off(step: float) -> float:
+    """rad, the bound on a computed angle's difference: position over range, plus the light
+    time (both paths stop the iteration below 1e-9 s, which moves the transmit state by at
+    most V_MAX x 1e-9 s)."""
+    return (position_round_off(step) + V_MAX * 1e-9) / RHO_MIN
+
+
+def _states(k: int, seed: int = 5) -> np.ndarray:
+    """Hybrid elements of k GEO-like objects (longitude anywhere, small e and i)."""
+    rng = np.random.default_rng(seed)
+    return np.column_stack([rng.uniform(0.0, 2 * math.pi, k), rng.normal(0.0, 2e-3, k),
+                            rng.normal(0.0, 3e-4, k), rng.normal(0.0, 3e-4, k),
+                            rng.normal(0.0, 0.06, k), rng.normal(0.0, 0.06, k)])
+
+
+def test_hybrid_rates_many_equal_one_object_rates(full_scenario):
+    """Vectorised hybrid rates, GCRF states and A rows = HybridSpace.rates_and_a_row.
+
+    Both evaluate the same formulas element-wise; they differ by the perturbation recovery
+    (<= 4 eps |a_central| absolute, batch_dynamics) and by ulps of np vs math functions.
+    The rates are sums of terms of size <= 3 (r/h) |a| (the LVLH coefficients r/h, (r/h)
+    (1 + p/r + e) and 2 A (1 + delta_a)^2 (e + p/r)/h are all <= 3 r/h at GEO), plus for
+    lambda the two-body part h/r^2 - omega; 64 eps of those scales bounds ~30 roundings.
+    """
+    force = full_scenario.force
+    space = fit_space("hybrid", force)
+    y = _states(6)
+    y[5] = [0.1, 0.0, 0.0, 1.2, 0.0, 0.0]  # e = 1.2: outside the domain, flagged
+    for t in (0.0, 3600.0, 86_400.0):
+        batch = hybrid_rates_many(space, t, y, force, srp_parameters(force, y.shape[0]))
+        assert batch.valid.tolist() == [True] * 5 + [False]
+        for k in range(5):
+            rates, x, pert, a_row = space.rates_and_a_row(t, y[k], force)
+            r = float(np.linalg.norm(x[:3]))
+            h = float(np.linalg.norm(np.cross(x[:3], x[3:])))
+            a_central = force.mu / r**2
+            np.testing.assert_allclose(batch.cartesian[k], x, rtol=0,
+                                       atol=64 * EPS * np.abs(x).max())
+            np.testing.assert_allclose(batch.perturbation[k], pert, rtol=0,
+                                       atol=4 * EPS * a_central + 64 * EPS * np.abs(pert).max())
+            scale = np.full(6, 3 * r / h * np.linalg.norm(pert))
+            scale[0] += h / r**2 + space.clock.omega
+            bound = 3 * r / h * 4 * EPS * a_central + 64 * EPS * scale
+            np.testing.assert_array_less(np.abs(batch.rates[k] - rates), bound)
+            # A row: products of ~10 roundings; entry 0 is 2h/(rp) (ey cos s - ex sin s)
+            e = math.hypot(y[k, 2], y[k, 3])
+            row_scale = np.abs(a_row) + np.array([2 * h / r**2 * e, 0, 0, 0, 0, 0])
+            np.testing.assert_array_less(np.abs(batch.a_row[k] - a_row),
+                                         64 * EPS * row_scale + 1e-300)
+
+
+@pytest.mark.parametrize(("space_name", "scenario"), [("hybrid", "full_scenario"),
+                                                     ("cartesian", "twobody_scenario")])
+def test_batch_trajectory_equals_one_at_a_time(request, space_name, scenario):
+    """K objects on one grid = K stm.propagate_trajectory runs (states, sensitivities).
+
+    Hybrid with the full force model (the perturbation recovery and LVLH projection);
+    Cartesian two-body (its forces are batch_propagation's, tested there; 60 s steps).
+    """
+    force = request.getfixturevalue(scenario).force
+    space = fit_space(space_name, force)
+    t0 = 43_200.0
+    y_h = _states(3)
+    hybrid = fit_space("hybrid", force)
+    y0 = np.array([space.from_cartesian(t0, hybrid.to_cartesian(t0, y)) for y in y_h])
+    step = space.default_step
+    t_lo, t_hi = 0.0, 86_400.0
+    batch = propagate_trajectories(space, force, y0, t0, t_lo, t_hi, step,
+                                   srp_parameters(force, 3))  # fmt: skip
+    assert batch.valid.all()
+    t = np.linspace(t_lo, t_hi, 17)
+    dp = position_round_off(step)
+    for k in range(3):
+        one = propagate_trajectory(space, force, force.epoch0, y0[k], t0, t_lo, t_hi,
+                                   step=step)  # fmt: skip
+        np.testing.assert_array_equal(batch.nodes, one.nodes)
+        obj = np.full(t.size, k)
+        np.testing.assert_allclose(batch.state_at(obj, t)[:, :3], one.state_at(t)[:, :3],
+                                   rtol=0, atol=dp)  # fmt: skip
+        # sensitivities: the same products on states dp apart; relative dp/r, plus the
+        # STM's own rounding, far below it
+        ref = one.position_sensitivity_at(t)
+        np.testing.assert_allclose(batch.position_sensitivity_at(obj, t), ref, rtol=0,
+                                   atol=(dp / R_MAX + 64 * EPS) * np.abs(ref).max())
+
+
+def _diverging_start(truth: np.ndarray) -> np.ndarray:
+    """The truth turned 90 deg in longitude: Gauss-Newton leaves the state space (DIVERGED)."""
+    c, s = math.cos(math.radians(90.0)), math.sin(math.radians(90.0))
+    rot = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1.0]])
+    return np.concatenate([rot @ truth[:3], rot @ truth[3:]])
+
+
+def _assert_same_fit(one: FitResult, many: FitResult, step: float) -> None:
+    """The lock-step result equals the one-object fit to round-off.
+
+    Per evaluation the computed angles differ by at most ``angle_round_off`` (normalised:
+    over sigma); a weighted least-squares solution moves by at most sqrt(2N) times the
+    largest normalised residual change in formal sigmas (||P dr|| <= ||dr|| for the
+    projection P), doubled for the iterations carrying it. The covariance is the inverse of
+    the scaled normal matrix, whose entries differ relatively by the sensitivities'
+    dp / r + 64 eps: relative change <= 2 kappa (that) in correlation units.
+    """
+    assert (one.status, one.iterations) == (many.status, many.iterations), (one.message,
+                                                                            many.message)
+    np.testing.assert_array_equal(one.flags, many.flags)
+    if not one.converged:
+        # A diverging iterate amplifies any difference by its own growth, which no a priori
+        # bound limits: the same status after the same number of iterations is the claim.
+        assert many.message == one.message
+        return
+    n = one.residuals.shape[0]
+    moved = 2 * math.sqrt(2 * n) * angle_round_off(step) / SIGMA
+    dy = one.state - many.state
+    if one.method == "hybrid":
+        dy[0] = math.remainder(dy[0], 2 * math.pi)
+    p = one.covariance
+    assert math.sqrt(dy @ np.linalg.solve(p, dy)) <= moved
+    d = np.sqrt(np.diag(p))
+    rel = np.abs(many.covariance - p) / np.outer(d, d)
+    assert rel.max() <= 2 * one.condition_number * (position_round_off(step) / R_MAX + 64 * EPS)
+    # residuals: the angle difference itself plus the solution's move (<= moved sigma)
+    np.testing.assert_allclose(many.residuals, one.residuals, rtol=0,
+                               atol=angle_round_off(step) + moved * SIGMA)
+
+
+@pytest.mark.parametrize("space_name", ["hybrid", "cartesian"])
+def test_fit_batch_many_equals_fit_batch(twobody_noisy, start_factory, space_name):
+    """A mixed batch: plain, shorter window, a priori, diverging, too few observations.
+
+    Two-body forces keep it fast; the full force model's batched rates and trajectories
+    are compared above.
+    """
+    sc = twobody_noisy
+    obs = sc.observations
+    n = len(obs)
+    shorter = obs.subset(np.arange(n // 4, n))  # another span: the shared grid covers both
+    space = fit_space(space_name, sc.force)
+    t0 = sc.epoch - sc.force.epoch0
+    jac = space.state_jacobian(t0, sc.truth)
+    p_ap = jac @ np.diag([1e4, 1e4, 1e4, 1e-2, 1e-2, 1e-2]) @ jac.T  # (100 m, 0.1 m/s)^2
+    problems = [
+        FitProblem(obs, start_factory(sc.truth, seed=11)),
+        FitProblem(shorter, start_factory(sc.truth, seed=12)),
+        FitProblem(obs, start_factory(sc.truth, seed=13), p_ap, sc.truth),
+        FitProblem(obs, _diverging_start(sc.truth)),
+        FitProblem(obs.subset([0, 1, 2]), sc.truth),
+    ]
+    settings = BatchSettings()
+    many = fit_batch_many(problems, space_name, sc.force, sc.epoch, settings)
+    assert len(many) == len(problems)
+    assert isinstance(many[4], InsufficientDataError)
+    with pytest.raises(InsufficientDataError):
+        fit_batch(problems[4].observations, space_name, sc.force, sc.epoch, sc.truth)
+    step = space.default_step
+    for p, result in zip(problems[:4], many[:4], strict=True):
+        one = fit_batch(p.observations, space_name, sc.force, sc.epoch, p.initial_cartesian,
+                        settings, p.apriori_covariance, p.apriori_cartesian)  # fmt: skip
+        _assert_same_fit(one, result, step)
+    assert [r.status for r in many[:4]] == [STATUS_OK] * 3 + [STATUS_DIVERGED]
+
+
+def test_fit_batch_many_empty_and_all_insufficient(twobody_scenario):
+    """No problem, or none with enough data: nothing propagated, errors in their slots."""
+    sc = twobody_scenario
+    assert fit_batch_many([], "hybrid", sc.force, sc.epoch) == []
+    out = fit_batch_many([FitProblem(sc.observations.subset([0, 1]), sc.truth)], "hybrid",
+                         sc.force, sc.epoch)  # fmt: skip
+    assert isinstance(out[0], InsufficientDataError)
+
+
+def test_fit_batch_many_one_by_one_path_for_solve_cr(scenario_factory, start_factory):
+    """C_r solved: each trial evaluated alone, in lock-step; results equal fit_batch's."""
+    sc = scenario_factory("srp", spacing_s=600.0, noise_arcsec=2.0, seed=4)
+    settings = BatchSettings(solve_cr=True, cr_sigma=0.5)
+    problems = [FitProblem(sc.observations, start_factory(sc.truth, seed=s)) for s in (1, 2)]
+    many = fit_batch_many(problems, "hybrid", sc.force, sc.epoch, settings)
+    for p, result in zip(problems, many, strict=True):
+        one = fit_batch(p.observations, "hybrid", sc.force, sc.epoch, p.initial_cartesian,
+                        settings)  # fmt: skip
+        # the same code on the same inputs, one object at a time: the same bits
+        np.testing.assert_array_equal(result.state, one.state)
+        np.testing.assert_array_equal(result.covariance_full, one.covariance_full)
+        assert result.parameter_names == ["cr"]
+
+
+def test_start_outside_the_state_space_is_an_error_in_its_slot(twobody_scenario):
+    """A start the space cannot hold is refused as fit_batch refuses it, in its slot only."""
+    sc = twobody_scenario
+    bad = np.concatenate([sc.truth[:3], 3 * sc.truth[3:]])  # hyperbolic: no hybrid set
+    out = fit_batch_many([FitProblem(sc.observations, bad),
+                          FitProblem(sc.observations, sc.truth)], "hybrid", sc.force,
+                         sc.epoch)  # fmt: skip
+    assert type(out[0]).__name__ == "EstimationError"
+    assert isinstance(out[1], FitResult) and out[1].converged

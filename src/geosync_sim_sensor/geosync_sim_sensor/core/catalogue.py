@@ -70,6 +70,17 @@ Siding Spring ~35 %, Sutherland ~30 %). Weather: the span is cut into ``CLOUD_BL
 (2 h) blocks, each cloudy with the site's cloud fraction (independently, seeded per site);
 runs of cloudy blocks become that site's gaps (``schedule.gaps`` entries with ``site``).
 
+Maneuvers (``with_maneuvers``, optional)
+----------------------------------------
+With ``stationkeeping``, every controlled object gets the policy of
+:mod:`.stationkeeping` about its slot (the cluster's or its own box centre, ``slot_deg``):
+C1 east-west and north-south (``inclination_max_deg`` 0.05), C2 east-west only. With
+``per_year`` > 0, the controlled objects also get random burns (an *assumption* standing
+for the unplanned ones: relocations, collision avoidance, eccentricity control), a Poisson
+number with mean ``per_year`` x the span in years each, at uniform times inside the span,
+|dv| uniform in ``dv_range`` (m/s), direction uniform on the RIC unit sphere; drawn from
+``numpy.random.default_rng([seed, 2])``, so the population and the weather stay as they are.
+
 Survey schedule (``survey_schedule``)
 -------------------------------------
 Every object in view of a site is observed in short tracks of ``track_points`` observations
@@ -90,12 +101,14 @@ from geosync_propagator.core.frames import greenwich_sidereal_angle
 from geosync_propagator.core.gravity import _normalisation, egm96_path, load_gfc
 from geosync_propagator.core.timescales import Epoch
 from geosync_sim_sensor.core.scenario import (
+    Burn,
     Gap,
     ObjectSpec,
     Scenario,
     ScenarioError,
     ScheduleSpec,
     SiteSpec,
+    StationkeepingSpec,
 )
 from geosync_sim_sensor.core.schedule import dark_runs
 
@@ -112,6 +125,7 @@ __all__ = [
     "semimajor_axis",
     "survey_schedule",
     "weather_gaps",
+    "with_maneuvers",
 ]
 
 CONTROLLED, DRIFTING, LIBRATING = 471, 747, 190  # ESA Issue 18 counts (module docstring)
@@ -191,7 +205,8 @@ class CatalogueObject:
 
     ``longitude_deg`` is the mean longitude at the epoch (deg east, (-180, 180]),
     ``drift_deg_per_day`` its rate; ``amplitude_deg`` the libration amplitude (L1/L2, else
-    NaN); ``cluster`` the cluster number of co-located satellites (-1 = none).
+    NaN); ``cluster`` the cluster number of co-located satellites (-1 = none); ``slot_deg``
+    the centre of a controlled object's box (C1/C2, else NaN).
     """
 
     spec: ObjectSpec
@@ -200,6 +215,7 @@ class CatalogueObject:
     drift_deg_per_day: float
     amplitude_deg: float = math.nan
     cluster: int = -1
+    slot_deg: float = math.nan
 
 
 def _wrap_deg(angle: float) -> float:
@@ -294,7 +310,7 @@ def generate_population(n_objects: int, seed: int, epoch: str = "2016-01-01T00:0
     slots: dict[int, float] = {}
     objects = []
     for k, kind in enumerate(kinds):
-        amplitude, cluster, debris = math.nan, cluster_of.get(k, -1), False
+        amplitude, cluster, debris, centre = math.nan, cluster_of.get(k, -1), False, math.nan
         if kind in ("C1", "C2"):
             if cluster >= 0 and cluster not in slots:
                 slots[cluster] = rng.uniform(-180.0, 180.0)
@@ -327,8 +343,50 @@ def generate_population(n_objects: int, seed: int, epoch: str = "2016-01-01T00:0
         mean_anomaly = (sidereal_deg + longitude - raan - argp) % 360.0
         spec = ObjectSpec(f"GEO-{kind}-{k + 1:04d}", epoch, semimajor_axis(drift, with_j2),
                           e, i_deg, raan, argp, mean_anomaly, area, mass, cr, forces)
-        objects.append(CatalogueObject(spec, kind, longitude, drift, amplitude, cluster))
+        objects.append(CatalogueObject(spec, kind, longitude, drift, amplitude, cluster,
+                                       _wrap_deg(centre)))
     return objects
+
+
+def with_maneuvers(population: list[CatalogueObject], seed: int, span_s: float,
+                   stationkeeping: bool = False, per_year: float = 0.0,
+                   dv_range: tuple[float, float] = (0.05, 0.5)) -> list[CatalogueObject]:
+    """Return the population with the controlled objects' policies and burns (docstring).
+
+    ``span_s`` (s) from the objects' epoch bounds the random burn times; ``per_year`` is
+    the mean number of random burns per controlled object and year, ``dv_range`` (m/s) the
+    range of their magnitudes.
+
+    Raises
+    ------
+    ScenarioError
+        For a negative rate or a bad Δv range.
+
+    """
+    if not per_year >= 0.0:
+        raise ScenarioError("maneuvers_per_year", per_year, "must be >= 0")
+    if not 0.0 <= dv_range[0] <= dv_range[1]:
+        raise ScenarioError("maneuver_dv", dv_range, "must be 0 <= min <= max (m/s)")
+    rng = np.random.default_rng([seed, 2])
+    result = []
+    for obj in population:
+        spec = obj.spec
+        if obj.kind in ("C1", "C2"):
+            if stationkeeping:
+                spec = replace(spec, stationkeeping=StationkeepingSpec(
+                    obj.slot_deg, BOX_HALF_WIDTH_DEG, 0.05 if obj.kind == "C1" else None))
+            count = int(rng.poisson(per_year * span_s / (365.25 * SECONDS_PER_DAY)))
+            epoch = Epoch.from_utc_iso(spec.epoch)
+            times = sorted({(epoch + t).utc_iso(3) for t in rng.uniform(1.0, span_s - 1.0,
+                                                                        count)})
+            burns = []
+            for utc in times:
+                direction = rng.standard_normal(3)
+                dv = rng.uniform(*dv_range) * direction / np.linalg.norm(direction)
+                burns.append(Burn(utc, (float(dv[0]), float(dv[1]), float(dv[2]))))
+            spec = replace(spec, maneuvers=tuple(burns))
+        result.append(replace(obj, spec=spec))
+    return result
 
 
 def weather_gaps(site_id: str, cloud_fraction: float, start: str, span_s: float,

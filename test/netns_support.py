@@ -23,6 +23,8 @@ import json
 import os
 import secrets
 import shutil
+import socket
+import struct
 import subprocess
 import sys
 import time
@@ -192,6 +194,26 @@ def _predict(pipeline: Pipeline, records: list[Any], object_id: str, span_s: int
                                   + response.estimate_epoch.nanosec)}
 
 
+def multicast_groups(pid: int | str) -> list[str]:
+    """IPv4 multicast groups joined in the network namespace of process ``pid``.
+
+    From ``/proc/<pid>/net/igmp`` (per namespace: every socket's memberships, on every
+    interface; the kernel itself joins 224.0.0.1 on each multicast-capable one).
+    """
+    groups = []
+    for line in Path(f"/proc/{pid}/net/igmp").read_text(encoding="ascii").splitlines():
+        fields = line.split()
+        if line.startswith("\t") and fields and len(fields[0]) == 8:  # a group line
+            groups.append(socket.inet_ntoa(struct.pack("<I", int(fields[0], 16))))
+    return groups
+
+
+def shm_mappings(pid: int | str) -> int:
+    """Fast DDS shared-memory segments (``/dev/shm/fastrtps_*``) mapped by process ``pid``."""
+    maps = Path(f"/proc/{pid}/maps").read_text(encoding="utf-8", errors="replace")
+    return sum("/dev/shm/fastrtps" in line for line in maps.splitlines())
+
+
 def _netns_of_nodes(pipeline: Pipeline, timeout_s: float = 30.0) -> dict[str, str]:
     """Each node's ``/proc/<pid>/ns/net`` once ``ip netns exec`` has executed the node.
 
@@ -226,12 +248,17 @@ def observe(args: argparse.Namespace) -> dict[str, Any]:
             except PipelineError as error:
                 return {"error": str(error)}
             run_s = time.monotonic() - started
+            running = {"observer": os.getpid(), **{
+                name: child.pid for name, child in pipeline.processes.items()
+                if child.process.poll() is None}}
+            multicast = {name: multicast_groups(pid) for name, pid in running.items()}
+            shm = {name: shm_mappings(pid) for name, pid in running.items()}
             account = pipeline.account()
             prediction = _predict(pipeline, records, args.predict, args.span, args.step)
     finally:
         shutdown(context)
     return {"run_s": run_s, "observer_netns": os.readlink("/proc/self/ns/net"),
-            "netns": netns, "prediction": prediction,
+            "netns": netns, "multicast": multicast, "shm": shm, "prediction": prediction,
             "account": {"total": account.total, "published": account.published,
                         "acknowledged": account.acknowledged, "received": account.received,
                         "lost": account.lost},

@@ -156,6 +156,16 @@ def test_two_hosts_split_the_catalogue_and_estimate_every_object_once(tmp_path, 
                                "estimator_shard1": second.netns, "source": first.netns}, (
         result["netns"])
 
+    # discovery by the initial peers alone, data over UDP alone: while the nodes ran, no
+    # multicast group was joined on either host but the all-hosts group every interface has
+    # (Fast DDS's defaults join 239.255.0.1), and no process mapped a Fast DDS shared-memory
+    # segment (/dev/shm is shared by all namespaces: shared memory would bypass the veth)
+    assert set(result["multicast"]) == {"observer", "propagator", "estimator_shard0",
+                                        "estimator_shard1"}, result["multicast"]
+    assert all(set(groups) == {"224.0.0.1"} for groups in result["multicast"].values()), (
+        result["multicast"])
+    assert set(result["shm"].values()) == {0}, result["shm"]
+
     # traffic stays inside: each host has only its loopback and its end of the veth, which
     # leads to the other host (no route to this machine's namespace or its network)
     links = [first.links(), second.links()]

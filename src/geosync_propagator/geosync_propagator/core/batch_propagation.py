@@ -35,6 +35,11 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from geosync_propagator.core.batch_variational import (
+    acceleration_gradient_batch,
+    harmonic_acceleration_gcrf,
+    variational_rates,
+)
 from geosync_propagator.core.constants import (
     AU,
     GM_MOON,
@@ -55,6 +60,7 @@ from geosync_propagator.core.integrators import (
 
 __all__ = [
     "BatchEnvironment",
+    "BatchTrajectory",
     "BatchPropagationError",
     "batch_derivatives",
     "batch_environment",
@@ -63,6 +69,7 @@ __all__ = [
     "propagate_batch",
     "propagate_batch_at",
     "rk5_step_batch",
+    "srp_parameters",
     "srp_acceleration_batch",
     "third_body_batch",
 ]
@@ -218,13 +225,7 @@ def batch_rates(
     """
     r, vel = states[:, 0:3], states[:, 3:6]
     if env.matrix is not None and force.gravity is not None:
-        if env.matrix.size == 9:
-            m = env.matrix.reshape(3, 3)
-            pert = gravity_acceleration_batch(force.gravity, r @ m.T) @ m
-        else:
-            m = env.matrix.reshape(-1, 3, 3)
-            g = gravity_acceleration_batch(force.gravity, np.einsum("nij,nj->ni", m, r))
-            pert = np.einsum("nji,nj->ni", m, g)
+        pert = harmonic_acceleration_gcrf(force.gravity, env.matrix, r)
     else:
         pert = np.zeros_like(r)
     if force.sun:
@@ -293,7 +294,7 @@ def rk5_step_batch(
     return combine(RK5_B, k)
 
 
-def _srp_parameters(force: ForceModel, mass, area, cr, n: int) -> F64 | None:
+def srp_parameters(force: ForceModel, mass, area, cr, n: int) -> F64 | None:
     """Per-object ``C_r A / m`` (N,), m^2/kg, as ``ForceModel`` forms it; None without SRP."""
     if not force.srp:
         return None
@@ -325,7 +326,8 @@ def propagate_batch(
     cr: ArrayLike | None = None,
     every: int = 1,
     prepare_block: int = PREPARE_BLOCK_STEPS,
-) -> tuple[F64, F64]:
+    stm: bool = False,
+) -> tuple[F64, F64] | tuple[F64, F64, F64]:
     """Propagate N objects together with Cowell's equations and fixed-step RK5.
 
     Parameters
@@ -347,6 +349,9 @@ def propagate_batch(
         Output every ``every`` steps (the initial states are always output).
     prepare_block : int
         Steps whose environment is prepared in one vectorised pass (as ``rk5_fixed``).
+    stm : bool
+        Also integrate the variational equations (``batch_variational``) on the same
+        stages and return the state transition matrices.
 
     Returns
     -------
@@ -354,6 +359,8 @@ def propagate_batch(
         ``t0 + k * every * step``, s, k = 0 .. n_steps // every.
     states : ndarray (M, N, 6)
         GCRF states of every object at each output time.
+    phi : ndarray (M, N, 6, 6)
+        Only with ``stm``: ``Phi(t, t0) = d x(t) / d x(t0)`` (GCRF; m, m/s, s).
 
     Raises
     ------
@@ -376,21 +383,111 @@ def propagate_batch(
     if force.ric_acceleration is not None:
         raise BatchPropagationError("RIC accelerations are not supported", force.ric_acceleration)
     n = y.shape[0]
-    cram = _srp_parameters(force, mass, area, cr, n)
+    cram = srp_parameters(force, mass, area, cr, n)
     n_out = n_steps // every + 1
-    out = np.empty((n_out, n, 6))
-    out[0] = y
+    pieces = (y, np.broadcast_to(np.eye(6), (n, 6, 6)).copy()) if stm else (y,)
+    out = tuple(np.empty((n_out, *p.shape)) for p in pieces)
+    for record, p in zip(out, pieces, strict=True):
+        record[0] = p
 
-    def rates(t: float, pieces: tuple[F64, ...]) -> tuple[F64, ...]:
-        return (batch_derivatives(force, t, pieces[0], cram),)
+    def rates(t: float, values: tuple[F64, ...]) -> tuple[F64, ...]:
+        env = batch_environment(force, t)
+        x = batch_rates(force, env, values[0], cram)
+        return (x, variational_rates(force, env, values[1], values[0][:, :3])) if stm else (x,)
 
     for j in range(1, n_steps + 1):
         if (j - 1) % prepare_block == 0:
             force.prepare(rk5_stage_times(t0, h, min(prepare_block, n_steps - j + 1), j - 1))
-        (y,) = rk5_step_batch(rates, rk5_stage_times(t0, h, 1, j - 1)[0].tolist(), h, (y,))
+        pieces = rk5_step_batch(rates, rk5_stage_times(t0, h, 1, j - 1)[0].tolist(), h, pieces)
         if j % every == 0:
-            out[j // every] = y
-    return t0 + np.arange(n_out) * (every * h), out
+            for record, p in zip(out, pieces, strict=True):
+                record[j // every] = p
+    return (t0 + np.arange(n_out) * (every * h), *out)
+
+
+class BatchTrajectory:
+    """N objects propagated once on the grid ``t0 + k step``, evaluable at any later time.
+
+    :func:`propagate_batch` (``step`` > 0) over ``n_steps``, then the quintic Hermite of
+    ``ephemeris.HermiteTrajectory`` inside each step (position, velocity and Cowell
+    acceleration at both ends; error ``h^6/46080 |r^(6)|``, 6e-6 m at GEO for 600 s). With
+    ``stm`` the transition matrices ride along: their position rows have the velocity rows
+    as first and ``G Phi_r`` (``batch_variational``) as second derivative, so the same
+    interpolant with the same relative error serves them.
+
+    Parameters
+    ----------
+    force, states0, t0, mass, area, cr
+        As :func:`propagate_batch`.
+    step : float
+        Grid step h > 0, s.
+    n_steps : int
+        Grid steps (covers ``[t0, t0 + n_steps h]``), >= 1.
+    stm : bool
+        Also ``Phi(t, t0)``.
+
+    """
+
+    def __init__(self, force: ForceModel, states0: ArrayLike, step: float, n_steps: int, *,
+                 t0: float = 0.0, mass: ArrayLike | None = None,
+                 area: ArrayLike | None = None, cr: ArrayLike | None = None,
+                 stm: bool = False) -> None:  # fmt: skip
+        if not (math.isfinite(float(step)) and step > 0.0) or n_steps < 1:
+            raise BatchPropagationError("need a positive finite step and n_steps >= 1",
+                                        (step, n_steps))  # fmt: skip
+        self.t0, self.step, self.n_steps, self.stm = float(t0), float(step), n_steps, stm
+        result = propagate_batch(force, states0, self.step, n_steps, t0=t0, mass=mass,
+                                 area=area, cr=cr, stm=stm)  # fmt: skip
+        self.nodes, self.states = result[0], result[1]
+        n = self.states.shape[1]
+        cram = srp_parameters(force, mass, area, cr, n)
+        force.prepare(self.nodes)
+        position, velocity, acceleration = [], [], []
+        for j, t in enumerate(self.nodes.tolist()):
+            env = batch_environment(force, t)
+            x = self.states[j]
+            p, v, a = [x[:, :3]], [x[:, 3:]], [batch_rates(force, env, x, cram)[:, 3:]]
+            if stm:
+                phi = result[2][j]
+                gphi = np.einsum("nij,njk->nik", acceleration_gradient_batch(force, env, x[:, :3]),
+                                 phi[:, :3])  # fmt: skip
+                p.append(phi[:, :3].reshape(n, 18))
+                v.append(phi[:, 3:].reshape(n, 18))
+                a.append(gphi.reshape(n, 18))
+            position.append(np.concatenate(p, axis=1).ravel())
+            velocity.append(np.concatenate(v, axis=1).ravel())
+            acceleration.append(np.concatenate(a, axis=1).ravel())
+        self._p, self._v, self._a = np.array(position), np.array(velocity), np.array(acceleration)
+        self.objects = n
+
+    def __call__(self, t_eval: ArrayLike) -> tuple[F64, F64 | None]:
+        """States (K, N, 6) and, with ``stm``, ``Phi(t, t0)`` (K, N, 6, 6) at ``t_eval`` (s).
+
+        Raises
+        ------
+        BatchPropagationError
+            For times outside ``[t0, t0 + n_steps step]`` (within 1 ns) or not finite.
+
+        """
+        times = np.asarray(t_eval, dtype=np.float64).reshape(-1)
+        h, n = self.step, self.objects
+        end = self.nodes[-1]
+        if not np.all(np.isfinite(times)) or (times.size and (
+                times.min() < self.t0 - 1e-9 or times.max() > end + 1e-9)):  # fmt: skip
+            raise BatchPropagationError(f"t_eval must be finite and in [{self.t0}, {end}] s",
+                                        t_eval)  # fmt: skip
+        idx = np.clip(((times - self.t0) // h).astype(int), 0, self.n_steps - 1)
+        s = (times - self.nodes[idx]) / h
+        left = (self._p[idx], self._v[idx], self._a[idx])
+        right = (self._p[idx + 1], self._v[idx + 1], self._a[idx + 1])
+        width = 21 if self.stm else 3
+        out = quintic_hermite(s, h, left, right).reshape(times.size, 2, n, width)
+        states = np.concatenate([out[:, 0, :, :3], out[:, 1, :, :3]], axis=2)
+        if not self.stm:
+            return states, None
+        phi = np.concatenate([out[:, 0, :, 3:].reshape(-1, n, 3, 6),
+                              out[:, 1, :, 3:].reshape(-1, n, 3, 6)], axis=2)  # fmt: skip
+        return states, phi
 
 
 def propagate_batch_at(
@@ -406,11 +503,8 @@ def propagate_batch_at(
 ) -> F64:
     """GCRF states (K, N, 6) of N objects at any times ``t_eval`` >= ``t0`` (s, K of them).
 
-    :func:`propagate_batch` on the grid ``t0 + k step`` (``step`` > 0) up to the last
-    requested time, then the quintic Hermite of ``ephemeris.HermiteTrajectory`` (position,
-    velocity and Cowell acceleration at both ends of a step; error ``h^6/46080 |r^(6)|``,
-    6e-6 m at GEO for 600 s) inside each step. Other parameters as
-    :func:`propagate_batch`.
+    A :class:`BatchTrajectory` on the grid ``t0 + k step`` (``step`` > 0) up to the last
+    requested time. Other parameters as :func:`propagate_batch`.
     """
     times = np.asarray(t_eval, dtype=np.float64).reshape(-1)
     if not np.all(np.isfinite(times)) or (times.size and times.min() < t0):
@@ -419,21 +513,5 @@ def propagate_batch_at(
         raise BatchPropagationError("step must be positive and finite", step)
     h = float(step)
     n_steps = max(1, math.ceil((float(times.max(initial=t0)) - t0) / h - 1e-12))
-    nodes, states = propagate_batch(force, states0, h, n_steps, t0=t0, mass=mass, area=area,
-                                    cr=cr)  # fmt: skip
-    n = states.shape[1]
-    cram = _srp_parameters(force, mass, area, cr, n)
-    force.prepare(nodes)
-    acc = np.array([batch_derivatives(force, t, x, cram)[:, 3:] for t, x in
-                    zip(nodes.tolist(), states, strict=True)])  # fmt: skip
-    idx = np.clip(((times - t0) // h).astype(int), 0, n_steps - 1)
-    s = (times - nodes[idx]) / h
-    k = times.size
-
-    def flat(a: F64) -> F64:
-        return a.reshape(k, 3 * n)
-
-    left = (flat(states[idx, :, :3]), flat(states[idx, :, 3:]), flat(acc[idx]))
-    right = (flat(states[idx + 1, :, :3]), flat(states[idx + 1, :, 3:]), flat(acc[idx + 1]))
-    out = quintic_hermite(s, h, left, right).reshape(k, 2, n, 3)
-    return np.concatenate([out[:, 0], out[:, 1]], axis=2)
+    trajectory = BatchTrajectory(force, states0, h, n_steps, t0=t0, mass=mass, area=area, cr=cr)
+    return trajectory(times)[0]

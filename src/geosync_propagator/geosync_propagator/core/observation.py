@@ -307,6 +307,28 @@ class ObservationGeometry:
     def __len__(self) -> int:
         return len(self.epochs)
 
+    def repeated(self, count: int) -> ObservationGeometry:
+        """Return the geometry ``count`` times over: point ``i * len(self) + k`` is point k.
+
+        For ``count`` satellites seen at the same epochs (a catalogue prediction): the
+        arrays are tiled, nothing is recomputed; the observer's motion is computed here
+        once for the original epochs (``epoch_array`` keeps the original epochs only).
+        """
+        if count < 1:
+            raise ObservationValueError("count must be >= 1", count)
+        out = object.__new__(ObservationGeometry)
+        out.epochs = self.epochs * count
+        out.sites = self.sites * count
+        out.epoch_array = self.epoch_array
+        out.gcrf_to_enu = np.tile(self.gcrf_to_enu, (count, 1, 1))
+        out.site_gcrf = np.tile(self.site_gcrf, (count, 1))
+        out.site_velocity_gcrf = np.tile(self.site_velocity_gcrf, (count, 1))
+        motion = self.motion
+        out.__dict__["motion"] = ObserverMotion(np.tile(motion.earth_velocity, (count, 1)),
+                                                np.tile(motion.site_velocity, (count, 1)),
+                                                np.tile(motion.sun_distance, count))  # fmt: skip
+        return out
+
     @cached_property
     def motion(self) -> ObserverMotion:
         """The observer's barycentric and rotation velocities (``reductions``)."""

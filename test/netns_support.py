@@ -168,12 +168,18 @@ def two_hosts(addresses: Sequence[str], prefix_length: int = 24) -> Iterator[tup
 
 
 # ---- the observer (run inside the first host) ----------------------------------------------
+def _ns(stamp: Any) -> int:
+    """A ``builtin_interfaces/Time`` as integer ns (UTC POSIX, the stamps' convention)."""
+    from rclpy.time import Time
+
+    return Time.from_msg(stamp).nanoseconds
+
+
 def _estimate_record(msg: Any) -> dict[str, Any]:
     from rclpy.serialization import serialize_message
 
     return {"object_id": msg.object_id, "method": msg.method, "converged": msg.converged,
-            "epoch_ns": msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec,
-            "window_start_ns": msg.window_start.sec * 10**9 + msg.window_start.nanosec,
+            "epoch_ns": _ns(msg.header.stamp), "window_start_ns": _ns(msg.window_start),
             "cdr_bytes": len(serialize_message(msg))}
 
 
@@ -190,8 +196,7 @@ def _predict(pipeline: Pipeline, records: list[Any], object_id: str, span_s: int
     response, latency = pipeline.supervisor.predict(object_id, start, stop, step_s)
     return {"object_id": object_id, "success": response.success, "message": response.message,
             "points": len(response.points), "latency_s": latency,
-            "estimate_epoch_ns": (response.estimate_epoch.sec * 10**9
-                                  + response.estimate_epoch.nanosec)}
+            "estimate_epoch_ns": _ns(response.estimate_epoch)}
 
 
 def multicast_groups(pid: int | str) -> list[str]:

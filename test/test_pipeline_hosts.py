@@ -8,9 +8,11 @@ only. The first host runs the bag player, the propagator, estimator shard 0/2 an
 supervision (``geosync pipeline``'s :class:`Pipeline`, see :mod:`netns_support`); the second
 runs estimator shard 1/2 alone. Asserted: every object estimated exactly once per window
 across both shards, each by its own shard; the propagator on the first host predicts an
-object fitted on the second; every node ran inside its host; the hosts have no interface
-but their loopback and the veth, and the veth carried at least every byte the second host
-needed (the bag's messages in, shard 1's estimates out).
+object fitted on the second; every node ran inside its host; while they ran no multicast
+group was joined and no Fast DDS shared-memory segment mapped (both fail with Fast DDS's
+defaults); the hosts have no interface but their loopback and the veth, and the veth
+carried at least every byte the second host needed (the bag's messages in, shard 1's
+estimates out).
 """
 
 from __future__ import annotations
@@ -122,34 +124,45 @@ def test_two_hosts_split_the_catalogue_and_estimate_every_object_once(tmp_path, 
                              propagator=FIT)
     out = tmp_path / "out"
     result = _observe(first, second, params, bag, out, remote)
+    prediction = result["prediction"]
     print(f"two hosts: {len(result['estimates'])} estimates in {result['run_s']:.1f} s; "
           f"prediction of {remote} (fitted on {second.address}) in "
-          f"{result['prediction']['latency_s']:.2f} s")
+          f"{prediction.get('latency_s', float('nan')):.2f} s")
 
     # nothing lost: each shard (one per host) received every observation
     account = result["account"]
     assert not account["lost"], account
     assert account["received"] == {"/shard0/estimator": account["total"],
                                    "/shard1/estimator": account["total"]}, account
-
-    # every object exactly once per window, across both hosts, and converged
-    windows = {i: n - NIGHTS_PER_WINDOW + 1 for i, n in nights_by_object(sim).items()}
-    counts = Counter((e["object_id"], e["window_start_ns"]) for e in result["estimates"])
-    assert set(counts.values()) == {1}, counts
-    assert Counter(i for i, _ in counts) == Counter(windows), counts
-    assert all(e["converged"] for e in result["estimates"]), result["estimates"]
-    for k in range(2):  # each object by its own shard
-        log = (out / "logs" / f"estimator_shard{k}.log").read_text(encoding="utf-8")
-        assert {i for i in objects if f"{i}: window 1" in log} == {
-            i for i in objects if shard_of[i] == k}, log
+    _assert_each_window_estimated_once_by_its_shard(result["estimates"], sim, shard_of, out)
 
     # the propagator on the first host serves an object fitted on the second host
-    prediction = result["prediction"]
     latest = max(e["epoch_ns"] for e in result["estimates"] if e["object_id"] == remote)
     assert prediction["success"], prediction
     assert prediction["points"] == PREDICTION_SPAN_S // PREDICTION_STEP_S + 1, prediction
     assert prediction["estimate_epoch_ns"] == latest, prediction
 
+    _assert_traffic_stayed_inside(result, first, second, bag, shard_of)
+
+
+def _assert_each_window_estimated_once_by_its_shard(estimates: list[dict], sim,
+                                                    shard_of: dict[str, int],
+                                                    out: Path) -> None:
+    """Every (object, window) exactly once across both hosts, converged, by its own shard."""
+    windows = {i: n - NIGHTS_PER_WINDOW + 1 for i, n in nights_by_object(sim).items()}
+    counts = Counter((e["object_id"], e["window_start_ns"]) for e in estimates)
+    assert set(counts.values()) == {1}, counts
+    assert Counter(i for i, _ in counts) == Counter(windows), counts
+    assert all(e["converged"] for e in estimates), estimates
+    for k in range(2):
+        log = (out / "logs" / f"estimator_shard{k}.log").read_text(encoding="utf-8")
+        assert {i for i in shard_of if f"{i}: window 1" in log} == {
+            i for i, shard in shard_of.items() if shard == k}, log
+
+
+def _assert_traffic_stayed_inside(result: dict, first, second, bag: Path,
+                                  shard_of: dict[str, int]) -> None:
+    """Nodes inside their hosts, no multicast, no shared memory, hosts joined by the veth only."""
     # every node ran inside its host, and so did the supervision
     assert result["observer_netns"] == first.netns
     assert result["netns"] == {"propagator": first.netns, "estimator_shard0": first.netns,
@@ -166,8 +179,8 @@ def test_two_hosts_split_the_catalogue_and_estimate_every_object_once(tmp_path, 
         result["multicast"])
     assert set(result["shm"].values()) == {0}, result["shm"]
 
-    # traffic stays inside: each host has only its loopback and its end of the veth, which
-    # leads to the other host (no route to this machine's namespace or its network)
+    # each host has only its loopback and its end of the veth, which leads to the other host
+    # (no route to this machine's namespace or its network)
     links = [first.links(), second.links()]
     assert [set(k) for k in links] == [{"lo", INTERFACE}] * 2, links
     assert first.peer_namespaces() == [second.namespace]

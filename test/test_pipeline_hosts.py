@@ -72,6 +72,15 @@ def hosts():
         yield pair
 
 
+def test_the_peers_profile_is_valid_for_the_installed_fast_dds():
+    """Fast DDS ignores an invalid profile with a log line; the schema names the fault."""
+    from lxml import etree
+
+    xsd = Path(sys.prefix) / "share" / "fastRTPS_profiles.xsd"  # shipped with Fast DDS
+    schema = etree.XMLSchema(etree.parse(str(xsd)))
+    assert schema.validate(etree.parse(str(PEERS_PROFILE))), schema.error_log
+
+
 def test_two_hosts_are_removed_whatever_happens_and_sweep_a_killed_runs_namespaces():
     _skip_without_namespaces()
     assert profile_peers() == ["10.77.0.1", "10.77.0.2"]  # the addresses the README names

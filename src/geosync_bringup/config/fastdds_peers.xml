@@ -30,9 +30,12 @@
       </userTransports>
       <useBuiltinTransports>false</useBuiltinTransports>
       <builtin>
-        <!-- a unicast discovery locator and no multicast one: multicast is never used -->
+        <!-- a unicast discovery locator (any interface, the well-known port) and no multicast
+             one: multicast is never used -->
         <metatrafficUnicastLocatorList>
-          <locator/>
+          <locator>
+            <udpv4/>
+          </locator>
         </metatrafficUnicastLocatorList>
         <initialPeersList>
           <locator>

@@ -10,8 +10,9 @@
   Replace the two addresses of initialPeersList by your hosts' addresses (one <locator> per
   host, this host included, so that its own processes find each other too). A locator
   without a port stands for the discovery ports of participants 0 .. maxInitialPeersRange-1
-  of the domain (RTPS well-known ports 7400 + 250 * domain + 10 + 2 * participant): raise
-  maxInitialPeersRange above the number of ROS processes of the busiest host.
+  of the domain (RTPS well-known ports: discovery 7400 + 250 * domain + 10 + 2 * participant,
+  data one above): keep maxInitialPeersRange (16 here) at least the number of ROS processes
+  (one participant each) on the busiest host, and these UDP ports open between the hosts.
   The suite test test/test_pipeline_hosts.py runs two network namespaces with exactly these
   addresses (10.77.0.1 and 10.77.0.2).
 -->

@@ -16,8 +16,9 @@ Clutter (``detections.false_per_hour``)
     stars. Per site, the number of clutter tracklets is Poisson with mean ``false_per_hour``
     times the site's observing hours (candidates that are dark, inside the night and its
     tracks and outside the site's gaps, times ``cadence_s``); each starts at a uniformly
-    drawn observing candidate and takes the next ``points`` consecutive observing
-    candidates (fewer where the observing time ends). The star's direction is uniform over
+    drawn observing candidate from which ``points`` consecutive candidates are observing
+    (so it is a whole track, like the real ones; if no run is that long, at any observing
+    candidate, cut where the observing time ends). The star's direction is uniform over
     the sky above the elevation mask at the start (azimuth uniform, sine of elevation
     uniform); az/el follow from the site's GCRF -> ENU rotation at each instant (no
     refraction, no aberration: clutter needs no better). The same noise, bias and sigmas as
@@ -87,6 +88,10 @@ def clutter_tracklets(rng: np.random.Generator, rate_per_hour: float, points: in
     usable = np.flatnonzero(observing)
     hours = usable.size * cadence_s / 3600.0
     count = int(rng.poisson(rate_per_hour * hours)) if usable.size else 0
+    padded = np.concatenate([observing, np.zeros(points, dtype=bool)]).astype(np.int64)
+    runs = np.lib.stride_tricks.sliding_window_view(padded, points)[:observing.size]
+    whole = np.flatnonzero(runs.sum(axis=1) == points)  # a whole track fits from here
+    usable = whole if whole.size else usable
     starts = np.sort(rng.choice(usable, size=count)) if count else np.array([], dtype=int)
     tracklets = []
     for start in starts:

@@ -29,7 +29,7 @@ import subprocess
 import sys
 import time
 import xml.etree.ElementTree as ElementTree
-from collections.abc import Iterator, Mapping, Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -71,15 +71,14 @@ def profile_peers(profile: Path = PEERS_PROFILE) -> list[str]:
     return [element.text.strip() for element in root.iterfind(path) if element.text]
 
 
-def peers_environment(profile: Path = PEERS_PROFILE,
-                      base: Mapping[str, str] | None = None) -> dict[str, str]:
-    """``base`` (default ``os.environ``) configured as a user configures several hosts.
+def peers_environment(profile: Path = PEERS_PROFILE) -> dict[str, str]:
+    """``os.environ`` configured as a user configures several hosts.
 
     The profile decides discovery (``ROS_AUTOMATIC_DISCOVERY_RANGE=SYSTEM_DEFAULT``: rmw
     leaves the profile's initial peers alone) and transports (the conftest's UDPv4-only
     override and any ``ROS_STATIC_PEERS`` are dropped). ``ROS_DOMAIN_ID`` is kept.
     """
-    env = dict(os.environ if base is None else base)
+    env = dict(os.environ)
     for key in ("FASTDDS_BUILTIN_TRANSPORTS", "ROS_STATIC_PEERS", "ROS_LOCALHOST_ONLY"):
         env.pop(key, None)
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "SYSTEM_DEFAULT"

@@ -7,13 +7,28 @@ a site not known yet is held up to ``site_grace`` for its ``SensorSite``, then r
 ``unknown_site``). Observations are received keep-all; that a burst is not lost
 is the writers' flow control (they wait for this reader's acknowledgements, see
 ``ros_common.OBSERVATION_KEEP_ALL_QOS``). Each time a night of an object closes and its
-window (the last ``nights_per_window`` closed nights) is ready, the window is fitted by
-``core.window_batch.fit_window`` in one worker thread (callbacks keep receiving meanwhile)
+window (the last ``nights_per_window`` closed nights) is ready, the window is fitted
 from the object's previous estimate propagated across the gap, or from the circular GEO
 IOD when there is none, it is too old, or the first attempt fails. Every fit,
 converged or not, is published on ``orbit_estimates`` (latched); ``/diagnostics`` carries the
 counters once per ``diagnostics_period``. The ``close_nights`` service (std_srvs/Trigger)
 closes every open night now (end of a replay).
+
+Windows (``window_mode``, :mod:`~geosync_estimator.core.tracking`): "silence" (default) ends
+an object's night after a ``night_gap`` silence of it and estimates at the window's last
+observation; "fixed" (a network watching objects around the clock) cuts time into periods of
+``window_period`` aligned to ``window_alignment`` after 2000-01-01T00:00 UTC, closes a period
+when the node's clock or any observation's stamp passes its end + ``close_latency`` (or on
+``close_nights``), and estimates every window closed at a boundary at that boundary.
+
+Batches: the worker thread takes every ready window (at most ``max_pending_fits``, at most
+one per object and state space) and fits them as ONE batch,
+``core.window_batch.fit_windows``: the windows sharing an epoch in lock-step on one grid.
+Callbacks keep receiving meanwhile; each estimate is published as soon as its batch ends;
+windows made ready during a batch form the next one. ``workers`` > 1 spreads each batch over
+that many processes (``core.fit_workers``, forkserver: never a fork of this process), kept
+alive between batches; a worker that dies leaves STATUS_INTERNAL_ERROR with its reason for
+the windows it held, and new processes for the next batch. 0 or 1: in the worker thread.
 
 Liveness: an observation stamped more than ``max_future`` after the node's clock
 (``get_clock().now()``: ROS time, so ``use_sim_time`` + ``/clock`` works for replays; while
@@ -23,8 +38,9 @@ matter, so silence of any length only delays the next window.
 
 Bounds: at most ``max_observations_per_object`` and ``max_observations`` retained
 observations (beyond: ``object_full`` / ``store_full``); fitted nights beyond the window are
-pruned. At most ``max_pending_fits`` fits are queued or running; further ready windows wait
-(``windows_waiting``, ``fit_queue_full`` in ``/diagnostics``) and are submitted as fits end.
+pruned. At most ``max_pending_fits`` windows are in flight (the batch being fitted); further
+ready windows wait (``windows_waiting``, ``fit_queue_full`` in ``/diagnostics``) for the next
+batch.
 
 Durability (``state_dir``): with a directory, the accepted observations, sites, window
 bookkeeping, windows not fitted yet and the latest converged estimate per object are kept in
@@ -52,15 +68,21 @@ those of an unidentified tracklet (``object_id`` "", the shard of "") are counte
 ``/diagnostics`` counters: ``received`` (every observation the callbacks saw, alone or in a
 tracklet) = ``accepted`` + ``rejected`` + ``skipped_other_shard`` + ``held_for_unknown_site``
 + ``unidentified`` at every report (uncommitted ones are committed first);
-``tracklets_received`` counts Tracklet messages.
+``tracklets_received`` counts Tracklet messages; ``late_into_closed`` the accepted
+observations stamped in a closed fixed period (fitted in the next window); ``batches``,
+``last_batch_size`` (windows) and ``last_batch_seconds`` (wall) describe the batches,
+``last_fit_seconds`` is the last batch's wall time per window.
 
 Parameters (SI units):
-  night_gap (s, 10800.0), nights_per_window (int, 2), max_future (s, 86400.0),
+  night_gap (s, 10800.0), nights_per_window (int, 2), window_mode ("silence" | "fixed",
+  "silence"), window_period (s, 86400.0), window_alignment (s, 0.0), close_latency (s,
+  1800.0), workers (int, 0), max_future (s, 86400.0),
   method ("hybrid" | "cartesian", "hybrid"), forces (str, "twobody,gravity4x4,sun,moon,srp"),
   mass (kg, 1733.4973), area (m^2, 65.65), cr (1.38251), step (s, 60.0),
   max_iterations (int, 25), shard_index (int, 0), shard_count (int, 1),
   diagnostics_period (s, 1.0), site_grace (s, 5.0), max_observations_per_object (int,
-  50000), max_observations (int, 1000000), max_pending_fits (int, 8), max_prior_age (s,
+  50000), max_observations (int, 1000000), max_pending_fits (int, 8: windows per batch),
+  max_prior_age (s,
   2592000.0 = 30 days: an older previous estimate is not used), state_dir (str, "",
   memory only), eop_file (str, finals2000A path; "" = the table shipped by
   astropy-iers-data; a bad file refuses start-up, exit code 2).
@@ -106,6 +128,7 @@ from geosync_propagator.ros_common import (
 )
 
 from .core.batch import STATUS_INTERNAL_ERROR, BatchSettings, FitResult
+from .core.fit_workers import FitWorkers
 from .core.state_store import FILE_NAME, PendingFit, StateStore
 from .core.tracking import (
     RADEC_FRAME_IDS,
@@ -113,14 +136,15 @@ from .core.tracking import (
     REASON_EMPTY_ID,
     REASON_EOP,
     REASONS,
+    WINDOW_MODES,
     Changes,
     TrackedObservation,
     TrackingConfig,
     TrackingStore,
     Window,
 )
-from .core.window_batch import fit_window
-from .core.window_fit import PriorEstimate, WindowFitConfig
+from .core.window_batch import WindowJob, fit_windows
+from .core.window_fit import PriorEstimate, WindowFitConfig, WindowFitOutcome
 
 METHODS = ("hybrid", "cartesian", "both")  # "both": one fit and one estimate per space
 DIAGNOSTICS_TOPIC = "/diagnostics"
@@ -211,13 +235,6 @@ def _guarded(service: bool = False) -> Callable[[Callable], Callable]:
     return decorate
 
 
-class _Outcome:
-    """What one fit produced (the message and the numbers the diagnostics report)."""
-
-    def __init__(self, estimate: OrbitEstimate, result: FitResult | None, seconds: float):
-        self.estimate, self.result, self.seconds = estimate, result, seconds
-
-
 class EstimatorNode(Node):
     """Tracks observations per object and publishes one batch fit per closed night."""
 
@@ -237,6 +254,17 @@ class EstimatorNode(Node):
                                              2**31 - 1),
             max_total=self._declare_int("max_observations", 1_000_000,
                                         "most retained observations in total", 1, 2**31 - 1),
+            window_mode=self._declare("window_mode", "silence",
+                                      f"how nights are cut, one of {WINDOW_MODES}"),
+            window_period=self._declare("window_period", 86_400.0,
+                                        "s, fixed mode: the length of a period", (1.0, 3.2e8)),
+            window_alignment=self._declare("window_alignment", 0.0,
+                                           "s, fixed mode: boundaries are this long after "
+                                           "2000-01-01T00:00 UTC + k window_period",
+                                           (-3.2e8, 3.2e8)),
+            close_latency=self._declare("close_latency", 1800.0,
+                                        "s, fixed mode: a period closes once the clock or a "
+                                        "stamp passes its end by this", (0.0, 3.2e8)),
         )  # fmt: skip
         self._method = self._declare("method", "hybrid", f"state space fitted, one of {METHODS}")
         if self._method not in METHODS:
@@ -267,14 +295,16 @@ class EstimatorNode(Node):
         period = self._declare("diagnostics_period", 1.0, "s, /diagnostics period",
                                (0.01, 3600.0))
         self._max_pending = self._declare_int(
-            "max_pending_fits", 8, "most fits queued or running; more ready windows wait", 1,
-            100_000)
+            "max_pending_fits", 8, "most windows in flight (one batch); more ready windows "
+            "wait for the next batch", 1, 1_000_000)
+        workers = self._declare_int("workers", 0, "processes per batch; 0 or 1 = the worker "
+                                    "thread", 0, 256)
         self._max_prior_age = self._declare(
             "max_prior_age", WindowFitConfig.max_prior_age,
             "s, a previous estimate whose gap to the window exceeds this is not used (IOD)",
             (0.0, 3.2e9))
         state_dir = self._declare("state_dir", "", "directory of the durable state; '' = none")
-        declare_eop_file(self)
+        eop_file = declare_eop_file(self)
         # Refuse a bad force spec now, not at the first fit (ForceSpecError is a ValueError).
         try:
             ForceModel.from_spec(Epoch.from_utc_iso("2005-07-02T00:00:00Z"), self._forces,
@@ -284,8 +314,7 @@ class EstimatorNode(Node):
 
         self._store = TrackingStore(self._tracking)
         # StateStoreError (a ValueError): exit code 2. Shards keep one file each.
-        settings = {"night_gap": self._tracking.gap_s,
-                    "nights_per_window": self._tracking.nights_per_window}
+        settings = self._tracking.window_settings()
         self._state = (StateStore(state_dir, state_file_name(self._shard_index,
                                                              self._shard_count), settings)
                        if state_dir else None)  # fmt: skip
@@ -309,9 +338,14 @@ class EstimatorNode(Node):
         self._last_rms = float("nan")
         self._last_fit_seconds = float("nan")
         self._last_message = ""
-        self._pending: set[Future] = set()
+        self._pending: set[Future] = set()  # the batch in flight (one at most)
+        self._in_flight = 0  # windows of that batch
+        self._batches = 0
+        self._last_batch_size = 0
+        self._last_batch_seconds = float("nan")
         self._closing = False
         self._worker = ThreadPoolExecutor(max_workers=1, thread_name_prefix="estimator_fit")
+        self._fit_workers = FitWorkers(workers, eop_file) if workers > 1 else None
         if self._state is not None:
             self._restore(self._state)
 
@@ -353,7 +387,8 @@ class EstimatorNode(Node):
         saved = state.load()
         for site_id, site in saved.sites.items():
             self._store.set_site(site_id, site)
-        self._restored = self._store.restore(saved.reference, saved.marks, saved.observations)
+        self._restored = self._store.restore(saved.reference, saved.marks, saved.observations,
+                                             saved.closed_boundary)  # fmt: skip
         self._previous.update(saved.priors)
         self._waiting.extend(saved.pending)
         self.get_logger().info(
@@ -534,6 +569,9 @@ class EstimatorNode(Node):
         stays queued with the later ones and is tried again at the next flush, so nothing
         is counted as accepted, or fitted, before it is durable.
         """
+        now = self._now()
+        if now is not None:
+            self._store.advance_clock(now)  # fixed mode: periods the clock has passed
         windows = self._store.pop_ready()
         emitted = [PendingFit(window, space) for window in windows for space in self._spaces]
         self._unsaved.append((self._store.pop_changes(), emitted))
@@ -548,52 +586,98 @@ class EstimatorNode(Node):
         return len(windows)
 
     def _submit_waiting(self) -> None:
-        """Submit waiting fits while fewer than max_pending_fits are queued or running."""
-        while self._waiting and not self._closing:
-            with self._lock:
-                if len(self._pending) >= self._max_pending:
-                    return
+        """Submit the waiting windows as one batch if none is in flight (module docstring).
+
+        At most ``max_pending_fits`` windows and one per object and state space (a second
+        window of an object needs the first one's estimate as its prior): the others wait.
+        """
+        if self._closing or not self._waiting:
+            return
+        with self._lock:
+            if self._pending:
+                return
+            batch: list[PendingFit] = []
+            later: list[PendingFit] = []
+            taken: set[tuple[str, str]] = set()
+            while self._waiting and len(batch) < self._max_pending:
                 fit = self._waiting.popleft()
-                sites = [self._store.sites[o.site_id] for o in fit.window.observations]
-                future = self._worker.submit(self._run_fit, fit, sites)
-                self._pending.add(future)
-            future.add_done_callback(self._forget)
+                key = (fit.window.object_id, fit.space)
+                (later if key in taken else batch).append(fit)
+                taken.add(key)
+            self._waiting.extendleft(reversed(later))
+            sites = [tuple(self._store.sites[o.site_id] for o in fit.window.observations)
+                     for fit in batch]  # fmt: skip
+            future = self._worker.submit(self._run_batch, batch, sites)
+            self._pending.add(future)
+            self._in_flight = len(batch)
+        future.add_done_callback(self._forget)
 
     def _forget(self, future: Future) -> None:
         with self._lock:
             self._pending.discard(future)
+            self._in_flight = 0
         error = None if future.cancelled() else future.exception()
         if error is not None:
             self._report_error("worker", "fit", error)
 
-    def _run_fit(self, fit: PendingFit, sites: list[Site]) -> None:
-        """Fit and publish one window (worker thread); then forget it durably."""
-        self._fit_and_publish(fit.window, sites, fit.space)
-        if self._state is not None:
-            with self._lock:
-                prior = self._previous.get(fit.window.object_id)
-            self._state.finish_fit(fit, prior)
-
     # --- fitting (worker thread) ---------------------------------------------------------
-    def _fit_and_publish(self, window: Window, sites: list[Site], space: str) -> None:
-        """Fit one window and publish the estimate, whatever happens (worker thread).
+    def _run_batch(self, batch: list[PendingFit], sites: list[tuple[Site, ...]]) -> None:
+        """Fit one batch, space by space; publish each estimate and forget it durably.
 
-        ``core.window_batch.fit_window`` never raises; an exception while turning its outcome
-        into a message is reported (``worker_errors``) and published as
-        STATUS_INTERNAL_ERROR with its class and message. Only publishing itself can still
-        raise: ``_forget`` reports that from the future, which is always read.
+        Spaces in the order of ``method`` ("both": hybrid first, so each Cartesian fit
+        starts from the hybrid estimate of its window, as the node always did).
         """
         started = time.perf_counter()
+        config = WindowFitConfig(forces=self._forces, mass=self._mass, area=self._area,
+                                 cr=self._cr, settings=self._settings,
+                                 apriori_scale=float(self._tracking.nights_per_window),
+                                 max_prior_age=self._max_prior_age)  # fmt: skip
+        for space in self._spaces:
+            part = [(fit, s) for fit, s in zip(batch, sites, strict=True) if fit.space == space]
+            if not part:
+                continue
+            with self._lock:
+                jobs = [WindowJob(fit.window.observations, s,
+                                  self._previous.get(fit.window.object_id), fit.window.epoch)
+                        for fit, s in part]  # fmt: skip
+            try:
+                outcomes: list[WindowFitOutcome | str] = list(
+                    fit_windows(jobs, space, config, self._fit_workers or 0))
+            except Exception as error:  # noqa: BLE001 - never raises, but the node survives
+                outcomes = [self._report_error("worker", "fit_windows", error)] * len(part)
+            for (fit, _), outcome in zip(part, outcomes, strict=True):
+                self._publish_fit(fit, outcome)
+                if self._state is not None:
+                    with self._lock:
+                        prior = self._previous.get(fit.window.object_id)
+                    self._state.finish_fit(fit, prior)
+        seconds = time.perf_counter() - started
+        with self._lock:
+            self._batches += 1
+            self._last_batch_size = len(batch)
+            self._last_batch_seconds = seconds
+            self._last_fit_seconds = seconds / len(batch)
+
+    def _publish_fit(self, fit: PendingFit, outcome: WindowFitOutcome | str) -> None:
+        """Publish the estimate of one fitted window, whatever happens (worker thread).
+
+        ``outcome`` is the window's ``fit_windows`` outcome, or the text of an error that
+        stopped its batch. An exception while turning it into a message is reported
+        (``worker_errors``) and published as STATUS_INTERNAL_ERROR with its class and
+        message. Only publishing itself can still raise: ``_forget`` reports that from the
+        future, which is always read.
+        """
+        window, space = fit.window, fit.space
         try:
-            estimate, result = self._fit(window, sites, space)
+            if isinstance(outcome, str):
+                raise RuntimeError(outcome)
+            estimate, result = self._message(window, space, outcome), outcome.result
         except Exception as error:  # noqa: BLE001 - the worker must survive any failure
-            text = self._report_error("worker", "_fit", error)
+            text = self._report_error("worker", "_message", error)
             estimate, result = self._failure(window, space, STATUS_INTERNAL_ERROR,
                                              f"internal error: {text}"), None  # fmt: skip
-        outcome = _Outcome(estimate, result, time.perf_counter() - started)
         with self._lock:
             self._fits_run += 1
-            self._last_fit_seconds = outcome.seconds
             self._last_message = estimate.message
             if result is not None:
                 self._last_rms = result.rms_rad
@@ -608,18 +692,10 @@ class EstimatorNode(Node):
         log = self.get_logger().info if estimate.converged else self.get_logger().warn
         log(f"{window.object_id}: window {window.sequence} ({len(window.observations)} obs, "
             f"from {estimate.initial_guess or 'no start'}, gap {estimate.gap_since_previous:.0f}"
-            f" s): {estimate.message} [{outcome.seconds:.2f} s]")
+            f" s): {estimate.message}")
 
-    def _fit(self, window: Window, sites: list[Site],
-             space: str) -> tuple[OrbitEstimate, FitResult | None]:
-        """Run ``fit_window`` from the object's prior; the message and the fit (if any)."""
-        with self._lock:
-            prior = self._previous.get(window.object_id)
-        config = WindowFitConfig(forces=self._forces, mass=self._mass, area=self._area,
-                                 cr=self._cr, settings=self._settings,
-                                 apriori_scale=float(self._tracking.nights_per_window),
-                                 max_prior_age=self._max_prior_age)
-        outcome = fit_window(window.observations, sites, space, prior, config)
+    def _message(self, window: Window, space: str, outcome: WindowFitOutcome) -> OrbitEstimate:
+        """Return the estimate message of ``outcome`` (the fit of ``window`` in ``space``)."""
         if outcome.result is None or outcome.force is None:
             msg = self._failure(window, space, outcome.status, outcome.message)
         else:
@@ -629,7 +705,7 @@ class EstimatorNode(Node):
         msg.initial_guess = outcome.initial_guess
         msg.apriori_weighted = outcome.apriori_weighted
         msg.gap_since_previous = float(outcome.gap)
-        return msg, outcome.result
+        return msg
 
     # --- messages ------------------------------------------------------------------------
     def _base(self, window: Window, epoch: Epoch, space: str) -> OrbitEstimate:
@@ -644,7 +720,7 @@ class EstimatorNode(Node):
         return msg
 
     def _failure(self, window: Window, space: str, status: int, message: str) -> OrbitEstimate:
-        msg = self._base(window, window.end, space)
+        msg = self._base(window, window.fit_epoch, space)
         msg.status, msg.converged, msg.message = status, False, message
         msg.observations_rejected = len(window.observations)
         return msg
@@ -692,13 +768,17 @@ class EstimatorNode(Node):
                 "held_for_unknown_site": len(self._held),
                 "unidentified": self._unidentified,
                 "tracklets_received": self._tracklets_received,
+                "late_into_closed": store.late_into_closed,
                 "objects": len(store.object_ids()),
                 "retained": store.retained,
                 "fits_run": self._fits_run,
                 "fits_converged": self._fits_converged,
-                "fits_pending": len(self._pending),
+                "fits_pending": self._in_flight,
                 "windows_waiting": len(self._waiting),
-                "fit_queue_full": len(self._pending) >= self._max_pending,
+                "fit_queue_full": self._in_flight >= self._max_pending,
+                "batches": self._batches,
+                "last_batch_size": self._last_batch_size,
+                "last_batch_seconds": self._last_batch_seconds,
                 "callback_errors": self._callback_errors,
                 "worker_errors": self._worker_errors,
                 "last_rms_rad": self._last_rms,
@@ -717,18 +797,20 @@ class EstimatorNode(Node):
         self._diagnostics.publish(array)
 
     def fits_pending(self) -> int:
-        """Fits queued or running in the worker."""
+        """Windows in flight (the batch being fitted)."""
         with self._lock:
-            return len(self._pending)
+            return self._in_flight
 
     def destroy_node(self) -> None:
-        """Stop the worker (queued fits are dropped, a running one finishes) and destroy.
+        """Stop the worker (a running batch finishes), the fit processes, and destroy.
 
         With ``state_dir`` the last batch is committed and the dropped fits stay pending
         there (they run after the next start).
         """
         self._closing = True
         self._worker.shutdown(wait=True, cancel_futures=True)
+        if self._fit_workers is not None:
+            self._fit_workers.close()
         if self._state is not None:
             self._flush()
             self._state.close()

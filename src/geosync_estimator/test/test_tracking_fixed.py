@@ -84,6 +84,8 @@ def test_windows_closed_at_one_boundary_share_its_epoch():
 def test_a_period_closes_by_the_clock_by_any_stamp_or_on_demand():
     store = _store(close_latency=HOUR)
     store.add(_obs(2 * HOUR))
+    store.advance_clock(T0 + 3650 * DAY)  # a replay of old data: the wall clock is not live
+    assert store.pop_ready() == [] and store.closed_boundary == DAY0
     store.advance_clock(T0 + DAY + HOUR - 1.0)  # not yet past end + latency
     assert store.pop_ready() == []
     store.advance_clock(T0 + DAY + HOUR + EPOCH_TOL_S)
@@ -105,6 +107,14 @@ def test_a_period_closes_by_the_clock_by_any_stamp_or_on_demand():
     assert _near(window.epoch, T0 + DAY)
     with pytest.raises(ValueError, match="every object"):
         store.close_nights("TDRS-8")
+
+
+def test_when_every_site_is_silent_the_clock_closes_the_last_window_with_data():
+    store = _store(close_latency=HOUR)  # N = 2: the last window holding day 0 ends day 2
+    store.add(_obs(23 * HOUR))
+    store.advance_clock(T0 + 2 * DAY + HOUR + EPOCH_TOL_S)  # 2 periods + latency: live
+    assert [w.night_sizes for w in store.pop_ready()] == [(0, 1), (1, 0)]
+    assert store.retained == 0
 
 
 def test_late_observations_are_fitted_next_or_refused_counted():

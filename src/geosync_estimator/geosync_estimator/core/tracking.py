@@ -26,7 +26,10 @@ for every object and site. A window is the last ``nights_per_window`` periods. P
 (ending at boundary k) closes when
 
 - the caller's clock (:meth:`TrackingStore.advance_clock`, the node's ROS time) passes the
-  boundary + ``close_latency``,
+  boundary + ``close_latency``, while that clock is live: no more than
+  ``nights_per_window`` periods + ``close_latency`` after the latest observation (enough
+  for the clock to close the last window holding data when every site goes silent; a
+  replay of old data, whose clock is years ahead, is closed by its stamps instead),
 - an observation of ANY object stamped later than the boundary + ``close_latency`` arrives
   (a replay at rate 0 has no useful clock: its stamps are its only clock), or
 - on demand (:meth:`TrackingStore.close_nights`: every period up to the one holding the
@@ -262,6 +265,7 @@ class TrackingStore:
         # silence mode: the gap that splits nights; fixed mode: none (periods split them)
         self._gap = math.inf if self._fixed else self.config.gap_s
         self._origin_t = 0.0  # fixed mode: s from the reference to boundary 0
+        self._latest = -math.inf  # s since the reference of the latest observation
         self._tracks: dict[str, _Track] = {}
         self._ready: list[Window] = []
         self._added: list[tuple[float, TrackedObservation]] = []
@@ -318,6 +322,7 @@ class TrackingStore:
         self.retained += 1
         self.out_of_order += late
         self._added.append((t, obs))
+        self._latest = max(self._latest, t)
         if not self._fixed:
             self._collect(obs.object_id, track)
             return Verdict(True, "", late)
@@ -352,10 +357,16 @@ class TrackingStore:
     def advance_clock(self, now: Epoch) -> None:
         """Close the periods whose end + ``close_latency`` is before ``now`` (fixed mode).
 
-        ``now`` is the caller's clock (the node's ROS time). Silence mode: nothing to do.
+        ``now`` is the caller's clock (the node's ROS time); ignored when more than
+        ``nights_per_window`` periods + ``close_latency`` after the latest observation (not
+        live, module docstring). Silence mode: nothing to do.
         """
-        if self._fixed and self.reference is not None:
-            self._advance((now - self.reference) - self.config.close_latency)
+        if not self._fixed or self.reference is None:
+            return
+        t, config = now - self.reference, self.config
+        live = config.nights_per_window * config.window_period + config.close_latency
+        if t - self._latest <= live:  # module docstring: a replay's clock is not live
+            self._advance(t - config.close_latency)
 
     def close_nights(self, object_id: str | None = None) -> None:
         """Close the open night of ``object_id`` (default: of every object) now.
@@ -398,6 +409,7 @@ class TrackingStore:
         for t, obs in observations:
             track = self._tracks.setdefault(obs.object_id, _Track())
             track.insert(t, obs, self._gap)
+            self._latest = max(self._latest, t)
             count += 1
         self.retained += count
         return count

@@ -13,6 +13,14 @@ served estimate's epoch and age, and ``stale`` (+ the failure's message) when a 
 estimate of the object did not converge. Every bad request gets ``success = false`` and a
 reason; the node never dies on one.
 
+``predict_catalogue`` (``PredictCatalogue``) answers for many objects at once (all known,
+or a list): every object's angles (az/el, or RA/Dec in GCRF/EME2000), angle rates, the 4x4
+covariance of both and a visibility flag at one site on one time grid, from one vectorised
+Cowell run (``core.catalogue_prediction``; request handling in ``catalogue_service``). It
+has its own re-entrant callback group and shares ``max_concurrent_requests`` with
+``predict_ephemeris``; ``max_catalogue_points`` caps objects x points, ``max_span`` the
+integration span of every object.
+
 Concurrency: the service has its own re-entrant callback group on a multi-threaded
 executor (``max_concurrent_requests`` + 2 threads), so one long request never blocks the
 subscriptions or a short request; at most ``max_concurrent_requests`` predictions run at
@@ -23,7 +31,10 @@ Parameters (SI units; see config/propagator.yaml):
   forces (str, "twobody,gravity4x4,sun,moon,srp"), mass (kg, 1733.4973), area (m^2, 65.65),
   cr (1.38251), model (str, "hybrid"), step (s, 600.0), max_points (int, 10000),
   max_span (s, 2592000.0 = 30 days), max_concurrent_requests (int, 2), eop_file (str, "":
-  the shipped table; a file that cannot be read or parsed refuses the start, exit code 2).
+  the shipped table; a file that cannot be read or parsed refuses the start, exit code 2),
+  catalogue_step (s, 600.0: the Cowell RK5 step of catalogue predictions),
+  max_catalogue_points (int, 1000000: objects x points of one PredictCatalogue answer,
+  169 bytes each in the response).
 """
 
 from __future__ import annotations
@@ -37,9 +48,11 @@ from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
 
 from geosync_msgs.msg import EphemerisPoint, OrbitEstimate, SensorSite
-from geosync_msgs.srv import PredictEphemeris
+from geosync_msgs.srv import PredictCatalogue, PredictEphemeris
+from geosync_propagator.catalogue_service import catalogue_job, fill_response
 from geosync_propagator.cli_propagation import eop_lines
 from geosync_propagator.conversions import epoch_from_stamp, stamp_from_epoch
+from geosync_propagator.core.catalogue_prediction import CatalogueConfig, predict_catalogue
 from geosync_propagator.core.dynamics import MODEL_NAMES
 from geosync_propagator.core.observation import Site
 from geosync_propagator.core.prediction import (
@@ -67,6 +80,7 @@ from geosync_propagator.ros_common import (
 )
 
 PREDICT_SERVICE = "predict_ephemeris"
+CATALOGUE_SERVICE = "predict_catalogue"
 DEFAULT_MAX_SPAN_S = 30 * 86_400.0  # s, 30 days: ~14 s of full-force work on an idle core
 
 _STATUS_NAMES = {getattr(OrbitEstimate, name): name for name in dir(OrbitEstimate)
@@ -116,6 +130,13 @@ class PropagatorNode(Node):
         self.max_concurrent_requests = declare_checked(
             self, "max_concurrent_requests", 2, "predictions computed at once; more: 'busy'",
             integer=(1, 16))
+        self._catalogue = CatalogueConfig(
+            forces=config.forces, mass=config.mass, area=config.area, cr=config.cr,
+            step=self._declare("catalogue_step", CatalogueConfig.step,
+                               "s, Cowell RK5 step of catalogue predictions", (1.0, 3600.0)))
+        self._max_catalogue_points = declare_checked(
+            self, "max_catalogue_points", 1_000_000,
+            "objects x points of one PredictCatalogue answer", integer=(1, 100_000_000))
         declare_eop_file(self)
         for line in eop_lines(EopTable.default()):
             self.get_logger().info(line)
@@ -136,6 +157,8 @@ class PropagatorNode(Node):
                                  LATCHED_QOS)  # fmt: skip
         self.create_subscription(SensorSite, SENSOR_SITES_TOPIC, self._on_site, LATCHED_QOS)
         self.create_service(PredictEphemeris, PREDICT_SERVICE, self._on_predict,
+                            callback_group=ReentrantCallbackGroup())  # fmt: skip
+        self.create_service(PredictCatalogue, CATALOGUE_SERVICE, self._on_predict_catalogue,
                             callback_group=ReentrantCallbackGroup())  # fmt: skip
 
     def make_executor(self) -> MultiThreadedExecutor:
@@ -231,6 +254,44 @@ class PropagatorNode(Node):
             response.message = f"internal error: {describe_exception(error)}"
             self.counts["requests_failed"] += 1
             self.get_logger().error(f"predict_ephemeris failed: {response.message}")
+        finally:
+            self._slots.release()
+        return response
+
+    def _on_predict_catalogue(self, request: PredictCatalogue.Request,
+                              response: PredictCatalogue.Response
+                              ) -> PredictCatalogue.Response:  # fmt: skip
+        if not self._slots.acquire(blocking=False):
+            self.counts["requests_busy"] += 1
+            response.success = False
+            response.message = (f"busy: {self.max_concurrent_requests} predictions running "
+                                "(max_concurrent_requests); try again")
+            return response
+        try:
+            with self._lock:
+                orbits, failures = dict(self._orbits), dict(self._failures)
+                sites = dict(self._sites)
+            job = catalogue_job(request, orbits, failures, sites, self._max_catalogue_points,
+                                self._max_span)  # fmt: skip
+            self.get_logger().info(
+                f"predict_catalogue: {len(job.names)} objects x {job.count} points, site "
+                f"{job.site.name!r}, {job.angle_type} {job.reduction}")
+            result = predict_catalogue(
+                job.orbits, job.site, job.start, job.step, job.count,
+                angle_type=job.angle_type, frame=job.frame, reduction=job.reduction,
+                min_elevation=job.min_elevation, max_sun_elevation=job.max_sun_elevation,
+                config=self._catalogue)  # fmt: skip
+            fill_response(response, job, result)
+            self.counts["requests_answered"] += 1
+        except ValueError as error:
+            response = PredictCatalogue.Response(success=False, message=str(error))
+            self.counts["requests_refused"] += 1
+            self.get_logger().warn(f"predict_catalogue refused: {error}")
+        except Exception as error:  # noqa: BLE001 - a service must answer, never crash
+            response = PredictCatalogue.Response(
+                success=False, message=f"internal error: {describe_exception(error)}")
+            self.counts["requests_failed"] += 1
+            self.get_logger().error(f"predict_catalogue failed: {response.message}")
         finally:
             self._slots.release()
         return response

@@ -50,3 +50,23 @@ def test_the_source_waits_for_every_shard():
         waits = [a for a in argv if a.startswith("wait_for_subscribers:=")]
         expected = [] if shards == 1 else [f"wait_for_subscribers:={shards}"]
         assert waits == expected, argv
+
+
+def test_every_shard_reads_the_shared_input_topics():
+    """A shard lives in its own namespace: each topic it reads or writes with others is
+    remapped back to the shared name (without ``tracklets`` a shard heard no tracklet)."""
+    from geosync_bringup.cli_pipeline import GraphSpec, config_file, graph_commands
+
+    from geosync_propagator.ros_common import (
+        OBSERVATIONS_TOPIC,
+        ORBIT_ESTIMATES_TOPIC,
+        SENSOR_SITES_TOPIC,
+        TRACKLETS_TOPIC,
+    )
+
+    commands = graph_commands(GraphSpec(config_file("pipeline.yaml"), shards=2))
+    for k in range(2):
+        argv = commands[f"estimator_shard{k}"]
+        for topic in (OBSERVATIONS_TOPIC, TRACKLETS_TOPIC, SENSOR_SITES_TOPIC,
+                      ORBIT_ESTIMATES_TOPIC):
+            assert f"{topic}:=/{topic}" in argv, argv

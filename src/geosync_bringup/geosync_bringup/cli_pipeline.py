@@ -167,7 +167,8 @@ def graph_commands(spec: GraphSpec) -> dict[str, list[str]]:
         if namespace:
             parameters.update(shard_index=k, shard_count=spec.shards)
             remaps = [f"__ns:={namespace}", "observations:=/observations",
-                      "sensor_sites:=/sensor_sites", "orbit_estimates:=/orbit_estimates"]
+                      "tracklets:=/tracklets", "sensor_sites:=/sensor_sites",
+                      "orbit_estimates:=/orbit_estimates"]
             name = f"estimator{namespace.replace('/', '_')}"
         commands[name] = node_command("estimator_node", parameters, spec.params_file, remaps)
     source: dict[str, object] = {}

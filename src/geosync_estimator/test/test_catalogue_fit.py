@@ -11,6 +11,7 @@ from geosync_estimator.core.batch import (
     STATUS_DIVERGED,
     STATUS_OK,
     BatchSettings,
+    EstimationError,
     FitResult,
     InsufficientDataError,
     fit_batch,
@@ -18,9 +19,10 @@ from geosync_estimator.core.batch import (
 )
 from geosync_estimator.core.batch_dynamics import hybrid_rates_many, srp_parameters
 from geosync_estimator.core.batch_trajectory import propagate_trajectories
-from geosync_estimator.core.catalogue_fit import FitProblem, fit_batch_many
+from geosync_estimator.core.catalogue_fit import LOCK_STEP_MIN, FitProblem, fit_batch_many
+from geosync_estimator.core.fit_setup import CR_STEP
 from geosync_estimator.core.measurements import ARCSEC
-from geosync_estimator.core.stm import propagate_trajectory
+from geosync_estimator.core.stm import SrpScaledForce, propagate_trajectory
 
 EPS = float(np.finfo(np.float64).eps)
 RHO_MIN = 3.5e7  # m, least range from a ground site to a GEO satellite
@@ -194,7 +196,8 @@ def test_fit_batch_many_equals_fit_batch(twobody_noisy, start_factory, space_nam
         FitProblem(obs.subset([0, 1, 2]), sc.truth),
     ]
     settings = BatchSettings()
-    many = fit_batch_many(problems, space_name, sc.force, sc.epoch, settings)
+    # lock_step_min=1: every iteration evaluated together, down to the last object
+    many = fit_batch_many(problems, space_name, sc.force, sc.epoch, settings, lock_step_min=1)
     assert len(many) == len(problems)
     assert isinstance(many[4], InsufficientDataError)
     with pytest.raises(InsufficientDataError):
@@ -216,19 +219,51 @@ def test_fit_batch_many_empty_and_all_insufficient(twobody_scenario):
     assert isinstance(out[0], InsufficientDataError)
 
 
-def test_fit_batch_many_one_by_one_path_for_solve_cr(scenario_factory, start_factory):
-    """C_r solved: each trial evaluated alone, in lock-step; results equal fit_batch's."""
+@pytest.mark.parametrize("settings", [BatchSettings(solve_cr=True, cr_sigma=0.5),
+                                      BatchSettings(consider_cr=True, cr_sigma=0.3)])
+def test_fit_batch_many_with_cr_equals_fit_batch(scenario_factory, start_factory, settings):
+    """C_r solved or considered in lock-step (C_r + CR_STEP propagation of all objects).
+
+    Its partial is a difference over CR_STEP of two propagations, each carrying the
+    perturbation recovery's error (<= RECOVERY_M, batch_dynamics) independently: the C_r
+    column differs relatively by eps_c = 2 RECOVERY_M / (CR_STEP min |d r / d C_r|). A
+    Gauss-Newton fixed point solves H^T W r = 0, so a design error dH moves it by P dH^T W r:
+    in formal sigmas at most sqrt(kappa) eps_c ||r||_2 (<= sqrt(kappa) eps_c sqrt(2N) max
+    |r / sigma|), besides the state's own round-off (``angle_round_off``). The covariance
+    moves relatively by <= 2 kappa eps_c in correlation units.
+    """
     sc = scenario_factory("srp", spacing_s=600.0, noise_arcsec=2.0, seed=4)
-    settings = BatchSettings(solve_cr=True, cr_sigma=0.5)
     problems = [FitProblem(sc.observations, start_factory(sc.truth, seed=s)) for s in (1, 2)]
-    many = fit_batch_many(problems, "hybrid", sc.force, sc.epoch, settings)
+    many = fit_batch_many(problems, "hybrid", sc.force, sc.epoch, settings, lock_step_min=1)
+    space = fit_space("hybrid", sc.force)
+    t0 = sc.epoch - sc.force.epoch0
+    t = np.array([e - sc.force.epoch0 for e in sc.observations.epochs])
+    y0 = space.from_cartesian(t0, sc.truth)
+    ends = [propagate_trajectory(space, SrpScaledForce(sc.force, cr), sc.force.epoch0, y0, t0,
+                                 t.min() - 1.0, t.max()).state_at(t)[:, :3]
+            for cr in (sc.force.cr, sc.force.cr + CR_STEP)]  # fmt: skip
+    d_r_min = np.linalg.norm(ends[1] - ends[0], axis=1).min() / CR_STEP
+    eps_c = 2 * RECOVERY_M / (CR_STEP * d_r_min)
+    n = len(sc.observations)
     for p, result in zip(problems, many, strict=True):
         one = fit_batch(p.observations, "hybrid", sc.force, sc.epoch, p.initial_cartesian,
                         settings)  # fmt: skip
-        # the same code on the same inputs, one object at a time: the same bits
-        np.testing.assert_array_equal(result.state, one.state)
-        np.testing.assert_array_equal(result.covariance_full, one.covariance_full)
-        assert result.parameter_names == ["cr"]
+        assert (one.status, one.iterations, one.parameter_names) == (
+            result.status, result.iterations, result.parameter_names)
+        kappa = one.condition_number
+        r_max = np.abs(one.residuals / SIGMA).max()
+        bound = (2 * math.sqrt(2 * n) * angle_round_off(space.default_step) / SIGMA
+                 + math.sqrt(kappa) * eps_c * math.sqrt(2 * n) * r_max)  # fmt: skip
+        full = one.covariance_full
+        dx = np.concatenate([space.difference(result.state, one.state),
+                             result.parameters - one.parameters])
+        if settings.solve_cr:
+            assert math.sqrt(dx @ np.linalg.solve(full, dx)) <= bound
+        else:  # the considered C_r is fixed: the state alone, in its own covariance
+            assert math.sqrt(dx[:6] @ np.linalg.solve(one.covariance, dx[:6])) <= bound
+        d = np.sqrt(np.diag(full))
+        assert (np.abs(result.covariance_full - full) / np.outer(d, d)).max() <= (
+            2 * kappa * (eps_c + position_round_off(space.default_step) / R_MAX + 64 * EPS))
 
 
 def test_start_outside_the_state_space_is_an_error_in_its_slot(twobody_scenario):
@@ -237,6 +272,21 @@ def test_start_outside_the_state_space_is_an_error_in_its_slot(twobody_scenario)
     bad = np.concatenate([sc.truth[:3], 3 * sc.truth[3:]])  # hyperbolic: no hybrid set
     out = fit_batch_many([FitProblem(sc.observations, bad),
                           FitProblem(sc.observations, sc.truth)], "hybrid", sc.force,
-                         sc.epoch)  # fmt: skip
+                         sc.epoch, lock_step_min=1)  # fmt: skip
     assert type(out[0]).__name__ == "EstimationError"
     assert isinstance(out[1], FitResult) and out[1].converged
+    with pytest.raises(EstimationError):
+        fit_batch_many([], "hybrid", sc.force, sc.epoch, lock_step_min=0)
+
+
+def test_small_batches_are_evaluated_one_at_a_time(twobody_scenario, start_factory):
+    """Below lock_step_min active objects the trials are evaluated alone: fit_batch's code on
+    fit_batch's inputs, so the very bits of fit_batch."""
+    sc = twobody_scenario
+    problems = [FitProblem(sc.observations, start_factory(sc.truth, seed=s)) for s in (1, 2)]
+    many = fit_batch_many(problems, "hybrid", sc.force, sc.epoch)
+    assert len(problems) < LOCK_STEP_MIN
+    for p, result in zip(problems, many, strict=True):
+        one = fit_batch(p.observations, "hybrid", sc.force, sc.epoch, p.initial_cartesian)
+        np.testing.assert_array_equal(result.state, one.state)
+        np.testing.assert_array_equal(result.covariance_full, one.covariance_full)

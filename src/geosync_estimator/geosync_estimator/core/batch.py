@@ -175,7 +175,7 @@ def fit_batch(
     InsufficientDataError
         Fewer than ``MIN_OBSERVATIONS`` observations or all at one instant.
     EstimationError
-        Non-finite or non-elliptic starting state, bad a priori covariance.
+        Non-finite or non-elliptic starting or a priori state, bad a priori covariance.
 
     """
     started = time.perf_counter()

@@ -53,11 +53,16 @@ class HybridRates(NamedTuple):
     valid: NDArray[np.bool_]
 
 
-def srp_parameters(force, k: int) -> F64 | None:
-    """``C_r A / m`` (K,), m^2/kg, of ``force``'s SRP for K objects; None without SRP."""
+def srp_parameters(force, k: int, cr: F64 | None = None) -> F64 | None:
+    """``C_r A / m`` (K,), m^2/kg, of ``force``'s SRP for K objects; None without SRP.
+
+    ``cr`` (K,): each object's own C_r (``stm.SrpScaledForce``'s role: the force model
+    with another C_r); default ``force.cr`` for all.
+    """
     if not force.srp:
         return None
-    return np.full(k, float(force.cr) * float(force.area) / float(force.mass))
+    coefficient = np.full(k, float(force.cr)) if cr is None else np.asarray(cr, dtype=float)
+    return coefficient * float(force.area) / float(force.mass)
 
 
 def cartesian_rates_many(force, t: float, y: F64, cram: F64 | None

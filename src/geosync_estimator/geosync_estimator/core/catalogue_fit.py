@@ -13,14 +13,19 @@ all still-active objects together:
   (converged, failed) keeps its observations in that model at its last transmit states,
   whose light time converges at once; its results are not used.
 
-Objects that converge or fail drop out of the batch. Each result equals ``fit_batch`` of the
-same inputs to round-off: the one-object and the batched paths differ only in the order of
-floating-point sums (RK5 stage combination, perturbation recovery, light-time iteration
-count), see ``test_catalogue_fit.py`` for the bound. With the full-force STM, C_r solved or
-considered, or a RIC acceleration in the force model, the objects still iterate in
-lock-step but each trial is evaluated one object at a time (``FitSetup.evaluate``).
-Cartesian batches are propagated in chunks of at most ``CARTESIAN_CHUNK`` objects (their STM
-needs every stage's A, ``batch_trajectory``).
+Objects that converge or fail drop out of the batch; once fewer than ``lock_step_min``
+(default ``LOCK_STEP_MIN``) are active, their trials are evaluated one at a time (cheaper
+than a small batch). Each result equals ``fit_batch`` of the same inputs to round-off: the
+one-object and the batched paths differ only in the order of floating-point sums (RK5
+stage combination, perturbation recovery, light-time iteration count), see
+``test_catalogue_fit.py`` for the bound. A solved or considered C_r is one more
+propagation of all objects with ``C_r + CR_STEP`` each (states only), its partial the
+difference as in ``FitSetup.evaluate``; SRP is linear in C_r, so each object's ``C_r A / m``
+in the batched SRP term plays ``stm.SrpScaledForce``'s part. With the full-force STM or a
+RIC acceleration in the force model, the objects still iterate in lock-step but each trial
+is evaluated one object at a time (``FitSetup.evaluate``). Cartesian batches are
+propagated in chunks of at most ``CARTESIAN_CHUNK`` objects (their STM needs every stage's
+A, ``batch_trajectory``).
 
 ``FitResult.fit_seconds`` of a lock-step fit is the wall time from the start of the call to
 that object's result.
@@ -41,13 +46,17 @@ from geosync_propagator.core.timescales import Epoch
 from .batch_dynamics import srp_parameters
 from .batch_trajectory import propagate_trajectories
 from .fit_result import FitResult, assemble_result
-from .fit_setup import BatchSettings, EstimationError, FitSetup
+from .fit_setup import CR_STEP, BatchSettings, EstimationError, FitSetup
 from .measurements import MeasurementModel, ModelPrediction, Observations
 from .optimiser import Evaluation, Optimiser
 
-__all__ = ["CARTESIAN_CHUNK", "FitProblem", "fit_batch_many"]
+__all__ = ["CARTESIAN_CHUNK", "LOCK_STEP_MIN", "FitProblem", "fit_batch_many"]
 
 CARTESIAN_CHUNK = 64  # objects per Cartesian propagation (~5 MB of stage A's each, 2 days)
+# Fewer active objects than this are evaluated one at a time: a batched rate evaluation
+# costs ~1.7 ms whatever K up to ~64 (numpy call overhead), the one-object one ~0.13 ms
+# (full default force model, this machine), so the batch pays from ~13 objects on.
+LOCK_STEP_MIN = 16
 
 Outcome = Evaluation | Exception  # an evaluation, or why the parameters cannot be evaluated
 
@@ -76,18 +85,20 @@ class FitProblem:
 
 
 class _OneByOne:
-    """Evaluates each object's trial alone (``FitSetup.evaluate``, its own model)."""
+    """Evaluates each object's trial alone (``FitSetup.evaluate``; its model built once)."""
 
     def __init__(self, setups: dict[int, FitSetup]) -> None:
         self._setups = setups
-        self._models = {i: MeasurementModel(s.observations, s.force.eop_policy)
-                        for i, s in setups.items()}  # fmt: skip
+        self._models: dict[int, MeasurementModel] = {}
 
     def evaluate(self, trials: dict[int, NDArray[np.float64]]) -> dict[int, Outcome]:
         out: dict[int, Outcome] = {}
         for i, params in trials.items():
+            setup = self._setups[i]
+            if i not in self._models:
+                self._models[i] = MeasurementModel(setup.observations, setup.force.eop_policy)
             try:
-                out[i] = self._setups[i].evaluate(self._models[i], params)
+                out[i] = setup.evaluate(self._models[i], params)
             except (ElementError, ValueError) as err:
                 out[i] = err
         return out
@@ -96,11 +107,14 @@ class _OneByOne:
 class _LockStep:
     """Evaluates the trials of many objects together (module docstring)."""
 
-    def __init__(self, setups: dict[int, FitSetup], chunk: int | None) -> None:
+    def __init__(self, setups: dict[int, FitSetup], chunk: int | None, least: int) -> None:
         self._setups = setups
+        self._alone = _OneByOne(setups)
+        self._least = least
         first = next(iter(setups.values()))
         self._space, self._force, self._t0 = first.space, first.force, first.t0
         self._step, self._chunk = first.step, chunk
+        self._with_cr = first.settings.solve_cr or first.settings.consider_cr
         ids = list(setups)
         sizes = [len(setups[i].observations) for i in ids]
         ends = np.cumsum(sizes)
@@ -114,6 +128,8 @@ class _LockStep:
                                        for i, n in zip(ids, sizes, strict=True)])  # fmt: skip
 
     def evaluate(self, trials: dict[int, NDArray[np.float64]]) -> dict[int, Outcome]:
+        if len(trials) < self._least:
+            return self._alone.evaluate(trials)
         out: dict[int, Outcome] = {}
         ids = list(trials)
         chunk = self._chunk or len(ids)
@@ -123,21 +139,27 @@ class _LockStep:
         slot = np.zeros(self._t_obs.size, dtype=np.intp)
         for start in range(0, len(ids), chunk):
             part = ids[start:start + chunk]
-            traj = propagate_trajectories(
-                self._space, self._force, np.array([trials[i][:6] for i in part]), self._t0,
-                min(self._setups[i].span[0] for i in part),
-                max(self._setups[i].span[1] for i in part), self._step,
-                srp_parameters(self._force, len(part)))  # fmt: skip
+            y0 = np.array([trials[i][:6] for i in part])
+            span = (min(self._setups[i].span[0] for i in part),
+                    max(self._setups[i].span[1] for i in part))  # fmt: skip
+            cr = self._cr(part, trials)
+            traj = propagate_trajectories(self._space, self._force, y0, self._t0, *span,
+                                          self._step, srp_parameters(self._force, len(part), cr))
+            shifted = None
+            if self._with_cr:  # the C_r partial's second trajectory (FitSetup.evaluate)
+                shifted = propagate_trajectories(
+                    self._space, self._force, y0, self._t0, *span, self._step,
+                    srp_parameters(self._force, len(part), cr + CR_STEP), stm=False)
             for k, i in enumerate(part):
-                if traj.valid[k]:
+                if traj.valid[k] and (shifted is None or shifted.valid[k]):
                     piece[self._rows[i]], slot[self._rows[i]] = len(trajs), k
                 else:
                     out[i] = ElementError("state", float("nan"), "left the state space")
-            trajs.append(traj)
+            trajs.append((traj, shifted))
 
         def states_at(index: NDArray[np.intp], offsets: NDArray[np.float64]) -> NDArray:
             states = self._parked[index].copy()
-            for n, traj in enumerate(trajs):
+            for n, (traj, _) in enumerate(trajs):
                 sel = piece[index] == n
                 states[sel] = traj.state_at(slot[index[sel]], self._t_obs[index[sel]]
                                             + offsets[sel])  # fmt: skip
@@ -147,20 +169,31 @@ class _LockStep:
         try:
             pred = self._model.predict(states_at)
         except ValueError:  # e.g. a light time that does not converge: find whose, alone
-            alone = _OneByOne({i: self._setups[i] for i in evaluated})
-            return {**out, **alone.evaluate({i: trials[i] for i in evaluated})}
+            return {**out, **self._alone.evaluate({i: trials[i] for i in evaluated})}
         t_tr = self._t_obs - pred.light_time
         sens = np.zeros((self._t_obs.size, 3, 6))
-        for n, traj in enumerate(trajs):
+        d_r = np.zeros((self._t_obs.size, 3)) if self._with_cr else None
+        for n, (traj, shifted) in enumerate(trajs):
             sel = np.flatnonzero(piece == n)
             sens[sel] = traj.position_sensitivity_at(slot[sel], t_tr[sel])
+            if shifted is not None:
+                d_r[sel] = (shifted.state_at(slot[sel], t_tr[sel])[:, :3]
+                            - traj.state_at(slot[sel], t_tr[sel])[:, :3]) / CR_STEP
         for i in evaluated:
             rows = self._rows[i]
             self._parked[rows] = pred.state_transmit[rows]
             sub = ModelPrediction(pred.computed[rows], pred.wrt_position[rows], pred.rates[rows],
                                   pred.light_time[rows], pred.state_transmit[rows])
-            out[i] = self._setups[i].evaluation(trials[i], sub, sens[rows])
+            out[i] = self._setups[i].evaluation(trials[i], sub, sens[rows],
+                                                None if d_r is None else d_r[rows])
         return out
+
+    def _cr(self, part: list[int], trials: dict[int, NDArray[np.float64]]) -> NDArray | None:
+        """C_r of each object of ``part`` (solved: its trial's; else the force model's)."""
+        if not self._with_cr:
+            return None
+        crs = [self._setups[i].cr(trials[i]) for i in part]
+        return np.array([float(self._force.cr) if c is None else c for c in crs])
 
 
 def _concatenate(parts: Sequence[Observations]) -> Observations:
@@ -174,13 +207,12 @@ def _concatenate(parts: Sequence[Observations]) -> Observations:
 
 
 def _lock_step_possible(settings: BatchSettings, force) -> bool:
-    return (settings.stm == "two-body" and not settings.solve_cr and not settings.consider_cr
-            and getattr(force, "ric_acceleration", None) is None)  # fmt: skip
+    return settings.stm == "two-body" and getattr(force, "ric_acceleration", None) is None
 
 
 def fit_batch_many(problems: Sequence[FitProblem], space_name: str, force, epoch: Epoch,
-                   settings: BatchSettings | None = None
-                   ) -> list[FitResult | EstimationError]:  # fmt: skip
+                   settings: BatchSettings | None = None, *,
+                   lock_step_min: int = LOCK_STEP_MIN) -> list[FitResult | EstimationError]:
     """Fit many objects at one epoch in lock-step (module docstring).
 
     Parameters
@@ -196,6 +228,8 @@ def fit_batch_many(problems: Sequence[FitProblem], space_name: str, force, epoch
         The estimates' shared epoch.
     settings : BatchSettings, optional
         Options of every fit.
+    lock_step_min : int
+        Evaluate together only while at least this many objects are active (>= 1).
 
     Returns
     -------
@@ -206,6 +240,8 @@ def fit_batch_many(problems: Sequence[FitProblem], space_name: str, force, epoch
     """
     started = time.perf_counter()
     settings = settings or BatchSettings()
+    if lock_step_min < 1:
+        raise EstimationError("lock_step_min must be >= 1", lock_step_min)
     out: list[FitResult | EstimationError | None] = [None] * len(problems)
     setups: dict[int, FitSetup] = {}
     for i, p in enumerate(problems):
@@ -218,7 +254,7 @@ def fit_batch_many(problems: Sequence[FitProblem], space_name: str, force, epoch
     if setups:
         if _lock_step_possible(settings, force):
             chunk = CARTESIAN_CHUNK if space_name == "cartesian" else None
-            evaluator: _OneByOne | _LockStep = _LockStep(setups, chunk)
+            evaluator: _OneByOne | _LockStep = _LockStep(setups, chunk, lock_step_min)
         else:
             evaluator = _OneByOne(setups)
         opts: dict[int, Optimiser] = {}

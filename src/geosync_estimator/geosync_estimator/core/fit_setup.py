@@ -265,8 +265,8 @@ class FitSetup:
         InsufficientDataError
             Fewer than ``MIN_OBSERVATIONS`` observations or all at one instant.
         EstimationError
-            Non-finite or non-elliptic starting state, bad a priori covariance, C_r without
-            SRP.
+            Non-finite or non-elliptic starting or a priori state, bad a priori covariance,
+            C_r without SRP.
 
         """
         settings = settings or BatchSettings()
@@ -288,8 +288,12 @@ class FitSetup:
         if apriori_covariance is not None:
             information[:6, :6] = _information(apriori_covariance)
             if apriori_cartesian is not None:
-                apriori[:6] = space.from_cartesian(t0, np.asarray(apriori_cartesian,
-                                                                  dtype=np.float64))  # fmt: skip
+                x_ap = np.asarray(apriori_cartesian, dtype=np.float64)
+                try:
+                    apriori[:6] = space.from_cartesian(t0, x_ap)
+                except ElementError as err:
+                    raise EstimationError("a priori state outside the state space",
+                                          x_ap) from err  # fmt: skip
         if settings.solve_cr and settings.cr_sigma is not None:
             information[layout.cr, layout.cr] = settings.cr_sigma**-2
         return cls(observations, settings, force, epoch, space, layout, step, t0, t_obs,

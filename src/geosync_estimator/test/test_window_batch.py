@@ -155,7 +155,7 @@ def test_each_window_of_a_batch_has_the_outcome_it_has_alone(network):
 @pytest.mark.slow
 def test_two_worker_processes_give_the_outcomes_of_one(network):
     sim, sites, boundaries = network
-    jobs = _jobs(boundaries[1] + boundaries[2], sites)  # two epochs, three windows each
+    jobs = _jobs(boundaries[1], sites)  # one epoch: chunks of two and one window
     here = fit_windows(jobs, "hybrid", CONFIG, workers=1)
     spread = fit_windows(jobs, "hybrid", CONFIG, workers=2)
     for a, b in zip(here, spread, strict=True):

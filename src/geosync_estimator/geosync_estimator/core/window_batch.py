@@ -19,7 +19,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import NDArray
 
 from geosync_propagator.core.elements import ElementError
 from geosync_propagator.core.forces import ForceModel
@@ -30,13 +30,12 @@ from .batch import (
     STATUS_DIVERGED,
     STATUS_INSUFFICIENT_DATA,
     STATUS_INTERNAL_ERROR,
-    BatchSettings,
     EstimationError,
     FitResult,
     InsufficientDataError,
-    fit_batch,
     force_cache_size,
 )
+from .catalogue_fit import FitProblem, fit_batch_many
 from .fit_workers import FitWorkers
 from .iod import circular_geo_iod
 from .measurements import Observations
@@ -361,30 +360,3 @@ def _fit_batch(jobs: list[WindowJob], space: str,
                 _fail(attempt, answer)
     seconds = time.perf_counter() - started
     return [replace(a.outcome, seconds=seconds) for a in attempts]
-
-
-# --- stand-in for engineer F's core.catalogue_fit (same API), until it is committed -------
-@dataclass(frozen=True)
-class FitProblem:
-    """One object of :func:`fit_batch_many` (``catalogue_fit.FitProblem``)."""
-
-    observations: Observations
-    initial_cartesian: ArrayLike
-    apriori_covariance: ArrayLike | None = None
-    apriori_cartesian: ArrayLike | None = None
-
-
-def fit_batch_many(problems: Sequence[FitProblem], space_name: str, force: ForceModel,
-                   epoch: Epoch, settings: BatchSettings | None = None
-                   ) -> list[FitResult | EstimationError]:
-    """``fit_batch`` of each problem (``catalogue_fit.fit_batch_many`` without lock-step)."""
-    answers: list[FitResult | EstimationError] = []
-    for p in problems:
-        try:
-            answers.append(fit_batch(p.observations, space_name, force, epoch,
-                                     p.initial_cartesian, settings,
-                                     apriori_covariance=p.apriori_covariance,
-                                     apriori_cartesian=p.apriori_cartesian))  # fmt: skip
-        except EstimationError as error:
-            answers.append(error)
-    return answers

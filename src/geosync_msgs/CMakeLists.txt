@@ -20,6 +20,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/CartesianState.msg"
   "msg/OrbitEstimate.msg"
   "msg/EphemerisPoint.msg"
+  "msg/Association.msg"
   "srv/PredictEphemeris.srv"
   "srv/PredictCatalogue.srv"
   DEPENDENCIES builtin_interfaces geometry_msgs std_msgs

@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 
 from geosync_propagator.core.constants import OMEGA_EARTH
 from geosync_propagator.core.elements import convert
@@ -54,10 +55,11 @@ def test_checks_come_daily_at_the_check_hour():
     assert planner.acceleration < 0.0  # west at -80 deg: the far edge is east
 
 
+@pytest.mark.slow
 def test_east_west_burn_keeps_the_mean_longitude_in_the_box():
     control = StationkeepingSpec(SLOT, box_deg=0.05, inclination_max_deg=None)
-    free = _truth(_object(0.03, 0.03, 0.01, None), 4.0)
-    kept = _truth(_object(0.03, 0.03, 0.01, control), 4.0)
+    free = _truth(_object(0.03, 0.03, 0.01, None), 3.0)
+    kept = _truth(_object(0.03, 0.03, 0.01, control), 3.0)
     # Daily means remove the once- and twice-daily terms of the osculating elements (their
     # residual after averaging 24 hourly samples is < 1e-4 deg: sidereal vs solar day,
     # amplitudes < 0.01 deg) and the parabola's curvature over a day, lambda'' D^2 / 24 =

@@ -8,7 +8,12 @@ Run 1 replays the bag uninterrupted. Run 2 replays it slowly, SIGKILLs the estim
 middle of the first night (once its /diagnostics show committed observations), starts it
 again on the same state_dir and replays the whole bag again. The restarted node must have
 restored what was committed, reject every restored observation as a duplicate (nothing
-counted twice), accept the rest, and produce the estimate of run 1.
+counted twice), accept the rest, and produce the estimates of run 1.
+
+In both window modes: "silence" (one window, the two nights, closed by close_nights) and
+"fixed" (daily periods: the second day's stamps close the first window, day 0 alone, and
+close_nights the second, days 0 and 1, fitted from the first's estimate), whose closed
+boundary and window bookkeeping must survive the kill too.
 """
 
 from __future__ import annotations
@@ -31,20 +36,24 @@ from geosync_sim_sensor.core.simulator import simulate, write_simulation
 #: bag seconds per wall second of the interrupted replay: a night of 8 h takes ~10 s, long
 #: enough to see committed observations in a 0.2 s diagnostics period and kill mid-night.
 SLOW_RATE = 3000.0
+#: estimator parameters and the estimates expected of the bag, per window mode
+MODES = {"silence": ({}, 1),
+         "fixed": ({"window_mode": json.dumps("fixed"), "close_latency": 0.0}, 2)}
 
 
 class _Graph:
     """estimator_node and bag_player_node processes on one bag, watched by a Supervisor."""
 
-    def __init__(self, context, bag: Path, state_dir: Path, log_dir: Path) -> None:
+    def __init__(self, context, bag: Path, state_dir: Path, log_dir: Path, mode: str) -> None:
         self.bag, self.state_dir, self.log_dir = bag, state_dir, log_dir
+        self.parameters, self.windows = MODES[mode]
         self.supervisor = Supervisor(context, [""])
         self.children: list[NodeProcess] = []
         self.starts = 0
 
     def _command(self, role: str, rate: float) -> list[str]:
         spec = GraphSpec(config_file("pipeline.yaml"), bag=self.bag, rate=rate, overrides={
-            "estimator": {**TWOBODY, "diagnostics_period": 0.2,
+            "estimator": {**TWOBODY, **self.parameters, "diagnostics_period": 0.2,
                           "state_dir": json.dumps(str(self.state_dir))}})
         return graph_commands(spec)[role]
 
@@ -63,11 +72,16 @@ class _Graph:
         assert self.supervisor.spin_until(done, timeout_s), f"{what}: {self.values()}"
 
     def fit(self, count: int) -> list:
-        """Wait until ``count`` observations were received, close the nights, get the fit."""
+        """Wait until ``count`` observations were received, close the nights, get the fits.
+
+        The estimates are returned in the order of their epochs.
+        """
         self.wait(lambda: self.values().get("received") == str(count), 60.0, "not received")
         self.supervisor.close_nights()
-        self.wait(lambda: len(self.supervisor.estimates) == 1, 120.0, "no estimate")
-        return [r.message for r in self.supervisor.estimates]
+        self.wait(lambda: len(self.supervisor.estimates) == self.windows, 120.0,
+                  "estimates missing")  # fmt: skip
+        return sorted((r.message for r in self.supervisor.estimates),
+                      key=lambda m: (m.header.stamp.sec, m.header.stamp.nanosec))
 
     def close(self) -> None:
         for child in self.children:
@@ -87,25 +101,27 @@ def _state(msg) -> np.ndarray:
 
 
 @pytest.mark.slow
-def test_a_killed_estimator_restarts_without_loss_and_fits_the_same(tmp_path, ros_context):
+@pytest.mark.parametrize("mode", list(MODES))
+def test_a_killed_estimator_restarts_without_loss_and_fits_the_same(tmp_path, ros_context,
+                                                                    mode):
     sim = simulate(scenario_from_dict(TWOBODY_SCENARIO))
     write_simulation(sim, tmp_path)
     bag, total = tmp_path / "bag", len(sim.observations)
 
     # --- run 1: uninterrupted --------------------------------------------------------------
-    graph = _Graph(ros_context, bag, tmp_path / "state1", tmp_path)
+    graph = _Graph(ros_context, bag, tmp_path / "state1", tmp_path, mode)
     try:
         graph.start("estimator")
         graph.start("source")
-        (reference,) = graph.fit(total)
+        references = graph.fit(total)
         first = graph.values()
         assert first["accepted"] == str(total) and first["rejected"] == "0", first
     finally:
         graph.close()
-    assert reference.converged, reference.message
+    assert all(r.converged for r in references), [r.message for r in references]
 
     # --- run 2: kill -9 in the middle of the first night, restart, replay again ------------
-    graph = _Graph(ros_context, bag, tmp_path / "state2", tmp_path)
+    graph = _Graph(ros_context, bag, tmp_path / "state2", tmp_path, mode)
     try:
         estimator = graph.start("estimator")
         player = graph.start("source", rate=SLOW_RATE)
@@ -117,7 +133,7 @@ def test_a_killed_estimator_restarts_without_loss_and_fits_the_same(tmp_path, ro
         graph.wait(lambda: bool(graph.values()), 60.0, "restarted node silent")
         restored = int(graph.values()["restored"])
         graph.start("source")  # the whole bag again, as fast as possible
-        (estimate,) = graph.fit(total)
+        estimates = graph.fit(total)
         values = graph.values()
     finally:
         graph.close()
@@ -139,13 +155,18 @@ def test_a_killed_estimator_restarts_without_loss_and_fits_the_same(tmp_path, ro
     # starts within ~100 km of the truth and converges quadratically) and cond < 1e6 this is
     # < 1e3 m * 1e6 * 400 * 2.2e-16 = 9e-5 m, and the state sum x + dx adds eps * |x| =
     # 9e-9 m: well inside 1 mm (and 1e-6 m/s, velocity ~ position * n, n = 7.3e-5 rad/s).
-    assert estimate.converged and estimate.observations_used == reference.observations_used
-    assert reference.condition_number < 1e6, reference.condition_number
-    difference = _state(estimate) - _state(reference)
-    print(f"condition number {reference.condition_number:.3g}; restarted vs uninterrupted: "
-          f"|dr| {np.linalg.norm(difference[:3]):.3g} m, "
-          f"|dv| {np.linalg.norm(difference[3:]):.3g} m/s")
-    assert np.linalg.norm(difference[:3]) < 1e-3
-    assert np.linalg.norm(difference[3:]) < 1e-6
-    assert reference.header.stamp == estimate.header.stamp
+    # Fixed mode's second window starts from (and is weighted towards) the first estimate:
+    # its inputs then differ by that 9e-5 m at most, which moves the least-squares solution
+    # (a weighted mean of a priori and data, weights <= 1) by no more, plus its own 9e-5 m.
+    assert len(estimates) == len(references)
+    for estimate, reference in zip(estimates, references, strict=True):
+        assert estimate.converged and estimate.observations_used == reference.observations_used
+        assert reference.condition_number < 1e6, reference.condition_number
+        difference = _state(estimate) - _state(reference)
+        print(f"condition number {reference.condition_number:.3g}; restarted vs "
+              f"uninterrupted: |dr| {np.linalg.norm(difference[:3]):.3g} m, "
+              f"|dv| {np.linalg.norm(difference[3:]):.3g} m/s")
+        assert np.linalg.norm(difference[:3]) < 1e-3
+        assert np.linalg.norm(difference[3:]) < 1e-6
+        assert reference.header.stamp == estimate.header.stamp
 

@@ -32,7 +32,8 @@ Parameters (SI units; see config/propagator.yaml):
   cr (1.38251), model (str, "hybrid"), step (s, 600.0), max_points (int, 10000),
   max_span (s, 2592000.0 = 30 days), max_concurrent_requests (int, 2), eop_file (str, "":
   the shipped table; a file that cannot be read or parsed refuses the start, exit code 2),
-  catalogue_step (s, 600.0: the Cowell RK5 step of catalogue predictions),
+  catalogue_method (str, "rk8") and catalogue_step (s, 1800.0): the Cowell fixed-step
+  method and grid step of catalogue predictions,
   max_catalogue_points (int, 1000000: objects x points of one PredictCatalogue answer,
   169 bytes each in the response).
 """
@@ -54,6 +55,7 @@ from geosync_propagator.cli_propagation import eop_lines
 from geosync_propagator.conversions import epoch_from_stamp, stamp_from_epoch
 from geosync_propagator.core.catalogue_prediction import CatalogueConfig, predict_catalogue
 from geosync_propagator.core.dynamics import MODEL_NAMES
+from geosync_propagator.core.integrators import FIXED_STEP_METHODS
 from geosync_propagator.core.observation import Site
 from geosync_propagator.core.prediction import (
     DEFAULT_REDUCTIONS,
@@ -132,8 +134,14 @@ class PropagatorNode(Node):
             integer=(1, 16))
         self._catalogue = CatalogueConfig(
             forces=config.forces, mass=config.mass, area=config.area, cr=config.cr,
+            method=self._declare("catalogue_method", CatalogueConfig.method,
+                                 f"fixed-step method of catalogue predictions, one of "
+                                 f"{tuple(FIXED_STEP_METHODS)}"),
             step=self._declare("catalogue_step", CatalogueConfig.step,
-                               "s, Cowell RK5 step of catalogue predictions", (1.0, 3600.0)))
+                               "s, Cowell grid step of catalogue predictions", (1.0, 7200.0)))
+        if self._catalogue.method not in FIXED_STEP_METHODS:
+            raise ValueError(f"parameter 'catalogue_method' ({self._catalogue.method!r}) is "
+                             f"not one of {tuple(FIXED_STEP_METHODS)}")
         self._max_catalogue_points = declare_checked(
             self, "max_catalogue_points", 1_000_000,
             "objects x points of one PredictCatalogue answer", integer=(1, 100_000_000))

@@ -32,6 +32,25 @@ def keplerian_state(a, e, i_deg, raan_deg, argp_deg, m_deg) -> np.ndarray:
     k = [a, e] + [math.radians(d) for d in (i_deg, raan_deg, argp_deg, m_deg)]
     return convert(k, "keplerian", "cartesian")
 
+N_GEO = math.sqrt(GM_DEFAULT / 42_164_172.0**3)  # rad/s, GEO mean motion
+
+
+def tableau_roundoff_factor(tableau, step: float) -> float:
+    """Round-off factor C of one step (position error <= C u h |v|, velocity C u h |a|).
+
+    Only summation orders differ between the paths (tensordot vs matmul): a sum of i terms
+    errs by <= (i - 1) u of the sum of their magnitudes (Higham eq. 3.5). The step sum
+    gives (s - 1) sum|b| u h |k|. A stage sum errs by (i - 1) sum_j |a_ij| u h |k| in the
+    stage state, which reaches y through sum|b| h times a rate: a stage velocity error
+    through the position rate, a stage position error through G (|G| <= 2 n^2); both are
+    the step sum's form times h n (n the GEO mean motion, ``N_GEO``), counted twice.
+    """
+    s = tableau.stages
+    b = float(np.sum(np.abs(tableau.b)))
+    worst = max((i - 1) * float(np.sum(np.abs(row))) for i, row in enumerate(tableau.a, 2))
+    return (s - 1) * b + 2 * b * worst * step * N_GEO
+
+
 # J2 = -sqrt(5) * C20 with the normalised EGM96 C20 = -4.84165371736e-4 (EGM96_deg20.gfc)
 J2_EGM96 = 1.0826266835531513e-3
 

@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 import pytest
+from propagator_support import tableau_roundoff_factor
 
 from geosync_propagator.core.batch_propagation import (
     BatchPropagationError,
@@ -18,7 +19,7 @@ from geosync_propagator.core.dynamics import SiderealClock, make_model
 from geosync_propagator.core.ephemeris import HermiteTrajectory
 from geosync_propagator.core.forces import ForceModel
 from geosync_propagator.core.gravity import SphericalHarmonicGravity, egm96_path, load_gfc
-from geosync_propagator.core.integrators import propagate
+from geosync_propagator.core.integrators import FIXED_STEP_METHODS, RK8, fixed_step, propagate
 from geosync_propagator.core.timescales import Epoch
 
 EPOCH0 = Epoch.from_utc_iso("2005-07-02T00:00:00Z")  # paper Table 1
@@ -62,37 +63,38 @@ def test_gravity_batch_equals_scalar_point_by_point() -> None:
     assert np.all(np.abs(batch - scalar) <= bound)
 
 
-def test_batch_equals_one_at_a_time() -> None:
-    step, n_steps = 600.0, 288  # 2 days
+@pytest.mark.parametrize(("method", "step", "n_steps"), [("rk5", 600.0, 288),
+                                                         ("rk8", 2880.0, 60)])  # fmt: skip
+def test_batch_equals_one_at_a_time(method: str, step: float, n_steps: int) -> None:
     states0 = _geo_states(4)
     force = ForceModel.from_spec(EPOCH0, FORCES, mass=1.0, area=1.0, cr=1.0)
-    times, batch = propagate_batch(force, states0, step, n_steps, mass=MASS, area=AREA, cr=CR)
+    times, batch = propagate_batch(force, states0, step, n_steps, mass=MASS, area=AREA, cr=CR,
+                                   method=method)  # fmt: skip
     assert batch.shape == (n_steps + 1, 4, 6)
     model = make_model("cartesian", SiderealClock(0.0))
-    # Only the stage combinations differ (tensordot vs matmul: 6-term sums of h k_i in
-    # another order; the force terms are the same operations, bit for bit). Per step that
-    # is eps_r = 6 u h |v| in position and eps_v = 6 u h |a| in velocity (|v| = 3.08 km/s,
+    # Only summation orders differ (tensordot vs matmul; tableau_roundoff_factor) and the batched
+    # force terms by round-off: the harmonics' term sum in another order (<= (2 T + 2) u of
+    # the terms' magnitudes, T = 72 for 4x4, each term below |a_J2| = 8.3e-6 m/s^2 at GEO)
+    # and the 3x3 rotations by matmul (3 u |r| in position, through a gravity gradient
+    # < 1e-12 s^-2: negligible); 3e-5 m/s^2 bounds every perturbation at GEO. Per step that
+    # is eps_r = C u h |v| in position and eps_v in velocity (|v| = 3.08 km/s,
     # |a| = 0.224 m/s^2 at GEO). An error made at t_j grows by the end T, Kepler STM, by
     # at most 1 + 1.5 n (T - t_j) (position) and 2/n + 1.5 (T - t_j) (velocity -> along-
     # track drift). Summed over the steps with the worst case T - t_j = T:
+    factor = tableau_roundoff_factor(FIXED_STEP_METHODS[method], step)
     span = step * n_steps
-    # The batched force terms may also differ from the scalar ones by round-off: the
-    # harmonics' term sum in another order (<= (2 T + 2) u of the terms' magnitudes, T = 72
-    # for 4x4, each term below |a_J2| = 8.3e-6 m/s^2 at GEO) and the 3x3 rotations by
-    # matmul (3 u |r| in position, through a gravity gradient < 1e-12 s^-2: negligible);
-    # 3e-5 m/s^2 bounds every perturbation at GEO (J2 + Moon + Sun + SRP).
     eps_force = (2 * 72 + 2) * U * 3e-5
-    eps_r, eps_v = 6 * U * step * 3.08e3, 6 * step * (U * 0.224 + eps_force)
+    eps_r, eps_v = factor * U * step * 3.08e3, factor * step * (U * 0.224 + eps_force)
     bound_r = n_steps * (eps_r * (1 + 1.5 * N_MEAN * span) + eps_v * (2 / N_MEAN + 1.5 * span))
     bound_v = 2 * N_MEAN * bound_r  # orbital motion: velocity error <= 2 n x position error
     for i in range(4):
         single = ForceModel.from_spec(EPOCH0, FORCES, mass=MASS[i], area=AREA[i], cr=CR[i])
-        reference = propagate(model, single, states0[i], times, step=step)
-        assert np.max(np.abs(batch[:, i, :3] - reference[:, :3])) <= bound_r  # ~1.4e-5 m
+        reference = propagate(model, single, states0[i], times, step=step, integrator=method)
+        assert np.max(np.abs(batch[:, i, :3] - reference[:, :3])) <= bound_r  # 0.2 / 6 mm
         assert np.max(np.abs(batch[:, i, 3:] - reference[:, 3:])) <= bound_v
     # the objects really feel their own A/m: SRP of 0.5 vs 0.005 m^2/kg moves them apart
     twin = np.repeat(states0[:1], 2, axis=0)
-    _, split = propagate_batch(force, twin, step, 144, mass=MASS[[0, 3]], area=AREA[[0, 3]],
+    _, split = propagate_batch(force, twin, 600.0, 144, mass=MASS[[0, 3]], area=AREA[[0, 3]],
                                cr=CR[[0, 3]])  # fmt: skip
     assert np.linalg.norm(split[-1, 0, :3] - split[-1, 1, :3]) > 1e3 * bound_r
 
@@ -110,14 +112,11 @@ def test_states_at_any_time_equal_hermite_trajectory() -> None:
     # node states differ by the propagation bound of test_batch_equals_one_at_a_time (72
     # steps here); the Hermite weights of positions are in [0, 1] and sum to 1, those of
     # velocities <= h/4, of accelerations <= h^2/100, and the node accelerations differ by
-    # a few u |a| (central term formed as -mu/r^3 r + a_D there, a_D - mu/r^3 r here):
-    # The batched force terms may also differ from the scalar ones by round-off: the
-    # harmonics' term sum in another order (<= (2 T + 2) u of the terms' magnitudes, T = 72
-    # for 4x4, each term below |a_J2| = 8.3e-6 m/s^2 at GEO) and the 3x3 rotations by
-    # matmul (3 u |r| in position, through a gravity gradient < 1e-12 s^-2: negligible);
-    # 3e-5 m/s^2 bounds every perturbation at GEO (J2 + Moon + Sun + SRP).
+    # a few u |a| (central term formed as -mu/r^3 r + a_D there, a_D - mu/r^3 r here); the
+    # per-step round-off as in test_batch_equals_one_at_a_time:
+    factor = tableau_roundoff_factor(FIXED_STEP_METHODS["rk5"], step)
     eps_force = (2 * 72 + 2) * U * 3e-5
-    eps_r, eps_v = 6 * U * step * 3.08e3, 6 * step * (U * 0.224 + eps_force)
+    eps_r, eps_v = factor * U * step * 3.08e3, factor * step * (U * 0.224 + eps_force)
     bound_r = n_steps * (eps_r * (1 + 1.5 * N_MEAN * span) + eps_v * (2 / N_MEAN + 1.5 * span))
     bound_v = 2 * N_MEAN * bound_r
     bound = 2 * (bound_r + step / 4 * bound_v + step**2 / 100 * 8 * U * 0.224)
@@ -128,6 +127,16 @@ def test_states_at_any_time_equal_hermite_trajectory() -> None:
     with pytest.raises(BatchPropagationError):
         propagate_batch_at(force, states0, step, [-1.0], mass=MASS[:3], area=AREA[:3],
                            cr=CR[:3])  # fmt: skip
+
+
+def test_rk8_is_eighth_order() -> None:
+    # quadrature y' = p t^(p-1) on [0, 1]: an order-8 method is exact for p <= 8 (round-off:
+    # 4 steps x 12 stages of terms below |b| 5.8 -> 300 u), not for p = 9
+    for power, exact in ((8, True), (9, False)):
+        _, y = fixed_step(lambda t, _y, p=power: np.array([p * t ** (p - 1)]), 0.0, [0.0], 0.25,
+                          4, tableau=RK8)  # fmt: skip
+        error = abs(y[-1, 0] - 1.0)
+        assert (error <= 300 * U) if exact else (error > 1e-9)
 
 
 def test_single_object_and_every() -> None:

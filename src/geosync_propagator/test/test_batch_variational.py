@@ -7,6 +7,7 @@ import math
 
 import numpy as np
 import pytest
+from propagator_support import tableau_roundoff_factor
 
 from geosync_propagator.core.batch_epochs import propagate_to_epoch
 from geosync_propagator.core.batch_propagation import (
@@ -21,6 +22,7 @@ from geosync_propagator.core.constants import A_GEO, GM_DEFAULT
 from geosync_propagator.core.dynamics import SiderealClock, make_model
 from geosync_propagator.core.ephemeris import FD_DELTA, transition_matrices
 from geosync_propagator.core.forces import ForceModel
+from geosync_propagator.core.integrators import RK5
 from geosync_propagator.core.timescales import Epoch
 
 EPOCH0 = Epoch.from_utc_iso("2005-07-02T00:00:00Z")  # no GEO eclipses in July
@@ -47,10 +49,11 @@ def _geo_states(n: int) -> np.ndarray:
 
 def _roundoff(step: float, n_steps: int) -> float:
     """m: bound on a propagation's position round-off (test_batch_propagation's argument:
-    6 u h |v| and 6 h (u |a| + force-term round-off) per step, grown by the Kepler STM)."""
+    C u h |v| and C h (u |a| + force-term round-off) per step, grown by the Kepler STM)."""
     span = step * n_steps
-    eps_r = 6 * U * step * 3.08e3
-    eps_v = 6 * step * (U * 0.224 + (2 * 72 + 2) * U * 3e-5)
+    factor = tableau_roundoff_factor(RK5, step)
+    eps_r = factor * U * step * 3.08e3
+    eps_v = factor * step * (U * 0.224 + (2 * 72 + 2) * U * 3e-5)
     return n_steps * (eps_r * (1 + 1.5 * N_MEAN * span) + eps_v * (2 / N_MEAN + 1.5 * span))
 
 

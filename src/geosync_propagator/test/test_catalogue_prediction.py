@@ -11,6 +11,7 @@ import pytest
 
 from geosync_propagator.core.angle_rates import angle_rates
 from geosync_propagator.core.catalogue_prediction import (
+    CatalogueConfig,
     CataloguePredictionError,
     predict_catalogue,
 )
@@ -36,6 +37,8 @@ U = np.finfo(np.float64).eps / 2
 N_MEAN = math.sqrt(GM_DEFAULT / A_GEO**3)
 RHO_MIN = 3.58e7  # m, GEO seen from the ground
 STEP = 600.0
+# the Predictor's Cartesian model with its integrator (RK5) and step
+RK5_CONFIG = CatalogueConfig(method="rk5", step=STEP)
 # Epochs on the grid start - k 600 s, before start: both propagations then run the same
 # RK5 steps, so the states agree to round-off: test_batch_propagation's bound for <= 1 day,
 # 1.4e-5 m / 2 (288 -> 144 steps, linear in the step count and quadratic in the span: < 1e-5)
@@ -74,7 +77,7 @@ def _reference(orbit: OrbitState, epochs, radec=None):
 
 def test_azel_and_sigmas_equal_the_one_object_predictor() -> None:
     orbits = _orbits()
-    cp = predict_catalogue(orbits, SITE, START, 300.0, 13)
+    cp = predict_catalogue(orbits, SITE, START, 300.0, 13, config=RK5_CONFIG)
     assert cp.angles.shape == (3, 13, 2) and cp.covariance.shape == (3, 13, 4, 4)
     assert np.array_equal(cp.ages, np.array([START - o.epoch for o in orbits]))
     for i, orbit in enumerate(orbits):
@@ -91,7 +94,8 @@ def test_azel_and_sigmas_equal_the_one_object_predictor() -> None:
 
 def test_radec_sigmas_and_rates_equal_the_predictor() -> None:
     orbits = _orbits()
-    cp = predict_catalogue(orbits, SITE, START, 300.0, 7, angle_type="RADEC", frame="EME2000")
+    cp = predict_catalogue(orbits, SITE, START, 300.0, 7, angle_type="RADEC", frame="EME2000",
+                           config=RK5_CONFIG)
     for i, orbit in enumerate(orbits):
         p = _reference(orbit, cp.epochs, ("astrometric", "EME2000"))
         assert np.max(np.abs(cp.angles[i] - p.radec.values())) <= ANGLE_TOL
@@ -107,7 +111,7 @@ def test_radec_sigmas_and_rates_equal_the_predictor() -> None:
 
 def test_azel_rates_equal_time_differences_of_the_predictor() -> None:
     orbits = _orbits()[1:2]
-    cp = predict_catalogue(orbits, SITE, START, 1800.0, 5)
+    cp = predict_catalogue(orbits, SITE, START, 1800.0, 5, config=RK5_CONFIG)
     delta = 5.0  # s
     for k, epoch in enumerate(cp.epochs):
         p = _reference(orbits[0], [epoch + -delta, epoch + delta])

@@ -1,12 +1,12 @@
 """N objects at N different epochs brought to one epoch together, with their STMs.
 
-Each object first takes one RK5 step of its own length onto the grid ``t_target - k h``
+Each object first takes one Runge-Kutta step of its own length onto the grid ``t_target - k h``
 (shorter than h; stage times and environment per object, ``batch_propagation``'s
 per-object ``BatchEnvironment``), then rides that grid with every other object that has
 joined it: at grid step k only the objects whose epoch lies beyond ``t_target -/+ k h``
 are advanced, so the state-independent environment of a grid stage is computed once for
 all of them. Objects newer than ``t_target`` are taken backwards the same way. Each
-object sees exactly the RK5 method of its own ``propagate_batch`` run from its epoch on
+object sees exactly the Runge-Kutta method of its own ``propagate_batch`` run from its epoch on
 its own grid, apart from where its grid lies: the truncation error is the same order.
 """
 
@@ -21,12 +21,13 @@ from geosync_propagator.core.batch_propagation import (
     BatchPropagationError,
     batch_environment,
     batch_rates,
-    rk5_step_batch,
+    fixed_step_tableau,
+    rk_step_batch,
     srp_parameters,
 )
 from geosync_propagator.core.batch_variational import variational_rates
 from geosync_propagator.core.forces import ForceModel
-from geosync_propagator.core.integrators import RK5_C, rk5_stage_times
+from geosync_propagator.core.integrators import ButcherTableau, stage_times
 
 __all__ = ["propagate_to_epoch"]
 
@@ -43,6 +44,7 @@ def propagate_to_epoch(
     mass: ArrayLike | None = None,
     area: ArrayLike | None = None,
     cr: ArrayLike | None = None,
+    method: str = "rk5",
 ) -> tuple[F64, F64]:
     """GCRF states (N, 6) at ``t_target`` and ``Phi(t_target, t_i)`` (N, 6, 6).
 
@@ -59,6 +61,8 @@ def propagate_to_epoch(
     step : float
         Grid step h > 0, s.
     mass, area, cr : array_like, scalar or (N,), optional
+        As ``propagate_batch``.
+    method : {"rk5", "rk8"}
         As ``propagate_batch``.
 
     Raises
@@ -78,6 +82,7 @@ def propagate_to_epoch(
         raise BatchPropagationError("step must be positive and finite", step)
     if force.ric_acceleration is not None:
         raise BatchPropagationError("RIC accelerations are not supported", force.ric_acceleration)
+    tableau = fixed_step_tableau(method)
     n = t.size
     cram = srp_parameters(force, mass, area, cr, n)
     phi = np.broadcast_to(np.eye(6), (n, 6, 6)).copy()
@@ -85,12 +90,13 @@ def propagate_to_epoch(
         group = np.flatnonzero(t <= t_target) if sign > 0 else np.flatnonzero(t > t_target)
         if group.size:
             y[group], phi[group] = _to_target(force, y[group], t[group], t_target, sign * h,
-                                              None if cram is None else cram[group])  # fmt: skip
+                                              None if cram is None else cram[group],
+                                              tableau)  # fmt: skip
     return y, phi
 
 
 def _to_target(force: ForceModel, y: F64, t: F64, t_target: float, h: float,
-               cram: F64 | None) -> tuple[F64, F64]:  # fmt: skip
+               cram: F64 | None, tableau: ButcherTableau) -> tuple[F64, F64]:  # fmt: skip
     """One group, all on the side of ``t_target`` that ``h`` (signed) walks from."""
     joins = np.floor((t_target - t) / h + 1e-12).astype(int)  # whole grid steps left
     joins = np.maximum(joins, 0)
@@ -103,26 +109,26 @@ def _to_target(force: ForceModel, y: F64, t: F64, t_target: float, h: float,
     grid0 = t_target - k_max * h
     node = grid0 + (k_max - joins) * h  # each object's first grid node, the loop's floats
     first = node - t  # the alignment steps, |first| < |h|
-    stage_times = t[None, :] + RK5_C[:, None] * first[None, :]  # (6, N)
-    force.prepare(stage_times.ravel())
+    first_times = t[None, :] + tableau.c[:, None] * first[None, :]  # (stages, N)
+    force.prepare(first_times.ravel())
 
     def rates(times, pieces: tuple[F64, ...], cram=cram) -> tuple[F64, ...]:
         env = batch_environment(force, times)
         x = pieces[0]
         return batch_rates(force, env, x, cram), variational_rates(force, env, pieces[1], x[:, :3])
 
-    y, phi = rk5_step_batch(rates, list(stage_times), first, (y, phi))
+    y, phi = rk_step_batch(rates, list(first_times), first, (y, phi), tableau)
     for j in range(1, k_max + 1):  # grid step from grid0 + (j-1) h to grid0 + j h
         active = int(np.count_nonzero(joins >= k_max - j + 1))
-        times = rk5_stage_times(grid0, h, 1, j - 1)[0]
+        times = stage_times(grid0, h, 1, j - 1, tableau)[0]
         force.prepare(times)
         sub_cram = None if cram is None else cram[:active]
 
         def sub_rates(s, p, sub_cram=sub_cram) -> tuple[F64, ...]:
             return rates(s, p, sub_cram)
 
-        y[:active], phi[:active] = rk5_step_batch(sub_rates, times.tolist(), h,
-                                                  (y[:active], phi[:active]))  # fmt: skip
+        y[:active], phi[:active] = rk_step_batch(sub_rates, times.tolist(), h,
+                                                 (y[:active], phi[:active]), tableau)  # fmt: skip
     inverse = np.empty_like(order)
     inverse[order] = np.arange(n)
     return y[inverse], phi[inverse]

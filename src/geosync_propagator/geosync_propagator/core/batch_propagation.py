@@ -1,12 +1,12 @@
-"""Vectorised multi-object Cowell propagation on one shared fixed-step RK5 grid.
+"""Vectorised multi-object Cowell propagation on one shared fixed-step Runge-Kutta grid.
 
 N objects (GCRF Cartesian states, shape (N, 6), m and m/s; SI seconds, TT, after the force
-model's ``epoch0``) advance together on the Dormand-Prince fifth-order fixed-step grid of
-``integrators.rk5_fixed``. The state-independent environment (GCRF -> ITRF rotation, DE421
-Sun and Moon) comes from the ``ForceModel`` itself (its ``prepare`` / ``environment``, so it
-is the same physics and the same floats) once per stage time for all objects; the state-
-dependent forces are evaluated across objects with numpy, mirroring the scalar code term by
-term and in the same operation order:
+model's ``epoch0``) advance together on the fixed-step grid of ``integrators.fixed_step``
+(Dormand-Prince fifth order, ``rk5``; or DOP853's eighth order, ``method="rk8"``). The
+state-independent environment (GCRF -> ITRF rotation, DE421 Sun and Moon) comes from the
+``ForceModel`` itself (its ``prepare`` / ``environment``, so it is the same physics and the
+same floats) once per stage time for all objects; the state-dependent forces are evaluated
+across objects with numpy, mirroring the scalar code term by term:
 
 * the central term ``-mu r/|r|^3`` (``dynamics.CartesianModel``);
 * the harmonics of ``ForceModel.gravity`` (``gravity_acceleration_batch``: the V/W
@@ -52,10 +52,11 @@ from geosync_propagator.core.ephemeris import quintic_hermite
 from geosync_propagator.core.forces import ForceModel
 from geosync_propagator.core.gravity import SphericalHarmonicGravity
 from geosync_propagator.core.integrators import (
+    FIXED_STEP_METHODS,
     PREPARE_BLOCK_STEPS,
-    RK5_A,
-    RK5_B,
-    rk5_stage_times,
+    RK5,
+    ButcherTableau,
+    stage_times,
 )
 
 __all__ = [
@@ -68,7 +69,8 @@ __all__ = [
     "gravity_acceleration_batch",
     "propagate_batch",
     "propagate_batch_at",
-    "rk5_step_batch",
+    "fixed_step_tableau",
+    "rk_step_batch",
     "srp_parameters",
     "srp_acceleration_batch",
     "third_body_batch",
@@ -252,25 +254,28 @@ def batch_derivatives(
     return batch_rates(force, batch_environment(force, t), states, cr_area_over_mass)
 
 
-def rk5_step_batch(
+def rk_step_batch(
     rates: Callable[[float | F64, tuple[F64, ...]], tuple[F64, ...]],
-    stage_times: Sequence[float] | Sequence[F64],
+    times: Sequence[float] | Sequence[F64],
     step: float | F64,
     pieces: tuple[F64, ...],
+    tableau: ButcherTableau = RK5,
 ) -> tuple[F64, ...]:
-    """One Dormand-Prince fifth-order step (``integrators.rk5_fixed``'s) of ``pieces``.
+    """One Runge-Kutta step (``integrators.fixed_step``'s, ``tableau``) of ``pieces``.
 
     Parameters
     ----------
     rates : callable
         ``rates(t, pieces) -> derivatives`` (same shapes), e.g. states (N, 6) and STMs
         (N, 6, 6) with objects on the first axis.
-    stage_times : sequence of 6
+    times : sequence of ``tableau.stages``
         The stage times, s: floats (one grid for all) or arrays (N,) (one per object).
     step : float or ndarray (N,)
         h, s: one for all, or per object.
     pieces : tuple of ndarray
         The values at the start of the step.
+    tableau : ButcherTableau
+        The method (``integrators.RK5`` or ``RK8``).
 
     """
 
@@ -288,10 +293,19 @@ def rk5_step_batch(
             out.append(p + total)
         return tuple(out)
 
-    k = [rates(stage_times[0], pieces)]
-    for i in range(1, 6):
-        k.append(rates(stage_times[i], combine(RK5_A[i - 1], k)))
-    return combine(RK5_B, k)
+    k = [rates(times[0], pieces)]
+    for i in range(1, tableau.stages):
+        k.append(rates(times[i], combine(tableau.a[i - 1], k)))
+    return combine(tableau.b, k)
+
+
+def fixed_step_tableau(method: str) -> ButcherTableau:
+    """Return the tableau of a fixed-step method name (``"rk5"``, ``"rk8"``); else refuse."""
+    tableau = FIXED_STEP_METHODS.get(method)
+    if tableau is None:
+        raise BatchPropagationError(f"method must be one of {tuple(FIXED_STEP_METHODS)}",
+                                    method)  # fmt: skip
+    return tableau
 
 
 def srp_parameters(force: ForceModel, mass, area, cr, n: int) -> F64 | None:
@@ -327,6 +341,7 @@ def propagate_batch(
     every: int = 1,
     prepare_block: int = PREPARE_BLOCK_STEPS,
     stm: bool = False,
+    method: str = "rk5",
 ) -> tuple[F64, F64] | tuple[F64, F64, F64]:
     """Propagate N objects together with Cowell's equations and fixed-step RK5.
 
@@ -348,10 +363,12 @@ def propagate_batch(
     every : int
         Output every ``every`` steps (the initial states are always output).
     prepare_block : int
-        Steps whose environment is prepared in one vectorised pass (as ``rk5_fixed``).
+        Steps whose environment is prepared in one vectorised pass (as ``fixed_step``).
     stm : bool
         Also integrate the variational equations (``batch_variational``) on the same
         stages and return the state transition matrices.
+    method : {"rk5", "rk8"}
+        Fixed-step method (``integrators.FIXED_STEP_METHODS``).
 
     Returns
     -------
@@ -366,7 +383,7 @@ def propagate_batch(
     ------
     BatchPropagationError
         For a bad shape, non-finite state, bad step or counts, missing or non-positive
-        SRP parameters, or a force model with a RIC acceleration.
+        SRP parameters, an unknown method, or a force model with a RIC acceleration.
 
     """
     y = np.array(states0, dtype=np.float64)
@@ -382,6 +399,7 @@ def propagate_batch(
                                     (n_steps, every, prepare_block))  # fmt: skip
     if force.ric_acceleration is not None:
         raise BatchPropagationError("RIC accelerations are not supported", force.ric_acceleration)
+    tableau = fixed_step_tableau(method)
     n = y.shape[0]
     cram = srp_parameters(force, mass, area, cr, n)
     n_out = n_steps // every + 1
@@ -397,8 +415,9 @@ def propagate_batch(
 
     for j in range(1, n_steps + 1):
         if (j - 1) % prepare_block == 0:
-            force.prepare(rk5_stage_times(t0, h, min(prepare_block, n_steps - j + 1), j - 1))
-        pieces = rk5_step_batch(rates, rk5_stage_times(t0, h, 1, j - 1)[0].tolist(), h, pieces)
+            force.prepare(stage_times(t0, h, min(prepare_block, n_steps - j + 1), j - 1, tableau))
+        times = stage_times(t0, h, 1, j - 1, tableau)[0].tolist()
+        pieces = rk_step_batch(rates, times, h, pieces, tableau)
         if j % every == 0:
             for record, p in zip(out, pieces, strict=True):
                 record[j // every] = p
@@ -410,7 +429,8 @@ class BatchTrajectory:
 
     :func:`propagate_batch` (``step`` > 0) over ``n_steps``, then the quintic Hermite of
     ``ephemeris.HermiteTrajectory`` inside each step (position, velocity and Cowell
-    acceleration at both ends; error ``h^6/46080 |r^(6)|``, 6e-6 m at GEO for 600 s). With
+    acceleration at both ends; error ``h^6/46080 |r^(6)| ~ (n h)^6 r / 46080``: 6e-6 m at
+    GEO for 600 s, 4.4e-3 m for 1800 s). With
     ``stm`` the transition matrices ride along: their position rows have the velocity rows
     as first and ``G Phi_r`` (``batch_variational``) as second derivative, so the same
     interpolant with the same relative error serves them.
@@ -425,19 +445,21 @@ class BatchTrajectory:
         Grid steps (covers ``[t0, t0 + n_steps h]``), >= 1.
     stm : bool
         Also ``Phi(t, t0)``.
+    method : {"rk5", "rk8"}
+        As :func:`propagate_batch`.
 
     """
 
     def __init__(self, force: ForceModel, states0: ArrayLike, step: float, n_steps: int, *,
                  t0: float = 0.0, mass: ArrayLike | None = None,
                  area: ArrayLike | None = None, cr: ArrayLike | None = None,
-                 stm: bool = False) -> None:  # fmt: skip
+                 stm: bool = False, method: str = "rk5") -> None:  # fmt: skip
         if not (math.isfinite(float(step)) and step > 0.0) or n_steps < 1:
             raise BatchPropagationError("need a positive finite step and n_steps >= 1",
                                         (step, n_steps))  # fmt: skip
         self.t0, self.step, self.n_steps, self.stm = float(t0), float(step), n_steps, stm
         result = propagate_batch(force, states0, self.step, n_steps, t0=t0, mass=mass,
-                                 area=area, cr=cr, stm=stm)  # fmt: skip
+                                 area=area, cr=cr, stm=stm, method=method)  # fmt: skip
         self.nodes, self.states = result[0], result[1]
         n = self.states.shape[1]
         cram = srp_parameters(force, mass, area, cr, n)

@@ -22,7 +22,7 @@ the velocity, and ``G = d a / d r`` (N, 3, 3), s^-2, is the sum of
   2.5e-12 s^-2, 2e-4 relative, for those minutes only: negligible for covariance mapping,
   stated here because it is not zero.
 
-Integrated with the states by the same RK5 stages (``batch_propagation.rk5_step_batch``),
+Integrated with the states by the same Runge-Kutta stages (``batch_propagation.rk_step_batch``),
 the result is the derivative of the discrete RK5 map itself up to the error of ``G``
 (internal differentiation: an explicit Runge-Kutta method commutes with linearisation).
 """

@@ -8,7 +8,7 @@ tracklet association (issue 12) need, in one vectorised run:
 
 1. every estimate is brought to ``start`` with its STM (``batch_epochs``), the covariance
    with it: ``P(start) = Phi P Phi^T``;
-2. all objects are propagated together on one Cowell RK5 grid with their STMs
+2. all objects are propagated together on one Cowell grid (RK8 by default) with their STMs
    (``batch_propagation.BatchTrajectory``, quintic Hermite between nodes);
 3. at each output time the angles, rates and their Jacobian ``H`` (4 x 6) follow from
    ``observation``'s light-time model (``angle_rates``), with the state at the transmit
@@ -69,9 +69,13 @@ class CatalogueConfig:
         ``ForceModel.from_spec`` spelling.
     mass, area, cr : float
         kg, m^2, -: the SRP parameters of every object (the estimates carry none).
+    method : {"rk8", "rk5"}
+        Fixed-step method of the Cowell grid (``integrators.FIXED_STEP_METHODS``).
     step : float
-        s, Cowell RK5 grid step. 600 s: 0.33 m from a 60 s run after 2 days at GEO
-        (bench/bench_catalogue_propagation.py), far below any estimate's uncertainty.
+        s, grid step. RK8 at 1800 s: 2e-4 m from a 60 s run after 2 days at GEO (RK5 at
+        600 s: 0.33 m; bench/bench_catalogue_propagation.py), and the quintic Hermite
+        between nodes errs by ``(n h)^6 r / 46080`` = 4e-3 m: far below any estimate's
+        uncertainty.
 
     """
 
@@ -79,7 +83,8 @@ class CatalogueConfig:
     mass: float = DEFAULT_MASS
     area: float = DEFAULT_AREA
     cr: float = DEFAULT_CR
-    step: float = 600.0
+    method: str = "rk8"
+    step: float = 1800.0
 
 
 @dataclass(frozen=True)
@@ -210,7 +215,7 @@ def predict_catalogue(
            area, "cr": cfg.cr if cr is None else cr}  # fmt: skip
     ages = np.array([start - o.epoch for o in orbits])
     x0, phi0 = propagate_to_epoch(force, np.array([o.state for o in orbits]), -ages, 0.0,
-                                  cfg.step, **srp)  # fmt: skip
+                                  cfg.step, method=cfg.method, **srp)  # fmt: skip
     has_cov = np.array([o.covariance is not None for o in orbits])
     p0 = np.zeros((n, 6, 6))
     for i, o in enumerate(orbits):
@@ -218,7 +223,8 @@ def predict_catalogue(
             p0[i] = phi0[i] @ o.covariance @ phi0[i].T
     t = np.arange(count) * float(step)
     n_steps = max(1, math.ceil(t[-1] / cfg.step - 1e-12))
-    trajectory = BatchTrajectory(force, x0, cfg.step, n_steps, stm=True, **srp)
+    trajectory = BatchTrajectory(force, x0, cfg.step, n_steps, stm=True, method=cfg.method,
+                                 **srp)
     epochs = [start + x for x in t.tolist()]
     shape = (n, count)
     angles, rates = np.empty((*shape, 2)), np.empty((*shape, 2))

@@ -6,6 +6,12 @@ no error control: six stages per step (the seventh, FSAL stage only serves the e
 fourth-order estimate and is not needed). The paper uses "a fifth-order Runge-Kutta
 fixed-step integrator" without naming the tableau.
 
+``rk8``: the eighth-order solution of DOP853 (Hairer, Norsett & Wanner, *Solving Ordinary
+Differential Equations I*, 2nd ed., sec. II.10; Hairer's ``dop853.f``; the coefficients are
+those of scipy's ``dop853_coefficients``, pasted as floats) as a fixed-step method: 12
+stages per step, no error control. At GEO with Cowell's equations it reaches a given
+accuracy with far fewer force evaluations than ``rk5`` (bench/bench_catalogue_propagation.py).
+
 ``dop853``: scipy ``solve_ivp(method="DOP853")`` (Hairer, Norsett & Wanner, 8th order with
 adaptive steps) with tight tolerances; absolute tolerances are given in metres and mapped
 to each state space through the model's ``atol_scale`` (metres per unit of each element).
@@ -15,6 +21,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -38,8 +45,57 @@ RK5_A = (
 RK5_B = np.array([35.0 / 384.0, 0.0, 500.0 / 1113.0, 125.0 / 192.0, -2187.0 / 6784.0,
                11.0 / 84.0])  # fmt: skip
 
+# DOP853, the 12 stages of the eighth-order solution (module docstring).
+RK8_C = np.array([0.0, 0.05260015195876773, 0.0789002279381516, 0.1183503419072274,
+                  0.2816496580927726, 0.3333333333333333, 0.25, 0.3076923076923077,
+                  0.6512820512820513, 0.6, 0.8571428571428571, 1.0])  # fmt: skip
+RK8_A = (
+    np.array([0.05260015195876773]),
+    np.array([0.0197250569845379, 0.0591751709536137]),
+    np.array([0.02958758547680685, 0.0, 0.08876275643042054]),
+    np.array([0.2413651341592667, 0.0, -0.8845494793282861, 0.924834003261792]),
+    np.array([0.037037037037037035, 0.0, 0.0, 0.17082860872947386, 0.12546768756682242]),
+    np.array([0.037109375, 0.0, 0.0, 0.17025221101954405, 0.06021653898045596,
+              -0.017578125]),
+    np.array([0.03709200011850479, 0.0, 0.0, 0.17038392571223998, 0.10726203044637328,
+              -0.015319437748624402, 0.008273789163814023]),
+    np.array([0.6241109587160757, 0.0, 0.0, -3.3608926294469414, -0.868219346841726,
+              27.59209969944671, 20.154067550477894, -43.48988418106996]),
+    np.array([0.47766253643826434, 0.0, 0.0, -2.4881146199716677, -0.590290826836843,
+              21.230051448181193, 15.279233632882423, -33.28821096898486,
+              -0.020331201708508627]),
+    np.array([-0.9371424300859873, 0.0, 0.0, 5.186372428844064, 1.0914373489967295,
+              -8.149787010746927, -18.52006565999696, 22.739487099350505, 2.4936055526796523,
+              -3.0467644718982196]),
+    np.array([2.273310147516538, 0.0, 0.0, -10.53449546673725, -2.0008720582248625,
+              -17.9589318631188, 27.94888452941996, -2.8589982771350235, -8.87285693353063,
+              12.360567175794303, 0.6433927460157636]),
+)  # fmt: skip
+RK8_B = np.array([0.054293734116568765, 0.0, 0.0, 0.0, 0.0, 4.450312892752409,
+                  1.8915178993145003, -5.801203960010585, 0.3111643669578199,
+                  -0.1521609496625161, 0.20136540080403034, 0.04471061572777259])  # fmt: skip
+
+
+@dataclass(frozen=True)
+class ButcherTableau:
+    """An explicit Runge-Kutta method: nodes ``c`` (s,), rows of ``a``, weights ``b`` (s,)."""
+
+    c: NDArray[np.float64]
+    a: tuple[NDArray[np.float64], ...]
+    b: NDArray[np.float64]
+
+    @property
+    def stages(self) -> int:
+        """Evaluations of f per step."""
+        return self.c.size
+
+
+RK5 = ButcherTableau(RK5_C, RK5_A, RK5_B)
+RK8 = ButcherTableau(RK8_C, RK8_A, RK8_B)
+FIXED_STEP_METHODS = {"rk5": RK5, "rk8": RK8}
+
 RK5_STAGES = 6  # evaluations of f per ``rk5_fixed`` step
-INTEGRATORS = ("rk5", "dop853")
+INTEGRATORS = ("rk5", "rk8", "dop853")
 RTOL_REFERENCE = 3e-14  # -, DOP853 relative tolerance (scipy floors rtol at 100 eps)
 ATOL_REFERENCE_M = 1e-9  # m, DOP853 absolute tolerance (position-equivalent)
 
@@ -47,16 +103,21 @@ ATOL_REFERENCE_M = 1e-9  # m, DOP853 absolute tolerance (position-equivalent)
 PREPARE_BLOCK_STEPS = 256  # steps per ``prepare`` call in ``rk5_fixed`` (1536 stage times)
 
 
-def rk5_stage_times(
-    t0: float, step: float, n_steps: int, first: int = 0
+def stage_times(
+    t0: float, step: float, n_steps: int, first: int = 0, tableau: ButcherTableau = RK5
 ) -> NDArray[np.float64]:
-    """Return the times (n_steps, 6), s, at which ``rk5_fixed`` evaluates ``f``, exactly.
+    """Return the times (n_steps, stages), s, at which :func:`fixed_step` evaluates ``f``.
 
     Row m is step ``j = first + m + 1``: ``t0 + (j-1) h + c_i h``, computed with the loop's
     expressions (so the floats are identical to the loop's).
     """
     h = float(step)
-    return (t0 + np.arange(first, first + n_steps) * h)[:, None] + (RK5_C * h)[None, :]
+    return (t0 + np.arange(first, first + n_steps) * h)[:, None] + (tableau.c * h)[None, :]
+
+
+def rk5_stage_times(t0: float, step: float, n_steps: int, first: int = 0) -> NDArray[np.float64]:
+    """:func:`stage_times` of ``rk5_fixed`` (n_steps, 6), s."""
+    return stage_times(t0, step, n_steps, first, RK5)
 
 
 def rk5_fixed(
@@ -64,13 +125,22 @@ def rk5_fixed(
     prepare: Callable[[NDArray[np.float64]], object] | None = None,
     prepare_block: int = PREPARE_BLOCK_STEPS,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:  # fmt: skip
-    """Fixed-step Dormand-Prince fifth-order integration.
+    """Fixed-step Dormand-Prince fifth-order integration: :func:`fixed_step` with ``RK5``."""
+    return fixed_step(f, t0, y0, step, n_steps, every, prepare, prepare_block, RK5)
+
+
+def fixed_step(
+    f: RHS, t0: float, y0: ArrayLike, step: float, n_steps: int, every: int = 1,
+    prepare: Callable[[NDArray[np.float64]], object] | None = None,
+    prepare_block: int = PREPARE_BLOCK_STEPS, tableau: ButcherTableau = RK5,
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:  # fmt: skip
+    """Fixed-step explicit Runge-Kutta integration with ``tableau`` (``RK5`` or ``RK8``).
 
     Parameters
     ----------
     f : callable
-        ``f(t, y) -> dy/dt`` with y of shape (n,). Called ``RK5_STAGES`` times per step in
-        step order, the first of each step at the step's start time and state exactly
+        ``f(t, y) -> dy/dt`` with y of shape (n,). Called ``tableau.stages`` times per step
+        in step order, the first of each step at the step's start time and state exactly
         (callers may keep that evaluation as the derivative at that node).
     t0 : float
         Initial time (s).
@@ -84,12 +154,14 @@ def rk5_fixed(
         Output every ``every`` steps (the initial state is always output).
     prepare : callable, optional
         Called before each block of ``prepare_block`` steps with that block's stage
-        times, ``rk5_stage_times(t0, step, n, first)`` ((n, 6), n <= ``prepare_block``),
-        e.g. ``ForceModel.prepare`` to compute the state-independent forces of the
-        block in one pass. Streaming by blocks keeps the cost per stage flat for any
-        span: a memo holding ``6 * prepare_block`` times (1536 by default) suffices.
+        times, ``stage_times(t0, step, n, first, tableau)`` ((n, stages), n <=
+        ``prepare_block``), e.g. ``ForceModel.prepare`` to compute the state-independent
+        forces of the block in one pass. Streaming by blocks keeps the cost per stage flat
+        for any span: a memo holding ``stages * prepare_block`` times suffices.
     prepare_block : int
         Steps per ``prepare`` call (default ``PREPARE_BLOCK_STEPS`` = 256).
+    tableau : ButcherTableau
+        The method (default ``RK5``).
 
     Returns
     -------
@@ -102,20 +174,21 @@ def rk5_fixed(
         raise ValueError(f"need n_steps >= 0, every >= 1 and prepare_block >= 1, got "
                          f"{n_steps}, {every}, {prepare_block}")  # fmt: skip
     y = np.array(y0, dtype=np.float64)
-    k = np.empty((6, y.size))
+    stages = tableau.stages
+    k = np.empty((stages, y.size))
     n_out = n_steps // every + 1
     states = np.empty((n_out, y.size))
     states[0] = y
     h = float(step)
-    ch = RK5_C * h
-    a = [row * h for row in RK5_A]
-    b = RK5_B * h
+    ch = tableau.c * h
+    a = [row * h for row in tableau.a]
+    b = tableau.b * h
     for j in range(1, n_steps + 1):
         if prepare is not None and (j - 1) % prepare_block == 0:
-            prepare(rk5_stage_times(t0, h, min(prepare_block, n_steps - j + 1), j - 1))
+            prepare(stage_times(t0, h, min(prepare_block, n_steps - j + 1), j - 1, tableau))
         t = t0 + (j - 1) * h
         k[0] = f(t, y)
-        for i in range(1, 6):
+        for i in range(1, stages):
             k[i] = f(t + ch[i], y + a[i - 1] @ k[:i])
         y = y + b @ k
         if j % every == 0:
@@ -137,14 +210,14 @@ def integrate(
 ) -> NDArray[np.float64]:
     """States (len(t_out), n) of ``dy/dt = f(t, y)``, ``y(t0) = y0``, at times ``t_out`` (s).
 
-    For ``rk5`` every ``t_out - t0`` must be a whole number of steps, all on one side of t0.
-    For ``dop853`` ``t_out`` must be monotonic from t0; ``atol`` is per component.
-    ``prepare`` (``rk5`` only) is passed to :func:`rk5_fixed`.
+    For ``rk5``/``rk8`` every ``t_out - t0`` must be a whole number of steps, all on one
+    side of t0. For ``dop853`` ``t_out`` must be monotonic from t0; ``atol`` is per
+    component. ``prepare`` (fixed-step only) is passed to :func:`fixed_step`.
     """
     times = np.asarray(t_out, dtype=np.float64).reshape(-1)
     y0 = np.asarray(y0, dtype=np.float64)
     dt = times - t0
-    if integrator == "rk5":
+    if integrator in FIXED_STEP_METHODS:
         if not step > 0.0:
             raise ValueError(f"step must be positive, got {step}")
         direction = -1.0 if np.any(dt < 0.0) else 1.0
@@ -155,8 +228,9 @@ def integrate(
         if np.any(bad):
             raise ValueError(f"t_out {times[bad][0]!r} is not t0 + a whole number of steps")
         idx = np.abs(kk).astype(int)
-        _, states = rk5_fixed(f, t0, y0, direction * step, int(idx.max(initial=0)),
-                              prepare=prepare)  # fmt: skip
+        tableau = FIXED_STEP_METHODS[integrator]
+        _, states = fixed_step(f, t0, y0, direction * step, int(idx.max(initial=0)),
+                               prepare=prepare, tableau=tableau)  # fmt: skip
         return states[idx]
     if integrator == "dop853":
         t_end = float(times[np.argmax(np.abs(dt))]) if times.size else t0
@@ -201,7 +275,7 @@ def propagate(
     t0 : float
         Initial time (s since the reference epoch).
     integrator : str
-        ``"rk5"`` (fixed step) or ``"dop853"`` (adaptive).
+        ``"rk5"``, ``"rk8"`` (fixed step) or ``"dop853"`` (adaptive).
     step : float
         RK5 step (s).
     atol_m : float

@@ -25,10 +25,11 @@ the fraction of converged objects whose estimate lies within its covariance of t
 listed by class and area-to-mass ratio.
 
 ``--truth-srp fit`` gives every object's truth the fit's SRP parameters instead (no
-force-model error: a check of the estimator itself).
+force-model error: a check of the estimator itself); ``--solve-cr`` estimates each object's
+C_r (absorbing its area-to-mass ratio: cannonball SRP is linear in C_r A/m).
 
 Usage: ``.venv/bin/python bench/bench_catalogue_fit.py [--objects 10 100 1040] [--singles
-5] [--seed 1] [--truth-srp own|fit]``. The functions are importable
+5] [--seed 1] [--truth-srp own|fit] [--solve-cr]``. The functions are importable
 (``catalogue_observations``, ``fit_catalogue``, ``fit_singles``, ``chi_square``,
 ``report``) for ``bench/bench_catalogue.py``.
 """
@@ -193,19 +194,20 @@ def problems(catalogue: Catalogue, seed: int = 7) -> list[FitProblem | None]:
     return out
 
 
-def fit_catalogue(catalogue: Catalogue) -> tuple[list[FitResult | EstimationError | None],
-                                                 float, float]:
+def fit_catalogue(catalogue: Catalogue, settings: BatchSettings | None = None
+                  ) -> tuple[list[FitResult | EstimationError | None], float, float]:
     """``fit_batch_many`` of every observed object: results (None: unobserved), wall, CPU s."""
     force = fit_force(catalogue)
     todo = problems(catalogue)
     kept = [p for p in todo if p is not None]
     wall, cpu = time.perf_counter(), time.process_time()
-    results = iter(fit_batch_many(kept, "hybrid", force, catalogue.epoch, BatchSettings()))
+    results = iter(fit_batch_many(kept, "hybrid", force, catalogue.epoch, settings))
     wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
     return [None if p is None else next(results) for p in todo], wall, cpu
 
 
-def fit_singles(catalogue: Catalogue, count: int) -> tuple[float, float, int]:
+def fit_singles(catalogue: Catalogue, count: int, settings: BatchSettings | None = None
+                ) -> tuple[float, float, int]:
     """Mean wall and CPU s of ``fit_batch`` over the first ``count`` observed objects.
 
     A fresh force model (cold memo) as the batch had; the first fit fills the memo, the
@@ -216,7 +218,8 @@ def fit_singles(catalogue: Catalogue, count: int) -> tuple[float, float, int]:
     wall, cpu = time.perf_counter(), time.process_time()
     for p in todo:
         try:
-            fit_batch(p.observations, "hybrid", force, catalogue.epoch, p.initial_cartesian)
+            fit_batch(p.observations, "hybrid", force, catalogue.epoch, p.initial_cartesian,
+                      settings)
         except EstimationError:
             pass
     n = max(len(todo), 1)
@@ -230,15 +233,16 @@ def chi_square(space, truth_cartesian: np.ndarray, result: FitResult) -> float:
     return float(dy @ np.linalg.solve(result.covariance_hybrid, dy))
 
 
-def report(n_objects: int, singles: int, seed: int, own_srp: bool = True) -> dict[str, float]:
+def report(n_objects: int, singles: int, seed: int, own_srp: bool = True,
+           settings: BatchSettings | None = None) -> dict[str, float]:
     """Run and print one catalogue size; return its figures."""
     catalogue = catalogue_observations(n_objects, seed, own_srp)
     n_obs = sum(len(o) for o in catalogue.observations if o is not None)
     observed = sum(o is not None for o in catalogue.observations)
     print(f"N = {n_objects}: {n_obs} observations of {observed} observed objects "
           f"(scenario + truth + observations {catalogue.build_seconds:.1f} s)")
-    results, wall, cpu = fit_catalogue(catalogue)
-    single_wall, single_cpu, n_single = fit_singles(catalogue, singles)
+    results, wall, cpu = fit_catalogue(catalogue, settings)
+    single_wall, single_cpu, n_single = fit_singles(catalogue, singles, settings)
     peak_mib = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
     statuses: dict[str, int] = {}
     d2: list[tuple[int, float]] = []
@@ -283,9 +287,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--truth-srp", choices=("own", "fit"), default="own",
                         help="truth SRP: each object's own (default) or the fit's for all")
+    parser.add_argument("--solve-cr", action="store_true",
+                        help="estimate each object's C_r (no a priori), the fit's A/m fixed")
     args = parser.parse_args(argv)
+    settings = BatchSettings(solve_cr=args.solve_cr)
+    print(f"settings: solve_cr={args.solve_cr}; truth SRP: {args.truth_srp}")
     for n in args.objects:
-        report(n, args.singles, args.seed, args.truth_srp == "own")
+        report(n, args.singles, args.seed, args.truth_srp == "own", settings)
     return 0
 
 

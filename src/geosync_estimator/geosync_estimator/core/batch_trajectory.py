@@ -48,15 +48,15 @@ class BatchTrajectory:
         GCRF states at the nodes, m and m/s.
     elements : ndarray (M, K, 6)
         States of the state space at the nodes.
-    phi : ndarray (M, K, 6, 6) or None
-        d(state(t_node))/d(state(t0)) in the state space (None: not propagated).
+    phi : ndarray (M, K, 6, 6)
+        d(state(t_node))/d(state(t0)) in the state space.
     valid : ndarray (K,) of bool
         False for an object whose states left the space's domain (its rows are meaningless).
 
     """
 
     def __init__(self, space: StateSpace, step: float, nodes: F64, states: F64, accel: F64,
-                 elements: F64, phi: F64 | None, valid: NDArray[np.bool_]) -> None:  # fmt: skip
+                 elements: F64, phi: F64, valid: NDArray[np.bool_]) -> None:  # fmt: skip
         self.space = space
         self.step = step
         self.nodes = nodes
@@ -94,7 +94,7 @@ class BatchTrajectory:
 
 def propagate_trajectories(
     space: StateSpace, force, y0: F64, t0: float, t_lo: float, t_hi: float, step: float,
-    cram: F64 | None, *, stm: bool = True,
+    cram: F64 | None,
 ) -> BatchTrajectory:
     """Propagate K states ``y0`` (K, 6) of ``space`` at ``t0`` over [t_lo, t_hi], with STMs.
 
@@ -113,13 +113,10 @@ def propagate_trajectories(
         Fixed RK5 step, s.
     cram : ndarray (K,) or None
         ``C_r A / m`` per object (``batch_dynamics.srp_parameters``), None without SRP.
-    stm : bool
-        False: states only (``phi`` is None), e.g. for a C_r difference.
 
     """
     k = y0.shape[0]
-    reduced = stm and space.a_first_row_only
-    hybrid = space.a_first_row_only
+    reduced = space.a_first_row_only
     width = 12 if reduced else 6
     valid = np.ones(k, dtype=bool)
     records: list[tuple[F64, F64]] = []  # (GCRF state, acceleration) at the nodes
@@ -129,20 +126,18 @@ def propagate_trajectories(
 
     def rhs(t: float, z: F64) -> F64:
         zz = z.reshape(k, width)
-        if hybrid:
+        if reduced:
             hr = hybrid_rates_many(space, t, zz[:, :6], force, cram)
-            out = np.empty((k, width))
+            out = np.empty((k, 12))
             out[:, :6] = hr.rates
-            if reduced:
-                out[:, 6:] = hr.a_row[:, :1] * zz[:, 6:]
-                out[:, 7:] += hr.a_row[:, 1:]
+            out[:, 6:] = hr.a_row[:, :1] * zz[:, 6:]
+            out[:, 7:] += hr.a_row[:, 1:]
             ok, x, accel = hr.valid, hr.cartesian, hr.acceleration
         else:
             out, ok = cartesian_rates_many(force, t, zz, cram)
             x, accel = zz, out[:, 3:6]
-            if stm:
-                stage_t.append(t)
-                stage_y.append(zz)
+            stage_t.append(t)
+            stage_y.append(zz)
         valid[:] &= ok
         if next(calls) % RK5_STAGES == 0:
             records.append((x, accel))
@@ -161,7 +156,7 @@ def propagate_trajectories(
         calls = itertools.count()
         rhs(t_end, zs[-1])  # the end node: no step starts there
         zs = zs.reshape(-1, k, width)
-        if hybrid or not stm:
+        if reduced:
             return zs, list(records), None
         times = np.repeat(stage_t, k)
         a = space.two_body_a_many(times, np.concatenate(stage_y)).reshape(-1, k, 6, 6)
@@ -171,9 +166,7 @@ def propagate_trajectories(
     ahead, rec_ahead, phi_ahead = leg(step, nodes.size - 1 - k0, float(nodes[-1]))
     z = np.concatenate([back[:0:-1], ahead])
     states, accel = (np.array(c) for c in zip(*(rec_back[:0:-1] + rec_ahead), strict=True))
-    if not stm:
-        phi = None
-    elif reduced:
+    if reduced:
         phi = np.tile(np.eye(6), (nodes.size, k, 1, 1))
         phi[:, :, 0, :] = z[:, :, 6:]
     else:

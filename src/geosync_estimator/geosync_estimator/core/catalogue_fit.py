@@ -18,12 +18,13 @@ Objects that converge or fail drop out of the batch; once fewer than ``lock_step
 than a small batch). Each result equals ``fit_batch`` of the same inputs to round-off: the
 one-object and the batched paths differ only in the order of floating-point sums (RK5
 stage combination, perturbation recovery, light-time iteration count), see
-``test_catalogue_fit.py`` for the bound. A solved or considered C_r is one more
-propagation of all objects with ``C_r + CR_STEP`` each (states only), its partial the
-difference as in ``FitSetup.evaluate``; SRP is linear in C_r, so each object's ``C_r A / m``
-in the batched SRP term plays ``stm.SrpScaledForce``'s part. With the full-force STM or a
-RIC acceleration in the force model, the objects still iterate in lock-step but each trial
-is evaluated one object at a time (``FitSetup.evaluate``). Cartesian batches are
+``test_catalogue_fit.py`` for the bound. A solved or considered C_r doubles the batch:
+each object is propagated also with ``C_r + CR_STEP`` (in the same run, sharing the
+per-call cost), its partial the difference as in ``FitSetup.evaluate``; SRP is linear in
+C_r, so each object's ``C_r A / m`` in the batched SRP term plays ``stm.SrpScaledForce``'s
+part. With the full-force STM or a RIC acceleration in the force model, the objects still
+iterate in lock-step but each trial is evaluated one object at a time
+(``FitSetup.evaluate``). Cartesian batches are
 propagated in chunks of at most ``CARTESIAN_CHUNK`` objects (their STM needs every stage's
 A, ``batch_trajectory``).
 
@@ -143,19 +144,21 @@ class _LockStep:
             span = (min(self._setups[i].span[0] for i in part),
                     max(self._setups[i].span[1] for i in part))  # fmt: skip
             cr = self._cr(part, trials)
+            cram = srp_parameters(self._force, len(part), cr)
+            if self._with_cr:  # and the C_r partial's second trajectories, in the same run
+                y0 = np.concatenate([y0, y0])
+                cram = np.concatenate([cram, srp_parameters(self._force, len(part),
+                                                            cr + CR_STEP)])  # fmt: skip
             traj = propagate_trajectories(self._space, self._force, y0, self._t0, *span,
-                                          self._step, srp_parameters(self._force, len(part), cr))
-            shifted = None
-            if self._with_cr:  # the C_r partial's second trajectory (FitSetup.evaluate)
-                shifted = propagate_trajectories(
-                    self._space, self._force, y0, self._t0, *span, self._step,
-                    srp_parameters(self._force, len(part), cr + CR_STEP), stm=False)
+                                          self._step, cram)  # fmt: skip
+            shift = len(part) if self._with_cr else None
+            valid = traj.valid[:len(part)] & (traj.valid[len(part):] if shift else True)
             for k, i in enumerate(part):
-                if traj.valid[k] and (shifted is None or shifted.valid[k]):
+                if valid[k]:
                     piece[self._rows[i]], slot[self._rows[i]] = len(trajs), k
                 else:
                     out[i] = ElementError("state", float("nan"), "left the state space")
-            trajs.append((traj, shifted))
+            trajs.append((traj, shift))
 
         def states_at(index: NDArray[np.intp], offsets: NDArray[np.float64]) -> NDArray:
             states = self._parked[index].copy()
@@ -176,8 +179,8 @@ class _LockStep:
         for n, (traj, shifted) in enumerate(trajs):
             sel = np.flatnonzero(piece == n)
             sens[sel] = traj.position_sensitivity_at(slot[sel], t_tr[sel])
-            if shifted is not None:
-                d_r[sel] = (shifted.state_at(slot[sel], t_tr[sel])[:, :3]
+            if shifted is not None:  # the C_r + CR_STEP twin of object k is k + shifted
+                d_r[sel] = (traj.state_at(slot[sel] + shifted, t_tr[sel])[:, :3]
                             - traj.state_at(slot[sel], t_tr[sel])[:, :3]) / CR_STEP
         for i in evaluated:
             rows = self._rows[i]

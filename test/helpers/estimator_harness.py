@@ -3,6 +3,8 @@
 The node is shard 0 of 2 (so some objects are another node's), fits with two-body forces
 and few iterations (closed nights are fitted meanwhile by its worker), and knows the site
 ``message_strategies.KNOWN_SITE``; a listener node receives its ``/diagnostics`` over DDS.
+
+``NETWORK_SCENARIO``: the small network of the fixed-window tests (a scenario dict).
 """
 
 from __future__ import annotations
@@ -19,6 +21,21 @@ from geosync_estimator.estimator_node import DIAGNOSTICS_TOPIC, EstimatorNode
 from geosync_msgs.msg import SensorSite
 
 from .message_strategies import KNOWN_SITE
+
+#: TDRS 8 and two neighbours (3 and 8 deg east, one at 5 deg inclination), two-body, three
+#: days, seen around the clock by AMOS at night and by a daylight sensor 60 km away (Sun limit
+#: 90 deg): no 3 h silence ever separates two nights.
+NETWORK_SCENARIO = {
+    "objects": [{"id": "TDRS-8", "forces": "twobody"},
+                {"id": "EAST-3", "forces": "twobody", "mean_anomaly_deg": 15.5343},
+                {"id": "EAST-8", "forces": "twobody", "mean_anomaly_deg": 20.5343,
+                 "i_deg": 5.0}],
+    "sites": [{"id": "AMOS"},
+              {"id": "MKO-DAY", "latitude_deg": 19.8206, "longitude_deg": -155.4681,
+               "height_m": 4205.0, "sun_altitude_limit_deg": 90.0}],
+    "schedule": {"nights": 3, "cadence_s": 900.0},
+    "noise": {"seed": 7},
+}  # fmt: skip
 
 
 class EstimatorHarness:

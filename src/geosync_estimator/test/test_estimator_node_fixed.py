@@ -14,6 +14,7 @@ import time
 import pytest
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
+from helpers.estimator_harness import NETWORK_SCENARIO
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from std_srvs.srv import Trigger
@@ -32,18 +33,6 @@ from geosync_propagator.ros_common import (
 from geosync_sim_sensor.core.scenario import scenario_from_dict
 from geosync_sim_sensor.core.simulator import simulate
 
-#: test_window_batch's network: TDRS 8 and two neighbours, AMOS + a daylight sensor, 3 days.
-NETWORK = {
-    "objects": [{"id": "TDRS-8", "forces": "twobody"},
-                {"id": "EAST-3", "forces": "twobody", "mean_anomaly_deg": 15.5343},
-                {"id": "EAST-8", "forces": "twobody", "mean_anomaly_deg": 20.5343,
-                 "i_deg": 5.0}],
-    "sites": [{"id": "AMOS"},
-              {"id": "MKO-DAY", "latitude_deg": 19.8206, "longitude_deg": -155.4681,
-               "height_m": 4205.0, "sun_altitude_limit_deg": 90.0}],
-    "schedule": {"nights": 3, "cadence_s": 900.0},
-    "noise": {"seed": 7},
-}  # fmt: skip
 FIXED = {"forces": "twobody", "window_mode": "fixed", "close_latency": 0.0,
          "max_pending_fits": 64, "diagnostics_period": 0.2}  # fmt: skip
 #: The scenario starts 2005-07-02T00:00 UTC; windows close at the next three UTC midnights.
@@ -118,7 +107,7 @@ class _Network:
 
 @pytest.fixture(scope="module")
 def network_sim():
-    return simulate(scenario_from_dict(NETWORK))
+    return simulate(scenario_from_dict(NETWORK_SCENARIO))
 
 
 def _windows(estimates) -> list[tuple[str, int]]:
@@ -146,7 +135,7 @@ def test_a_network_is_estimated_per_fixed_window_in_batches(ros_context, network
         values = graph.values()
     finally:
         graph.close()
-    ids = sorted(o["id"] for o in NETWORK["objects"])
+    ids = sorted(o["id"] for o in NETWORK_SCENARIO["objects"])
     assert _windows(graph.estimates) == sorted((i, k) for i in ids for k in range(3))
     # windows closed at one boundary are fitted together: three batches of three (the
     # windows of boundaries 0 and 1 may share one when both closed before it started)
@@ -184,7 +173,7 @@ def test_a_restarted_node_makes_the_same_fixed_windows(ros_context, network_sim,
     assert values["rejected"] == "0" and values["late_into_closed"] == "0"
     # boundary 0 before the stop, 1 and 2 after it: every window exactly once, and the
     # restarted node starts from the estimates the first one stored
-    assert _windows(first) == sorted((o["id"], 0) for o in NETWORK["objects"])
+    assert _windows(first) == sorted((o["id"], 0) for o in NETWORK_SCENARIO["objects"])
     assert _windows(first + graph.estimates) == sorted(
-        (o["id"], k) for o in NETWORK["objects"] for k in range(3))  # fmt: skip
+        (o["id"], k) for o in NETWORK_SCENARIO["objects"] for k in range(3))  # fmt: skip
     assert all(e.initial_guess == "previous estimate" for e in graph.estimates)

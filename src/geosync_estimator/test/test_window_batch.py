@@ -15,6 +15,7 @@ import time
 
 import numpy as np
 import pytest
+from helpers.estimator_harness import NETWORK_SCENARIO
 from scipy.stats import chi2
 
 from geosync_estimator.core.batch import (
@@ -38,18 +39,6 @@ from geosync_sim_sensor.core.evaluation import state_error, truth_states
 from geosync_sim_sensor.core.scenario import scenario_from_dict
 from geosync_sim_sensor.core.simulator import simulate
 
-#: TDRS 8 and two neighbours (3 and 8 deg east, one at 5 deg inclination), three days.
-NETWORK = {
-    "objects": [{"id": "TDRS-8", "forces": "twobody"},
-                {"id": "EAST-3", "forces": "twobody", "mean_anomaly_deg": 15.5343},
-                {"id": "EAST-8", "forces": "twobody", "mean_anomaly_deg": 20.5343,
-                 "i_deg": 5.0}],
-    "sites": [{"id": "AMOS"},
-              {"id": "MKO-DAY", "latitude_deg": 19.8206, "longitude_deg": -155.4681,
-               "height_m": 4205.0, "sun_altitude_limit_deg": 90.0}],
-    "schedule": {"nights": 3, "cadence_s": 900.0},
-    "noise": {"seed": 7},
-}  # fmt: skip
 CONFIG = WindowFitConfig(forces="twobody", settings=BatchSettings(step=60.0))
 D2_POSITION_999 = float(chi2.ppf(0.999, 3))  # chi-square, 3 dof, P(d2 > .) = 0.001
 
@@ -57,7 +46,7 @@ D2_POSITION_999 = float(chi2.ppf(0.999, 3))  # chi-square, 3 dof, P(d2 > .) = 0.
 @pytest.fixture(scope="module")
 def network():
     """The simulation, its sites and its fixed windows grouped by boundary (oldest first)."""
-    sim = simulate(scenario_from_dict(NETWORK))
+    sim = simulate(scenario_from_dict(NETWORK_SCENARIO))
     sites = {s.site_id: Site(s.latitude, s.longitude, s.height, s.site_id) for s in sim.sites}
     store = TrackingStore(TrackingConfig(window_mode="fixed", close_latency=0.0))
     silence = TrackingStore(TrackingConfig())

@@ -2,19 +2,23 @@
 
 Measures, in one run (issue 11 item 3):
 
-* the wall time of ``core.batch_propagation.propagate_batch`` for the whole catalogue at
-  600 s and 60 s Cartesian steps, the per-object cost, and the ratio to the issue's goal
-  (catalogue x 2 days <= 1 s);
-* the one-at-a-time cost (``integrators.propagate`` with the Cowell model and one
-  ``ForceModel`` per object, as every geosync command does today) on ``--single`` objects,
-  scaled to the catalogue, and the speed-up of the batch;
-* the accuracy of the 600 s Cartesian step: position difference to the 60 s run of the same
-  objects, and of 60 s to 30 s for ``--check`` objects (how converged 60 s is).
+* wall and CPU time of ``core.batch_propagation.propagate_batch`` for the whole catalogue at
+  each ``--steps`` Cartesian (Cowell) step, the per-object cost, and the ratio to the
+  issue's goal (catalogue x 2 days <= 1 s); the same with the STMs (variational equations);
+* the accuracy of each step: position difference after 2 days to a 60 s run of the same
+  objects (the RK5 truncation error), and of 60 s to 30 s for ``--check`` objects;
+* one object at a time (``integrators.propagate``, Cowell, one ``ForceModel`` per object, as
+  every geosync command does) on ``--single`` objects, scaled to the catalogue;
+* satkit (Rust core, adaptive RK9(8), EGM2008 4x4, Sun, Moon, SRP; tides and relativity
+  off) one object after the other on ``--satkit`` objects, scaled, when satkit and
+  satkit-data are installed (``pip install satkit satkit-data``; not a geosync
+  dependency), else a line saying so;
+* the cost per object for 10, 100 and 1,040 objects (``propagation_cost``, importable).
 
 Population: a plausible GEO belt (seeded): longitudes uniform, a = A_GEO, e < 1e-3,
 i < 1 deg, A/m from 0.005 to 0.05 m^2/kg (mass 500-3000 kg, C_r 1.2-1.5).
 
-Run: ``.venv/bin/python bench/bench_catalogue_propagation.py`` (about 2 minutes).
+Run: ``.venv/bin/python bench/bench_catalogue_propagation.py`` (about 3 minutes).
 """
 
 from __future__ import annotations
@@ -35,6 +39,7 @@ from geosync_propagator.core.timescales import Epoch
 EPOCH0 = Epoch.from_utc_iso("2005-07-02T00:00:00Z")  # paper Table 1
 SPAN_S = 2 * 86_400.0  # s
 GOAL_S = 1.0  # s, issue 11: 1,040 objects x 2 days, full force
+SIZES = (10, 100, 1040)
 
 
 def population(n: int, seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -60,61 +65,111 @@ def population(n: int, seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, n
     return states, mass, area_over_mass * mass, rng.uniform(1.2, 1.5, n)
 
 
-def batch_run(states, mass, area, cr, step: float) -> tuple[float, np.ndarray]:
-    """Wall time (s) and final states of one batched run over SPAN_S (fresh force model)."""
+def batch_run(states, mass, area, cr, step: float, span_s: float = SPAN_S,
+              stm: bool = False) -> tuple[float, float, np.ndarray]:  # fmt: skip
+    """Wall and CPU time (s) and final states of one batched run (fresh force model)."""
     force = ForceModel.from_spec(EPOCH0, DEFAULT_FORCES, mass=1.0, area=1.0, cr=1.0)
-    start = time.perf_counter()
-    _, out = propagate_batch(force, states, step, round(SPAN_S / step), mass=mass, area=area,
-                             cr=cr, every=round(SPAN_S / step))  # fmt: skip
-    return time.perf_counter() - start, out[-1]
+    n_steps = round(span_s / step)
+    wall, cpu = time.perf_counter(), time.process_time()
+    result = propagate_batch(force, states, step, n_steps, mass=mass, area=area, cr=cr,
+                             every=n_steps, stm=stm)  # fmt: skip
+    return time.perf_counter() - wall, time.process_time() - cpu, result[1][-1]
+
+
+def propagation_cost(n: int, step: float = 600.0, span_s: float = SPAN_S, seed: int = 11,
+                     stm: bool = False) -> dict[str, float]:  # fmt: skip
+    """Wall/CPU time (s) and per-object CPU (ms) of propagating ``n`` GEO objects together."""
+    states, mass, area, cr = population(n, seed)
+    wall, cpu, _ = batch_run(states, mass, area, cr, step, span_s, stm)
+    return {"objects": n, "wall_s": wall, "cpu_s": cpu, "cpu_ms_per_object": cpu / n * 1e3}
 
 
 def single_run(states, mass, area, cr, step: float) -> tuple[float, np.ndarray]:
-    """Wall time (s) and final states of one-at-a-time runs (one ForceModel per object)."""
+    """CPU time (s) and final states of one-at-a-time runs (one ForceModel per object)."""
     model = make_model("cartesian", SiderealClock(0.0))
     finals = []
-    start = time.perf_counter()
+    start = time.process_time()
     for i in range(states.shape[0]):
         force = ForceModel.from_spec(EPOCH0, DEFAULT_FORCES, mass=mass[i], area=area[i],
                                      cr=cr[i])  # fmt: skip
         finals.append(propagate(model, force, states[i], [SPAN_S], step=step)[0])
-    return time.perf_counter() - start, np.array(finals)
+    return time.process_time() - start, np.array(finals)
+
+
+def satkit_run(states, mass, area, cr) -> tuple[float, np.ndarray] | str:
+    """CPU time (s) and final states of satkit one object after the other, or why not."""
+    try:
+        import satkit as sk  # noqa: PLC0415 - optional, benchmark only
+    except ImportError:
+        return "satkit not installed (pip install satkit satkit-data): column skipped"
+    settings = sk.propsettings(gravity_degree=4, gravity_order=4, use_spaceweather=False,
+                               tide_model=sk.tidemodel.none, use_relativistic_correction=False,
+                               enable_interp=False)  # fmt: skip
+    t0 = sk.time.from_unixtime(EPOCH0.posix_utc()[0])
+    finals = []
+    try:
+        sk.propagate(states[0], t0, duration_secs=60.0, propsettings=settings)  # data load
+        start = time.process_time()
+        for i in range(states.shape[0]):
+            props = sk.satproperties(craoverm=cr[i] * area[i] / mass[i])
+            result = sk.propagate(states[i], t0, duration_secs=SPAN_S, propsettings=settings,
+                                  satproperties=props)  # fmt: skip
+            finals.append(np.concatenate([result.pos, result.vel]))
+    except (RuntimeError, ValueError, OSError) as error:  # e.g. its JPL file not downloadable
+        return f"satkit failed ({str(error).splitlines()[0]}): column skipped"
+    return time.process_time() - start, np.array(finals)
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--objects", type=int, default=1040)
-    parser.add_argument("--single", type=int, default=20, help="objects timed one at a time")
+    parser.add_argument("--steps", type=float, nargs="+", default=[600.0, 900.0],
+                        help="Cowell RK5 steps to time, s")  # fmt: skip
+    parser.add_argument("--single", type=int, default=5, help="objects timed one at a time")
+    parser.add_argument("--satkit", type=int, default=50, help="objects timed with satkit")
     parser.add_argument("--check", type=int, default=5, help="objects for the 30 s check")
     parser.add_argument("--seed", type=int, default=11)
     args = parser.parse_args()
-    states, mass, area, cr = population(args.objects, args.seed)
-    # warm-up: DE421 and EOP loading, ERFA first calls (not a per-catalogue cost)
-    batch_run(states[:2], mass[:2], area[:2], cr[:2], 3600.0)
-
-    print(f"{args.objects} GEO objects x {SPAN_S / 86400:.0f} days, forces {DEFAULT_FORCES}, "
-          f"Cowell + fixed-step RK5")  # fmt: skip
-    finals = {}
-    for step in (600.0, 60.0):
-        wall, finals[step] = batch_run(states, mass, area, cr, step)
-        single, single_finals = single_run(states[:args.single], mass[:args.single],
-                                           area[:args.single], cr[:args.single], step)  # fmt: skip
-        per_single = single / args.single
-        agree = np.max(np.abs(single_finals[:, :3] - finals[step][:args.single, :3]))
-        print(f"step {step:5.0f} s: batch {wall:7.2f} s ({wall / args.objects * 1e3:6.2f} ms"
-              f"/object), goal {GOAL_S:.0f} s -> ratio {wall / GOAL_S:6.1f}; one at a time "
-              f"{per_single * 1e3:6.1f} ms/object ({args.single} timed), "
-              f"{per_single * args.objects:7.1f} s scaled -> speed-up "
-              f"{per_single * args.objects / wall:5.1f}x; batch vs single max |dr| "
-              f"{agree:.1e} m")  # fmt: skip
-    d600 = np.linalg.norm(finals[600.0][:, :3] - finals[60.0][:, :3], axis=1)
-    print(f"600 s vs 60 s Cartesian, position at 2 days: max {d600.max():.3e} m, median "
-          f"{np.median(d600):.3e} m over {args.objects} objects")  # fmt: skip
+    n = args.objects
+    states, mass, area, cr = population(n, args.seed)
+    batch_run(states[:2], mass[:2], area[:2], cr[:2], 3600.0)  # warm-up: DE421, EOP, ERFA
+    print(f"{n} GEO objects x {SPAN_S / 86400:.0f} days, forces {DEFAULT_FORCES}, Cowell + "
+          f"fixed-step RK5; times are wall (CPU) s on a shared machine")  # fmt: skip
+    wall60, cpu60, ref = batch_run(states, mass, area, cr, 60.0)
+    print(f"step    60 s: {wall60:6.2f} ({cpu60:6.2f}) s: the accuracy reference")
+    for step in args.steps:
+        wall, cpu, final = batch_run(states, mass, area, cr, step)
+        err = np.linalg.norm(final[:, :3] - ref[:, :3], axis=1)
+        wall_s, cpu_s, _ = batch_run(states, mass, area, cr, step, stm=True)
+        print(f"step {step:5.0f} s: {wall:6.2f} ({cpu:5.2f}) s, {cpu / n * 1e3:5.2f} ms CPU/"
+              f"object, goal {GOAL_S:.0f} s -> ratio {wall / GOAL_S:4.2f} wall, "
+              f"{cpu / GOAL_S:4.2f} CPU; vs 60 s after 2 days: max {err.max():.3f} m, median "
+              f"{np.median(err):.3f} m; with STMs {wall_s:6.2f} ({cpu_s:5.2f}) s")  # fmt: skip
     k = args.check
-    _, fine = batch_run(states[:k], mass[:k], area[:k], cr[:k], 30.0)
-    d60 = np.linalg.norm(finals[60.0][:k, :3] - fine[:, :3], axis=1)
-    print(f"60 s vs 30 s Cartesian, position at 2 days: max {d60.max():.3e} m over {k} objects"
-          f" (600 s hybrid: 5e-6 m, bench_propagation.py)")  # fmt: skip
+    _, _, fine = batch_run(states[:k], mass[:k], area[:k], cr[:k], 30.0)
+    d60 = np.linalg.norm(ref[:k, :3] - fine[:, :3], axis=1)
+    print(f"60 s vs 30 s, position at 2 days: max {d60.max():.3e} m over {k} objects")
+    m = args.single
+    single, single_finals = single_run(states[:m], mass[:m], area[:m], cr[:m], 600.0)
+    print(f"one at a time, 600 s: {single / m * 1e3:6.1f} ms CPU/object ({m} timed), "
+          f"{single / m * n:6.1f} s scaled to {n}")  # fmt: skip
+    s = args.satkit
+    outcome = satkit_run(states[:s], mass[:s], area[:s], cr[:s])
+    if isinstance(outcome, str):
+        print(outcome)
+    else:
+        cpu_sk, finals_sk = outcome
+        diff = np.linalg.norm(finals_sk[:, :3] - ref[:s, :3], axis=1)
+        print(f"satkit RK9(8) one after the other: {cpu_sk / s * 1e3:6.2f} ms CPU/object ({s} "
+              f"timed), {cpu_sk / s * n:6.2f} s scaled to {n}; its 2-day position vs our 60 s "
+              f"run: median {np.median(diff):.1f} m (EGM2008 vs EGM96, its own ephemerides "
+              f"and shadow)")  # fmt: skip
+    for size in SIZES:
+        cost = propagation_cost(size, args.steps[0], seed=args.seed)
+        print(
+            f"{size:5d} objects at {args.steps[0]:.0f} s: {cost['wall_s']:6.2f} "
+            f"({cost['cpu_s']:5.2f}) s, {cost['cpu_ms_per_object']:6.2f} ms CPU/object"
+        )
 
 
 if __name__ == "__main__":

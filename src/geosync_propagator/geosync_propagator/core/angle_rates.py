@@ -98,14 +98,6 @@ def _rate_wrt_los(x: F64, x_dot: F64) -> F64:
     return out
 
 
-def _cross_matrix(w: F64) -> F64:
-    """``[w x]`` (N, 3, 3) of vectors w (N, 3)."""
-    out = np.zeros((w.shape[0], 3, 3))
-    out[:, 0, 1], out[:, 0, 2], out[:, 1, 2] = -w[:, 2], w[:, 1], -w[:, 0]
-    out[:, 1, 0], out[:, 2, 0], out[:, 2, 1] = w[:, 2], -w[:, 1], w[:, 0]
-    return out
-
-
 def angle_rates(
     geometry: ObservationGeometry,
     provider: StateProvider,
@@ -137,7 +129,7 @@ def angle_rates(
         p = geometry.predict_radec(provider, reduction, frame)
         rho, tau, state = p.rho, p.light_time, p.state_transmit
         to_frame = np.broadcast_to(p.frame_matrix, (rho.shape[0], 3, 3))
-        jred = p.reduction_jacobian
+        jred = None if reduction == "geometric" else p.reduction_jacobian
         x = p.line_of_sight
         angles = p.values()
     elif angle_type == "AZEL":
@@ -145,35 +137,38 @@ def angle_rates(
         tau, state = p.light_time, p.state_transmit
         rho = state[:, :3] - geometry.site_gcrf
         to_frame = _NEU @ geometry.gcrf_to_enu
-        jred = reduction_jacobian(
-            rho, reduction, None if reduction == "geometric" else geometry.motion
-        )
+        jred = None
+        if reduction != "geometric":
+            jred = reduction_jacobian(rho, reduction, geometry.motion)
         x = p.rho_enu @ _NEU.T
         angles = np.stack([p.azimuth, p.elevation], axis=1)
     else:
         raise ValueError(f"angle_type must be 'AZEL' or 'RADEC', got {angle_type!r}")
     unit = rho / np.linalg.norm(rho, axis=1)[:, None]
-    c = to_frame @ jred @ light_time_jacobian(unit, state[:, 3:])
+    light = light_time_jacobian(unit, state[:, 3:])
+    # C = (frame) J L; J = I for "geometric"
+    c = (to_frame if jred is None else to_frame @ jred) @ light
     relative = state[:, 3:] - geometry.site_velocity_gcrf
     x_dot = np.einsum("nij,nj->ni", c, relative)
     n = rho.shape[0]
-    dxdot_dr = np.zeros((n, 3, 3))
+    a = radec_wrt_los(x)
+    jac = np.empty((n, 4, 6))
     if angle_type == "AZEL":
         if rotation is None:
             rot = earth_rotation(geometry.epoch_array)
             rotation = np.asarray(rot.omega)[:, None] * rot.c2tirs[:, 2, :]
         los = np.einsum("nji,nj->ni", to_frame, x)  # frame rotations are orthogonal
         x_dot = x_dot - np.einsum("nij,nj->ni", to_frame, np.cross(rotation, los))
-        dxdot_dr = -to_frame @ _cross_matrix(rotation) @ jred @ light_time_jacobian(
-            unit, state[:, 3:])  # fmt: skip
-    a = radec_wrt_los(x)
+        # rows of (frame)[w x] are (frame row) x w: f . (w x y) = y . (f x w)
+        turn = np.cross(to_frame, rotation[:, None, :])
+        dxdot_dr = -((turn if jred is None else turn @ jred) @ light)
     rates = np.einsum("nij,nj->ni", a, x_dot)
-    b = _rate_wrt_los(x, x_dot)
-    jac = np.empty((n, 4, 6))
-    jac[:, :2, :3] = a @ c
-    jac[:, :2, 3:] = -tau[:, None, None] * jac[:, :2, :3]
-    jac[:, 2:, :3] = b @ c + a @ dxdot_dr
-    jac[:, 2:, 3:] = -tau[:, None, None] * jac[:, 2:, :3] + a @ c
+    ab_c = np.concatenate([a, _rate_wrt_los(x, x_dot)], axis=1) @ c  # (A C; B C)
+    jac[:, :, :3] = ab_c
+    if angle_type == "AZEL":
+        jac[:, 2:, :3] += a @ dxdot_dr
+    jac[:, :2, 3:] = -tau[:, None, None] * ab_c[:, :2]
+    jac[:, 2:, 3:] = -tau[:, None, None] * jac[:, 2:, :3] + ab_c[:, :2]
     if angle_type == "AZEL":
         elevation = angles[:, 1]
     else:

@@ -223,8 +223,7 @@ def predict_catalogue(
             p0[i] = phi0[i] @ o.covariance @ phi0[i].T
     t = np.arange(count) * float(step)
     n_steps = max(1, math.ceil(t[-1] / cfg.step - 1e-12))
-    trajectory = BatchTrajectory(force, x0, cfg.step, n_steps, stm=True, method=cfg.method,
-                                 **srp)
+    trajectory = BatchTrajectory(force, x0, cfg.step, n_steps, stm=True, method=cfg.method, **srp)
     epochs = [start + x for x in t.tolist()]
     shape = (n, count)
     angles, rates = np.empty((*shape, 2)), np.empty((*shape, 2))
@@ -240,19 +239,18 @@ def predict_catalogue(
         rotation = None
         if angle_type == "AZEL":
             rot = earth_rotation(base.epoch_array)
-            rotation = np.tile(np.asarray(rot.omega)[:, None] * rot.c2tirs[:, 2, :], (n, 1))
-        states, phi = trajectory(t[k0:k1])  # (kc, N, 6), (kc, N, 6, 6)
-        states = np.swapaxes(states, 0, 1).reshape(-1, 6)  # object-major points
-        phi = np.swapaxes(phi, 0, 1).reshape(-1, 6, 6)
-        result = angle_rates(base.repeated(n), _taylor_provider(states, force.mu), angle_type,
-                             chosen, frame, rotation)  # fmt: skip
-        angles[:, k0:k1] = result.angles.reshape(n, kc, 2)
-        rates[:, k0:k1] = result.rates.reshape(n, kc, 2)
-        rng[:, k0:k1] = result.range.reshape(n, kc)
-        elev[:, k0:k1] = result.elevation.reshape(n, kc)
+            axis = np.asarray(rot.omega)[:, None] * rot.c2tirs[:, 2, :]
+            rotation = np.repeat(axis, n, axis=0)
+        states, phi = trajectory(t[k0:k1])  # (kc, N, 6), (kc, N, 6, 6): time-major points
+        result = angle_rates(base.repeated(n), _taylor_provider(states.reshape(-1, 6),
+                             force.mu), angle_type, chosen, frame, rotation)  # fmt: skip
+        angles[:, k0:k1] = np.swapaxes(result.angles.reshape(kc, n, 2), 0, 1)
+        rates[:, k0:k1] = np.swapaxes(result.rates.reshape(kc, n, 2), 0, 1)
+        rng[:, k0:k1] = result.range.reshape(kc, n).T
+        elev[:, k0:k1] = result.elevation.reshape(kc, n).T
         if has_cov.any():
-            hphi = (result.jacobian @ phi).reshape(n, kc, 4, 6)
-            cov[:, k0:k1] = hphi @ p0[:, None] @ np.swapaxes(hphi, 2, 3)
-    cov = 0.5 * (cov + np.swapaxes(cov, 2, 3))
+            hphi = (result.jacobian @ phi.reshape(-1, 6, 6)).reshape(kc, n, 4, 6)
+            block = hphi @ p0[None] @ np.swapaxes(hphi, 2, 3)
+            cov[:, k0:k1] = np.swapaxes(0.5 * (block + np.swapaxes(block, 2, 3)), 0, 1)
     visible = (elev >= min_elevation) & dark[None, :]
     return CataloguePrediction(epochs, angles, rates, cov, rng, elev, visible, has_cov, ages)

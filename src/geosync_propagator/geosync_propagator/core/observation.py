@@ -308,25 +308,26 @@ class ObservationGeometry:
         return len(self.epochs)
 
     def repeated(self, count: int) -> ObservationGeometry:
-        """Return the geometry ``count`` times over: point ``i * len(self) + k`` is point k.
+        """Return the geometry with each point ``count`` times: point ``k * count + i`` is k.
 
         For ``count`` satellites seen at the same epochs (a catalogue prediction): the
-        arrays are tiled, nothing is recomputed; the observer's motion is computed here
+        arrays are repeated, nothing is recomputed; the observer's motion is computed here
         once for the original epochs (``epoch_array`` keeps the original epochs only).
         """
         if count < 1:
             raise ObservationValueError("count must be >= 1", count)
         out = object.__new__(ObservationGeometry)
-        out.epochs = self.epochs * count
-        out.sites = self.sites * count
+        out.epochs = [e for e in self.epochs for _ in range(count)]
+        out.sites = [s for s in self.sites for _ in range(count)]
         out.epoch_array = self.epoch_array
-        out.gcrf_to_enu = np.tile(self.gcrf_to_enu, (count, 1, 1))
-        out.site_gcrf = np.tile(self.site_gcrf, (count, 1))
-        out.site_velocity_gcrf = np.tile(self.site_velocity_gcrf, (count, 1))
+        out.gcrf_to_enu = np.repeat(self.gcrf_to_enu, count, axis=0)
+        out.site_gcrf = np.repeat(self.site_gcrf, count, axis=0)
+        out.site_velocity_gcrf = np.repeat(self.site_velocity_gcrf, count, axis=0)
         motion = self.motion
-        out.__dict__["motion"] = ObserverMotion(np.tile(motion.earth_velocity, (count, 1)),
-                                                np.tile(motion.site_velocity, (count, 1)),
-                                                np.tile(motion.sun_distance, count))  # fmt: skip
+        out.__dict__["motion"] = ObserverMotion(
+            np.repeat(motion.earth_velocity, count, axis=0),
+            np.repeat(motion.site_velocity, count, axis=0),
+            np.repeat(motion.sun_distance, count))
         return out
 
     @cached_property

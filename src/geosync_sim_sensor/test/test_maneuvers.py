@@ -106,6 +106,7 @@ GOOD = {"utc": "2005-07-02T12:00:00Z", "dv_ric_mps": [0.0, 0.1, 0.0]}
     (_with([{**GOOD, "dv_ric_mps": [0.0, 0.1]}]), "objects[0].maneuvers[0].dv_ric_mps"),
     (_with([{**GOOD, "dv_ric_mps": [0.0, "1", 0.0]}]), "objects[0].maneuvers[0].dv_ric_mps[1]"),
     (_with([{**GOOD, "utc": "noon"}]), "objects[0].maneuvers[0].utc"),
+    (_with([{**GOOD, "dv_ric_mps": [0.0, 1e300, 1e300]}]), "objects[0].maneuvers[0].dv_ric_mps"),
     (_with([GOOD, {**GOOD, "utc": "2005-07-02T11:00:00Z"}]), "objects[0].maneuvers[1].utc"),
     (_with([GOOD, GOOD]), "objects[0].maneuvers[1].utc"),
     (_with([{**GOOD, "utc": "2005-07-04T00:00:00Z"}]), "objects[0].maneuvers[0].utc"),

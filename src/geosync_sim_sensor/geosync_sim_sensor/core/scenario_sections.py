@@ -4,8 +4,8 @@
     A list of impulsive burns ``{utc: UTC ISO 8601, dv_ric_mps: [r, i, c]}``: the velocity
     change in m/s along the radial, in-track and cross-track axes of the **pre-burn** state
     (``frames.ric_matrix``: R = r/|r|, C = r x v / |r x v|, I = C x R, GCRF). Strictly
-    increasing times, after the object's epoch and inside the scenario span (checked by
-    ``scenario.scenario_from_dict``, which knows the span).
+    increasing times, |dv| <= 1 km/s, after the object's epoch and inside the scenario span
+    (checked by ``scenario.scenario_from_dict``, which knows the span).
 ``objects[k].stationkeeping``
     ``{longitude_deg, box_deg: 0.05, inclination_max_deg: 0.05, check_hour_utc: 12.0}``
     (``null`` = uncontrolled): the planner of :mod:`.stationkeeping` keeps the mean geographic
@@ -22,6 +22,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
@@ -37,6 +38,7 @@ __all__ = ["Burn", "DetectionsSpec", "StationkeepingSpec", "burns_from_yaml",
            "detections_from_yaml", "stationkeeping_from_yaml"]
 
 DEFAULT_CLUTTER_POINTS = 4  # observations of a clutter tracklet when observing continuously
+MAX_DV_MPS = 1000.0  # m/s, largest burn: GEO stationkeeping and relocations are < 100 m/s
 
 
 @dataclass(frozen=True)
@@ -95,6 +97,9 @@ def burns_from_yaml(items: Any, key: str) -> tuple[Burn, ...]:
             raise ScenarioError(f"{item_key}.dv_ric_mps", dv, "must be [r, i, c] in m/s")
         values = tuple(finite_number(f"{item_key}.dv_ric_mps[{m}]", v)
                        for m, v in enumerate(dv))
+        if not math.hypot(*values) <= MAX_DV_MPS:
+            raise ScenarioError(f"{item_key}.dv_ric_mps", dv,
+                                f"|dv| must be <= {MAX_DV_MPS} m/s")
         if previous is not None and not epoch - previous > 0.0:
             raise ScenarioError(f"{item_key}.utc", item["utc"],
                                 "must be after the previous burn (burns in time order)")

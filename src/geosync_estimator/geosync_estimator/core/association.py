@@ -1,0 +1,571 @@
+"""Correlation of unidentified tracklets with a catalogue of orbit estimates (issue 12).
+
+Every tracklet (one site, >= 2 observations of one angle type, frame and reduction) is
+compared with every catalogued object it could be, and a night's tracklets are assigned
+together, one object per tracklet at most in each scan.
+
+Attributable
+    A tracklet's angles and angle rates at its mid time ``t_m`` (the mean of its observation
+    times), by a weighted straight-line fit of each angle, ``y(t) = a + b (t - t_m)``
+    (weights ``1/sigma^2``; angle_1 unwrapped from the first observation), with the 4x4
+    covariance of ``(a_1, a_2, b_1, b_2)`` (the angles are independent). Model error: the
+    curvature of the apparent motion ``c = y''/2`` biases ``a`` by ``c mean((t - t_m)^2)``
+    and not ``b`` (for symmetric spacing); with ``|y''| <= ANGULAR_ACCELERATION_MAX`` and
+    4 points 60 s apart, ``mean((t - t_m)^2) = 4500 s^2``: ``<= 2.2e-5 rad`` (4.6 arcsec).
+    The association statistic is free of it: the residual is the same linear fit applied
+    to the observed-minus-predicted angles at the observation times, so the curvature the
+    prediction shares with the truth cancels; what is left (the curvature of the prediction
+    error over minutes) is below 1e-12 rad.
+Predicted attributables
+    ``predict_catalogue`` once per (site, angle type, frame, reduction) on a grid of
+    ``step`` s covering the tracklets, never once per tracklet-object pair. Between nodes
+    the angles are the cubic Hermite interpolants of the nodes' angles and rates
+    (``scipy.interpolate.CubicHermiteSpline``); the covariance is interpolated linearly.
+    Interpolation error bound: ``|y''''| h^4 / 384``. The apparent motion of a GEO-like
+    object from a ground site is a sum of harmonics of the sidereal day of total amplitude
+    ``APPARENT_AMPLITUDE`` = 2 rad (parallax 0.18, inclination <= 0.26, eccentricity 2e <=
+    0.6 rad, azimuth as a coordinate amplified by ``1/cos(el) <= 1.8``), so ``|y''''| <=
+    A omega^4 = 5.7e-17 rad/s^4`` and with ``DEFAULT_STEP`` = 600 s the error is ``<= 1.9e-8
+    rad`` (0.004 arcsec, 0.2 % of a 2 arcsec sigma); the same amplitude bounds
+    ``|y''| <= A omega^2 = ANGULAR_ACCELERATION_MAX``.
+Statistic and gate
+    ``d^2 = r^T (C_trk + C_pred)^-1 r``, ``r`` the residual attributable (angle_1 wrapped to
+    (-pi, pi]); chi-square with ``DOF`` = 4 if the tracklet is that object; gated at the
+    ``gate_probability`` quantile (``scipy.stats.chi2``; 99.9 %: 18.47).
+Pre-gate
+    At the grid node nearest ``t_m`` each tracklet's direction (its attributable extrapolated
+    linearly to the node) is compared with every object's predicted direction by a k-d tree
+    (``scipy.spatial.cKDTree``), with a radius per object that cannot lose a gated pair: if
+    ``d^2 <= g`` then, for ``M = [I, dt I]``, ``|M r|^2 <= g lambda_max(M S M^T)``; the arc
+    between two directions is at most ``sqrt(2)`` times the norm of their angle difference,
+    the chord at most the arc, and the linear extrapolation misses the curvature by at most
+    ``ANGULAR_ACCELERATION_MAX (dt^2 + mean tau^2) / 2``.
+Assignment
+    Tracklets of one site whose time spans overlap (chained) form a scan; in a scan an
+    object owns at most one tracklet. The gated pairs form a bipartite graph (tracklets,
+    (scan, object)); each connected component is solved by
+    ``scipy.optimize.linear_sum_assignment`` with cost ``d^2``, gated-out pairs infeasible
+    and a "no match" column per tracklet at the gate cost (so a tracklet is assigned only
+    when that beats leaving it new). No ``ln det S`` term: among the candidates of one
+    tracklet it would favour the better-known object at equal ``d^2``, but with the
+    no-match option at a fixed cost it would also turn a gated tracklet of a poorly known
+    object into "new"; the gate and the one-to-one constraint decide, and near ties are
+    flagged instead (below). Ambiguity: for each assigned pair whose tracklet or object has
+    a competitor in the gate, the component is solved again with that pair forbidden; if
+    the tracklet then goes to another object and the total cost grows by less than
+    ``ambiguity_margin`` (default ``2 ln 100``: the chosen hypothesis less than 100 times
+    as likely), the decision is AMBIGUOUS (two co-located objects the data cannot tell
+    apart: the tracklet is not given to either).
+
+Times: observation stamps are UTC POSIX ns (``ObservationRecord``); each tracklet's first
+observation becomes an ``Epoch``, the offsets inside a tracklet are POSIX differences (a
+tracklet across a leap second, 23:59:60, would be 1 s off). Angles in rad, rates in rad/s,
+as ``AngularObservation`` (azimuth from north toward east).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.interpolate import CubicHermiteSpline
+from scipy.optimize import linear_sum_assignment
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+from scipy.spatial import cKDTree
+from scipy.stats import chi2
+
+from geosync_propagator.core.catalogue_prediction import CatalogueConfig, predict_catalogue
+from geosync_propagator.core.constants import NANOSECONDS_PER_SECOND, TWO_PI
+from geosync_propagator.core.observation import Site
+from geosync_propagator.core.prediction import OrbitState
+from geosync_propagator.core.timescales import Epoch
+from geosync_sim_sensor.core.records import TrackletRecord, observation_problems
+
+__all__ = [
+    "AMBIGUOUS",
+    "ANGULAR_ACCELERATION_MAX",
+    "APPARENT_AMPLITUDE",
+    "ASSIGNED",
+    "DEFAULT_STEP",
+    "DOF",
+    "NEW",
+    "Association",
+    "AssociationConfig",
+    "AssociationError",
+    "Attributable",
+    "associate",
+    "attributables",
+    "tracklet_problems",
+]
+
+F64 = NDArray[np.float64]
+ASSIGNED, NEW, AMBIGUOUS = "ASSIGNED", "NEW", "AMBIGUOUS"  # Association.msg constants
+DOF = 4  # (angle_1, angle_2, rate_1, rate_2)
+OMEGA_SIDEREAL = 7.292115e-5  # rad/s, Earth rotation rate (IERS Conventions 2010)
+APPARENT_AMPLITUDE = 2.0  # rad, bound on the apparent motion's harmonics (module docstring)
+ANGULAR_ACCELERATION_MAX = APPARENT_AMPLITUDE * OMEGA_SIDEREAL**2  # rad/s^2, 1.1e-8
+DEFAULT_STEP = 600.0  # s, prediction grid: Hermite error <= 1.9e-8 rad (module docstring)
+
+
+class AssociationError(ValueError):
+    """Invalid association input; ``value`` is the offending value."""
+
+    def __init__(self, message: str, value: object) -> None:
+        super().__init__(f"{message}: {value!r}")
+        self.value = value
+
+
+@dataclass(frozen=True)
+class AssociationConfig:
+    """Association settings.
+
+    Attributes
+    ----------
+    gate_probability : float
+        Chi-square gate quantile in (0, 1) (0.999).
+    ambiguity_margin : float
+        Cost margin (d^2 units) below which an alternative assignment makes a decision
+        AMBIGUOUS (``2 ln 100``).
+    step : float
+        s, catalogue prediction grid step (``DEFAULT_STEP``).
+    catalogue : CatalogueConfig
+        Dynamics of the predictions.
+
+    """
+
+    gate_probability: float = 0.999
+    ambiguity_margin: float = 2.0 * math.log(100.0)
+    step: float = DEFAULT_STEP
+    catalogue: CatalogueConfig = field(default_factory=CatalogueConfig)
+
+    def __post_init__(self) -> None:
+        if not 0.0 < self.gate_probability < 1.0:
+            raise AssociationError("gate_probability must be in (0, 1)", self.gate_probability)
+        if not (math.isfinite(self.ambiguity_margin) and self.ambiguity_margin >= 0.0):
+            raise AssociationError("ambiguity_margin must be finite and >= 0",
+                                   self.ambiguity_margin)  # fmt: skip
+        if not (math.isfinite(self.step) and self.step > 0.0):
+            raise AssociationError("step must be > 0 s", self.step)
+
+    @property
+    def gate(self) -> float:
+        """The gate on d^2: the chi-square quantile with ``DOF`` degrees of freedom."""
+        return float(chi2.ppf(self.gate_probability, DOF))
+
+
+@dataclass(frozen=True)
+class Attributable:
+    """Angles and rates of tracklets at their mid times (module docstring), J tracklets.
+
+    Attributes
+    ----------
+    epochs : list of J Epoch
+        Mid times (UTC epochs).
+    values : ndarray (J, 4)
+        ``(angle_1, angle_2, rate_1, rate_2)``, rad and rad/s (angle_1 in [0, 2 pi)).
+    covariance : ndarray (J, 4, 4)
+        Their covariance from the observation sigmas.
+
+    """
+
+    epochs: list[Epoch]
+    values: F64
+    covariance: F64
+
+
+@dataclass(frozen=True)
+class Association:
+    """The decision on one tracklet (``geosync_msgs/Association``).
+
+    ``statistic`` is d^2 of ``object_id`` (NEW: the smallest d^2 found, NaN if no candidate
+    passed the pre-gate); ``runner_up_*`` the best other candidate ("" / NaN if none);
+    ``candidates`` the objects whose d^2 was evaluated.
+    """
+
+    tracklet_id: str
+    site_id: str
+    epoch: Epoch
+    decision: str
+    object_id: str
+    statistic: float
+    runner_up_id: str
+    runner_up_statistic: float
+    candidates: int
+
+
+def tracklet_problems(tracklet: TrackletRecord, sites: Mapping[str, Site]) -> list[str]:
+    """Return why ``tracklet`` cannot be associated (empty if it can), short reasons first.
+
+    Reasons: ``empty_id``, ``unknown_site``, ``too_few_observations`` (< 2),
+    ``invalid_observation`` (``observation_problems``: NaN, range, ...),
+    ``mixed_observations`` (another site, angle type, frame or reduction),
+    ``unordered_times`` (not strictly increasing).
+    """
+    obs = tracklet.observations
+    if not tracklet.tracklet_id:
+        return ["empty_id"]
+    if tracklet.site_id not in sites:
+        return [f"unknown_site: {tracklet.site_id!r}"]
+    if len(obs) < 2:
+        return [f"too_few_observations: {len(obs)}"]
+    bad = [p for o in obs for p in observation_problems(o)]
+    if bad:
+        return [f"invalid_observation: {bad[0]}"]
+    kinds = {(o.site_id, o.angle_type, o.frame, o.effective_reduction) for o in obs}
+    if len(kinds) > 1 or obs[0].site_id != tracklet.site_id:
+        return [f"mixed_observations: {sorted(kinds)}"]
+    stamps = np.array([o.stamp_ns for o in obs])
+    if np.any(np.diff(stamps) <= 0):
+        return ["unordered_times: observation stamps not strictly increasing"]
+    return []
+
+
+def _padded(tracklets: Sequence[TrackletRecord]) -> tuple[F64, F64, F64, F64]:
+    """Offsets (s from the first observation), angles, sigmas, weights padded to (J, K)."""
+    size = max(len(t.observations) for t in tracklets)
+    shape = (len(tracklets), size)
+    tau, weight = np.zeros(shape), np.zeros((*shape, 2))
+    angles, sigmas = np.zeros((*shape, 2)), np.ones((*shape, 2))
+    for j, t in enumerate(tracklets):
+        n = len(t.observations)
+        first = t.observations[0].stamp_ns
+        tau[j, :n] = [(o.stamp_ns - first) / NANOSECONDS_PER_SECOND for o in t.observations]
+        values = np.array([o.angles for o in t.observations])
+        angles[j, :n], sigmas[j, :n] = values[:, :2], values[:, 2:]
+        weight[j, :n] = 1.0 / values[:, 2:] ** 2
+    return tau, angles, sigmas, weight
+
+
+def _line_fit(tau: F64, weight: F64) -> tuple[F64, F64, F64]:
+    """Weighted straight-line operators: (J, K, 2) weights of a and b at t_m, and C (J,4,4).
+
+    ``a = sum(wa y)``, ``b = sum(wb y)`` over the K observations, per angle; padded points
+    have weight 0. ``t_m`` is the mean of the observation times (``tau`` centred on it).
+    """
+    s0 = weight.sum(axis=1)
+    s1 = (weight * tau[..., None]).sum(axis=1)
+    s2 = (weight * tau[..., None] ** 2).sum(axis=1)
+    det = s0 * s2 - s1 * s1
+    wa = weight * (s2[:, None] - s1[:, None] * tau[..., None]) / det[:, None]
+    wb = weight * (s0[:, None] * tau[..., None] - s1[:, None]) / det[:, None]
+    cov = np.zeros((tau.shape[0], 4, 4))
+    for k in range(2):
+        cov[:, k, k] = s2[:, k] / det[:, k]
+        cov[:, k + 2, k + 2] = s0[:, k] / det[:, k]
+        cov[:, k, k + 2] = cov[:, k + 2, k] = -s1[:, k] / det[:, k]
+    return wa, wb, cov
+
+
+def _wrap(x: F64) -> F64:
+    """Angles wrapped to [-pi, pi)."""
+    return np.remainder(x + math.pi, TWO_PI) - math.pi
+
+
+@dataclass(frozen=True)
+class _Fitted:
+    """Per tracklet: operators, mid offsets, unwrapped angles and attributables."""
+
+    tau: F64  # (J, K) s from t_m
+    angles: F64  # (J, K, 2), angle_1 unwrapped from the first observation
+    valid: NDArray[np.bool_]  # (J, K)
+    wa: F64
+    wb: F64
+    attributable: Attributable
+    first: list[Epoch]
+    mid: F64  # (J,) s, t_m - first observation
+
+
+def _fit(tracklets: Sequence[TrackletRecord]) -> _Fitted:
+    tau, angles, _sigmas, weight = _padded(tracklets)
+    counts = np.array([len(t.observations) for t in tracklets])
+    valid = np.arange(tau.shape[1])[None, :] < counts[:, None]
+    mid = np.where(valid, tau, 0.0).sum(axis=1) / counts
+    tau = np.where(valid, tau - mid[:, None], 0.0)
+    angles[..., 0] = angles[:, :1, 0] + _wrap(angles[..., 0] - angles[:, :1, 0])
+    wa, wb, cov = _line_fit(tau, weight)
+    values = np.hstack([(wa * angles).sum(axis=1), (wb * angles).sum(axis=1)])
+    values[:, 0] = np.mod(values[:, 0], TWO_PI)
+    first = [
+        Epoch.from_utc_posix(t.observations[0].stamp_sec, t.observations[0].stamp_nanosec)
+        for t in tracklets
+    ]
+    epochs = [f + m for f, m in zip(first, mid.tolist(), strict=True)]
+    return _Fitted(tau, angles, valid, wa, wb, Attributable(epochs, values, cov), first, mid)
+
+
+def attributables(tracklets: Sequence[TrackletRecord]) -> Attributable:
+    """Return the attributables of valid tracklets (``tracklet_problems`` empty).
+
+    Raises
+    ------
+    AssociationError
+        If ``tracklets`` is empty.
+
+    """
+    if not tracklets:
+        raise AssociationError("no tracklets", tracklets)
+    return _fit(tracklets).attributable
+
+
+def _unit(angles: F64, angle_type: str) -> F64:
+    """Return unit vectors (..., 3) of (angle_1, angle_2): az/el (ENU) or RA/Dec."""
+    a1, a2 = angles[..., 0], angles[..., 1]
+    c2 = np.cos(a2)
+    if angle_type == "AZEL":
+        return np.stack([np.sin(a1) * c2, np.cos(a1) * c2, np.sin(a2)], axis=-1)
+    return np.stack([np.cos(a1) * c2, np.sin(a1) * c2, np.sin(a2)], axis=-1)
+
+
+@dataclass
+class _Pairs:
+    """Candidate pairs: tracklet index, object index, d^2."""
+
+    tracklet: list[NDArray[np.intp]] = field(default_factory=list)
+    obj: list[NDArray[np.intp]] = field(default_factory=list)
+    d2: list[F64] = field(default_factory=list)
+
+
+def _group_pairs(
+    fit: _Fitted,
+    rows: NDArray[np.intp],
+    site: Site,
+    angle_type: str,
+    frame: str,
+    reduction: str,
+    orbits: Sequence[OrbitState],
+    spacecraft: F64,
+    config: AssociationConfig,
+    pairs: _Pairs,
+) -> None:
+    """Candidates and d^2 of the tracklets ``rows`` of one site and angle kind.
+
+    ``spacecraft`` (N, 3): mass (kg), area (m^2), C_r per object.
+    """
+    h = config.step
+    start = min((fit.first[j] for j in rows), key=lambda e: (e.tt1, e.tt2))
+    base = np.array([fit.first[j] - start for j in rows])  # s, first obs after start
+    last = float(np.max(base + fit.mid[rows] + fit.tau[rows].max(axis=1)))
+    count = max(2, math.floor(last / h) + 2)
+    pred = predict_catalogue(orbits, site, start, h, count, angle_type=angle_type,
+                             frame=frame, reduction=reduction, min_elevation=-0.5 * math.pi,
+                             config=config.catalogue, mass=spacecraft[:, 0],
+                             area=spacecraft[:, 1], cr=spacecraft[:, 2])  # fmt: skip
+    nodes = np.arange(count) * h
+    unwrapped = pred.angles.copy()
+    unwrapped[..., 0] = np.unwrap(unwrapped[..., 0], axis=1)
+    spline = CubicHermiteSpline(
+        nodes, np.moveaxis(unwrapped, 1, 0), np.moveaxis(pred.rates, 1, 0), axis=0
+    )
+    gate = config.gate
+    t_mid = base + fit.mid[rows]  # s after start
+    node = np.clip(np.rint(t_mid / h).astype(np.intp), 0, count - 1)
+    dt = nodes[node] - t_mid
+    att = fit.attributable
+    extrapolated = att.values[rows, :2] + att.values[rows, 2:] * dt[:, None]
+    # lambda_max of M C M^T, M = [I, dt I], bounded by its trace (2x2: <= trace).
+    c = att.covariance[rows]
+    trk = (c[:, 0, 0] + c[:, 1, 1] + 2 * dt * (c[:, 0, 2] + c[:, 1, 3])
+           + dt * dt * (c[:, 2, 2] + c[:, 3, 3]))  # fmt: skip
+    curvature = (
+        0.5
+        * ANGULAR_ACCELERATION_MAX
+        * (dt * dt + (fit.tau[rows] ** 2).sum(axis=1) / fit.valid[rows].sum(axis=1))
+    )
+    dirs = _unit(extrapolated, angle_type)
+    found_t, found_o = [], []
+    for k in np.unique(node):
+        here = np.flatnonzero(node == k)
+        cp = pred.covariance[:, max(k - 1, 0) : k + 2].max(axis=1)  # t_m within a step of k
+        spread = np.abs(dt[here]).max()
+        pred_trace = (cp[:, 0, 0] + cp[:, 1, 1] + 2 * spread * np.abs(cp[:, 0, 2] + cp[:, 1, 3])
+                      + spread * spread * (cp[:, 2, 2] + cp[:, 3, 3]))  # fmt: skip
+        radius = (np.sqrt(2.0 * gate * (pred_trace + trk[here].max()))
+                  + curvature[here].max())  # fmt: skip
+        tree = cKDTree(dirs[here])
+        hits = tree.query_ball_point(_unit(pred.angles[:, k], angle_type), radius)
+        for i, found in enumerate(hits):
+            if found:
+                found_t.append(here[found])
+                found_o.append(np.full(len(found), i))
+    if not found_t:
+        return
+    local, obj = np.concatenate(found_t), np.concatenate(found_o)
+    j = rows[local]
+    t_obs = (base[local] + fit.mid[j])[:, None] + fit.tau[j]  # (P, K) s after start
+    interval = np.clip(np.searchsorted(nodes, t_obs, side="right") - 1, 0, count - 2)
+    x = t_obs - nodes[interval]
+    coef = spline.c[:, interval, obj[:, None], :]  # (4, P, K, 2)
+    predicted = ((coef[0] * x[..., None] + coef[1]) * x[..., None] + coef[2]) * x[..., None] \
+        + coef[3]  # fmt: skip
+    diff = fit.angles[j] - predicted
+    diff[..., 0] = _wrap(diff[..., 0])
+    diff = np.where(fit.valid[j][..., None], diff, 0.0)
+    r = np.hstack([(fit.wa[j] * diff).sum(axis=1), (fit.wb[j] * diff).sum(axis=1)])
+    k0 = np.clip(np.floor(t_mid[local] / h).astype(np.intp), 0, count - 2)
+    u = (t_mid[local] / h - k0)[:, None, None]
+    cov_pred = (1.0 - u) * pred.covariance[obj, k0] + u * pred.covariance[obj, k0 + 1]
+    s = att.covariance[j] + cov_pred
+    d2 = np.einsum("pi,pi->p", r, np.linalg.solve(s, r[..., None])[..., 0])
+    pairs.tracklet.append(j)
+    pairs.obj.append(obj)
+    pairs.d2.append(d2)
+
+
+def _scans(tracklets: Sequence[TrackletRecord]) -> NDArray[np.intp]:
+    """Scan index per tracklet: one site, time spans overlapping (chained)."""
+    scan = np.empty(len(tracklets), dtype=np.intp)
+    spans = sorted(
+        range(len(tracklets)), key=lambda j: (tracklets[j].site_id, tracklets[j].stamp_ns)
+    )
+    current, site, end = -1, None, 0
+    for j in spans:
+        t = tracklets[j]
+        if t.site_id != site or t.stamp_ns > end:
+            current, site, end = current + 1, t.site_id, t.observations[-1].stamp_ns
+        end = max(end, t.observations[-1].stamp_ns)
+        scan[j] = current
+    return scan
+
+
+def _solve(cost: F64, gate: float) -> tuple[NDArray[np.intp], float]:
+    """Assign rows to columns or to their own no-match column; return (column | -1, total)."""
+    n, m = cost.shape
+    full = np.full((n, m + n), np.inf)
+    full[:, :m] = np.where(cost <= gate, cost, np.inf)
+    full[np.arange(n), m + np.arange(n)] = gate
+    rows, cols = linear_sum_assignment(full)
+    assigned = np.where(cols < m, cols, -1)
+    return assigned[np.argsort(rows)], float(full[rows, cols].sum())
+
+
+def _assign(
+    n_tracklets: int,
+    scan: NDArray[np.intp],
+    j: NDArray[np.intp],
+    obj: NDArray[np.intp],
+    d2: F64,
+    config: AssociationConfig,
+) -> tuple[NDArray[np.intp], NDArray[np.bool_]]:
+    """Return the assigned object per tracklet (-1 none) and ambiguity flags (module docstring)."""
+    gate = config.gate
+    inside = d2 <= gate
+    j, obj, d2 = j[inside], obj[inside], d2[inside]
+    owner = np.full(n_tracklets, -1, dtype=np.intp)
+    ambiguous = np.zeros(n_tracklets, dtype=bool)
+    if j.size == 0:
+        return owner, ambiguous
+    keys, key_of = np.unique(np.stack([scan[j], obj]), axis=1, return_inverse=True)
+    key_of = key_of.ravel()
+    graph = coo_matrix(
+        (np.ones(j.size), (j, n_tracklets + key_of)), shape=(n_tracklets + keys.shape[1],) * 2
+    )
+    _, label = connected_components(graph, directed=False)
+    component = label[j]
+    order = np.argsort(component, kind="stable")
+    bounds = np.flatnonzero(np.diff(component[order])) + 1
+    for members in np.split(order, bounds):
+        rows, row_of = np.unique(j[members], return_inverse=True)
+        cols, col_of = np.unique(key_of[members], return_inverse=True)
+        if rows.size == 1 and cols.size == 1:
+            owner[rows[0]] = obj[members[0]]
+            continue
+        cost = np.full((rows.size, cols.size), np.inf)
+        cost[row_of, col_of] = d2[members]
+        chosen, total = _solve(cost, gate)
+        for r, c in enumerate(chosen):
+            if c < 0:
+                continue
+            owner[rows[r]] = keys[1, cols[c]]
+            trial = cost.copy()
+            trial[r, c] = np.inf
+            alternative, other = _solve(trial, gate)
+            ambiguous[rows[r]] = (alternative[r] >= 0
+                                  and other - total < config.ambiguity_margin)  # fmt: skip
+    return owner, ambiguous
+
+
+def associate(
+    tracklets: Sequence[TrackletRecord],
+    sites: Mapping[str, Site],
+    catalogue: Mapping[str, OrbitState],
+    config: AssociationConfig | None = None,
+    srp: Mapping[str, tuple[float, float, float]] | None = None,
+) -> list[Association]:
+    """Associate a night's tracklets with the catalogue (module docstring).
+
+    Parameters
+    ----------
+    tracklets : sequence of TrackletRecord
+        Valid tracklets (``tracklet_problems`` empty); their ``object_id`` is ignored.
+    sites : mapping site_id -> Site
+        The observing sites.
+    catalogue : mapping object_id -> OrbitState
+        GCRF states (m, m/s) with 6x6 covariances at their epochs.
+    config : AssociationConfig, optional
+        Gate, ambiguity margin, prediction grid and dynamics (default ``AssociationConfig()``).
+    srp : mapping object_id -> (mass kg, area m^2, C_r), optional
+        Per-object SRP parameters (default the catalogue config's for every object).
+
+    Returns
+    -------
+    list of Association
+        One per tracklet, in the input order.
+
+    Raises
+    ------
+    AssociationError
+        For an empty catalogue or an invalid tracklet (naming it and why).
+
+    """
+    config = config or AssociationConfig()
+    if not catalogue:
+        raise AssociationError("empty catalogue", catalogue)
+    for t in tracklets:
+        problems = tracklet_problems(t, sites)
+        if problems:
+            raise AssociationError(f"tracklet {t.tracklet_id!r}: {problems[0]}", t)
+    if not tracklets:
+        return []
+    ids = list(catalogue)
+    orbits = [catalogue[i] for i in ids]
+    default = (config.catalogue.mass, config.catalogue.area, config.catalogue.cr)
+    spacecraft = np.array([(srp or {}).get(i, default) for i in ids], dtype=np.float64)
+    fit = _fit(tracklets)
+    kinds: dict[tuple[str, str, str, str], list[int]] = {}
+    for j, t in enumerate(tracklets):
+        o = t.observations[0]
+        kinds.setdefault((t.site_id, o.angle_type, o.frame, o.effective_reduction), []).append(j)
+    pairs = _Pairs()
+    for (site_id, angle_type, frame, reduction), rows in kinds.items():
+        _group_pairs(fit, np.array(rows), sites[site_id], angle_type, frame, reduction, orbits,
+                     spacecraft, config, pairs)  # fmt: skip
+    n = len(tracklets)
+    j, obj, d2 = (
+        np.concatenate(p) if p else np.array([], dtype=kind)
+        for p, kind in ((pairs.tracklet, np.intp), (pairs.obj, np.intp), (pairs.d2, np.float64))
+    )
+    owner, ambiguous = _assign(n, _scans(tracklets), j, obj, d2, config)
+    order = np.lexsort((d2, j))
+    j, obj, d2 = j[order], obj[order], d2[order]
+    starts = np.searchsorted(j, np.arange(n + 1))
+    result = []
+    for k, t in enumerate(tracklets):
+        cand_o, cand_d = obj[starts[k] : starts[k + 1]], d2[starts[k] : starts[k + 1]]
+        chosen = owner[k]
+        if chosen >= 0:
+            statistic = float(cand_d[cand_o == chosen][0])
+            others = np.flatnonzero(cand_o != chosen)
+        else:
+            statistic = float(cand_d[0]) if cand_d.size else math.nan
+            others = np.arange(1, cand_d.size)
+        runner = (ids[cand_o[others[0]]], float(cand_d[others[0]])) if others.size \
+            else ("", math.nan)  # fmt: skip
+        decision = NEW if chosen < 0 else AMBIGUOUS if ambiguous[k] else ASSIGNED
+        result.append(Association(t.tracklet_id, t.site_id, fit.attributable.epochs[k],
+                                  decision, ids[chosen] if chosen >= 0 else "", statistic,
+                                  *runner, int(cand_d.size)))  # fmt: skip
+    return result

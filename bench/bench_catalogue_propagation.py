@@ -2,11 +2,12 @@
 
 Measures, in one run (issue 11 item 3):
 
-* wall and CPU time of ``core.batch_propagation.propagate_batch`` for the whole catalogue at
-  each ``--steps`` Cartesian (Cowell) step, the per-object cost, and the ratio to the
-  issue's goal (catalogue x 2 days <= 1 s); the same with the STMs (variational equations);
-* the accuracy of each step: position difference after 2 days to a 60 s run of the same
-  objects (the RK5 truncation error), and of 60 s to 30 s for ``--check`` objects;
+* wall and CPU time of ``core.batch_propagation.propagate_batch`` for the whole catalogue
+  for each ``--runs`` method:step (Cowell; fixed-step RK5 or RK8), the per-object cost, and
+  the ratio to the issue's goal (catalogue x 2 days <= 1 s); the same with the STMs
+  (variational equations);
+* the accuracy of each run: position difference after 2 days to an RK5 60 s run of the
+  same objects (the truncation error), and of 60 s to 30 s for ``--check`` objects;
 * one object at a time (``integrators.propagate``, Cowell, one ``ForceModel`` per object, as
   every geosync command does) on ``--single`` objects, scaled to the catalogue;
 * satkit (Rust core, adaptive RK9(8), EGM2008 4x4, Sun, Moon, SRP; tides and relativity
@@ -18,7 +19,7 @@ Measures, in one run (issue 11 item 3):
 Population: a plausible GEO belt (seeded): longitudes uniform, a = A_GEO, e < 1e-3,
 i < 1 deg, A/m from 0.005 to 0.05 m^2/kg (mass 500-3000 kg, C_r 1.2-1.5).
 
-Run: ``.venv/bin/python bench/bench_catalogue_propagation.py`` (about 3 minutes).
+Run: ``.venv/bin/python bench/bench_catalogue_propagation.py`` (about 4 minutes).
 """
 
 from __future__ import annotations
@@ -65,22 +66,33 @@ def population(n: int, seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, n
     return states, mass, area_over_mass * mass, rng.uniform(1.2, 1.5, n)
 
 
-def batch_run(states, mass, area, cr, step: float, span_s: float = SPAN_S,
-              stm: bool = False) -> tuple[float, float, np.ndarray]:  # fmt: skip
+def batch_run(
+    states,
+    mass,
+    area,
+    cr,
+    step: float,
+    span_s: float = SPAN_S,
+    stm: bool = False,
+    method: str = "rk5",
+) -> tuple[float, float, np.ndarray]:
     """Wall and CPU time (s) and final states of one batched run (fresh force model)."""
     force = ForceModel.from_spec(EPOCH0, DEFAULT_FORCES, mass=1.0, area=1.0, cr=1.0)
     n_steps = round(span_s / step)
     wall, cpu = time.perf_counter(), time.process_time()
     result = propagate_batch(force, states, step, n_steps, mass=mass, area=area, cr=cr,
-                             every=n_steps, stm=stm)  # fmt: skip
+                             every=n_steps, stm=stm, method=method)  # fmt: skip
     return time.perf_counter() - wall, time.process_time() - cpu, result[1][-1]
 
 
-def propagation_cost(n: int, step: float = 600.0, span_s: float = SPAN_S, seed: int = 11,
-                     stm: bool = False) -> dict[str, float]:  # fmt: skip
-    """Wall/CPU time (s) and per-object CPU (ms) of propagating ``n`` GEO objects together."""
+def propagation_cost(n: int, step: float = 2880.0, span_s: float = SPAN_S, seed: int = 11,
+                     stm: bool = False, method: str = "rk8") -> dict[str, float]:  # fmt: skip
+    """Wall/CPU time (s) and per-object CPU (ms) of propagating ``n`` GEO objects together.
+
+    Default: RK8 at 2880 s (8.5e-3 m from an RK5 60 s run after 2 days).
+    """
     states, mass, area, cr = population(n, seed)
-    wall, cpu, _ = batch_run(states, mass, area, cr, step, span_s, stm)
+    wall, cpu, _ = batch_run(states, mass, area, cr, step, span_s, stm, method)
     return {"objects": n, "wall_s": wall, "cpu_s": cpu, "cpu_ms_per_object": cpu / n * 1e3}
 
 
@@ -123,8 +135,9 @@ def satkit_run(states, mass, area, cr) -> tuple[float, np.ndarray] | str:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--objects", type=int, default=1040)
-    parser.add_argument("--steps", type=float, nargs="+", default=[600.0, 900.0],
-                        help="Cowell RK5 steps to time, s")  # fmt: skip
+    parser.add_argument("--runs", nargs="+",
+                        default=["rk5:600", "rk8:1800", "rk8:2880", "rk8:3600"],
+                        help="method:step (s) pairs to time")  # fmt: skip
     parser.add_argument("--single", type=int, default=5, help="objects timed one at a time")
     parser.add_argument("--satkit", type=int, default=50, help="objects timed with satkit")
     parser.add_argument("--check", type=int, default=5, help="objects for the 30 s check")
@@ -134,17 +147,18 @@ def main() -> None:
     states, mass, area, cr = population(n, args.seed)
     batch_run(states[:2], mass[:2], area[:2], cr[:2], 3600.0)  # warm-up: DE421, EOP, ERFA
     print(f"{n} GEO objects x {SPAN_S / 86400:.0f} days, forces {DEFAULT_FORCES}, Cowell + "
-          f"fixed-step RK5; times are wall (CPU) s on a shared machine")  # fmt: skip
+          f"fixed-step Runge-Kutta; times are wall (CPU) s on a shared machine")  # fmt: skip
     wall60, cpu60, ref = batch_run(states, mass, area, cr, 60.0)
-    print(f"step    60 s: {wall60:6.2f} ({cpu60:6.2f}) s: the accuracy reference")
-    for step in args.steps:
-        wall, cpu, final = batch_run(states, mass, area, cr, step)
+    print(f"rk5    60 s: {wall60:6.2f} ({cpu60:6.2f}) s: the accuracy reference")
+    runs = [(run.split(":")[0], float(run.split(":")[1])) for run in args.runs]
+    for method, step in runs:
+        wall, cpu, final = batch_run(states, mass, area, cr, step, method=method)
         err = np.linalg.norm(final[:, :3] - ref[:, :3], axis=1)
-        wall_s, cpu_s, _ = batch_run(states, mass, area, cr, step, stm=True)
-        print(f"step {step:5.0f} s: {wall:6.2f} ({cpu:5.2f}) s, {cpu / n * 1e3:5.2f} ms CPU/"
+        wall_s, cpu_s, _ = batch_run(states, mass, area, cr, step, stm=True, method=method)
+        print(f"{method} {step:5.0f} s: {wall:6.2f} ({cpu:5.2f}) s, {cpu / n * 1e3:5.2f} ms CPU/"
               f"object, goal {GOAL_S:.0f} s -> ratio {wall / GOAL_S:4.2f} wall, "
-              f"{cpu / GOAL_S:4.2f} CPU; vs 60 s after 2 days: max {err.max():.3f} m, median "
-              f"{np.median(err):.3f} m; with STMs {wall_s:6.2f} ({cpu_s:5.2f}) s")  # fmt: skip
+              f"{cpu / GOAL_S:4.2f} CPU; vs 60 s after 2 days: max {err.max():.1e} m, median "
+              f"{np.median(err):.1e} m; with STMs {wall_s:6.2f} ({cpu_s:5.2f}) s")  # fmt: skip
     k = args.check
     _, _, fine = batch_run(states[:k], mass[:k], area[:k], cr[:k], 30.0)
     d60 = np.linalg.norm(ref[:k, :3] - fine[:, :3], axis=1)
@@ -165,9 +179,9 @@ def main() -> None:
               f"run: median {np.median(diff):.1f} m (EGM2008 vs EGM96, its own ephemerides "
               f"and shadow)")  # fmt: skip
     for size in SIZES:
-        cost = propagation_cost(size, args.steps[0], seed=args.seed)
+        cost = propagation_cost(size, seed=args.seed)
         print(
-            f"{size:5d} objects at {args.steps[0]:.0f} s: {cost['wall_s']:6.2f} "
+            f"{size:5d} objects, rk8 2880 s: {cost['wall_s']:6.2f} "
             f"({cost['cpu_s']:5.2f}) s, {cost['cpu_ms_per_object']:6.2f} ms CPU/object"
         )
 

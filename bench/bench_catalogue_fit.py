@@ -26,10 +26,12 @@ listed by class and area-to-mass ratio.
 
 ``--truth-srp fit`` gives every object's truth the fit's SRP parameters instead (no
 force-model error: a check of the estimator itself); ``--solve-cr`` estimates each object's
-C_r (absorbing its area-to-mass ratio: cannonball SRP is linear in C_r A/m).
+C_r (absorbing its area-to-mass ratio: cannonball SRP is linear in C_r A/m); ``--step``
+sets the fits' RK5 step (hybrid elements: 1,800 s stays within 5 mm of a 60 s
+propagation over two days with the full force model, 600 s within 7 um).
 
 Usage: ``.venv/bin/python bench/bench_catalogue_fit.py [--objects 10 100 1040] [--singles
-5] [--seed 1] [--truth-srp own|fit] [--solve-cr]``. The functions are importable
+5] [--seed 1] [--truth-srp own|fit] [--solve-cr] [--step S]``. The functions are importable
 (``catalogue_observations``, ``fit_catalogue``, ``fit_singles``, ``chi_square``,
 ``report``) for ``bench/bench_catalogue.py``.
 """
@@ -76,6 +78,7 @@ GOAL_RATIO = 0.1  # per-object batch cost / single fit
 GOAL_FRACTION = 0.99
 GOAL_1040_S = 10.0  # s, wall time for 1,040 objects (60 s at most)
 TRUTH_STEP_S = 60.0
+OUTSIDE_LISTED = 5  # objects outside their covariance listed by name
 START_SIGMA = (1000.0, 0.1)  # m, m/s: the refit's start error per axis / sqrt(3)
 
 
@@ -233,6 +236,16 @@ def chi_square(space, truth_cartesian: np.ndarray, result: FitResult) -> float:
     return float(dy @ np.linalg.solve(result.covariance_hybrid, dy))
 
 
+def _srp(o: CatalogueObject) -> float:
+    """The object's ``C_r A / m``, m^2/kg."""
+    return o.spec.cr * o.spec.area_m2 / o.spec.mass_kg
+
+
+def settings_solve_cr(results: list) -> bool:
+    """Whether the fits solved for C_r (their parameter names say so)."""
+    return any(isinstance(r, FitResult) and "cr" in r.parameter_names for r in results)
+
+
 def report(n_objects: int, singles: int, seed: int, own_srp: bool = True,
            settings: BatchSettings | None = None) -> dict[str, float]:
     """Run and print one catalogue size; return its figures."""
@@ -265,13 +278,16 @@ def report(n_objects: int, singles: int, seed: int, own_srp: bool = True,
     print(f"  peak RSS {peak_mib:.0f} MiB; statuses {statuses}")
     print(f"  within covariance (d^2 <= {CHI2_6DOF_999}): {inside}/{len(d2)} = {fraction:.3f} "
           f"(goal >= {GOAL_FRACTION})")
-    for k, v in sorted(d2, key=lambda kv: -kv[1]):
-        if v <= CHI2_6DOF_999:
-            break
+    outside = [(k, v) for k, v in sorted(d2, key=lambda kv: -kv[1]) if v > CHI2_6DOF_999]
+    fit_srp = DEFAULT_CR * DEFAULT_AREA / DEFAULT_MASS
+    mismatch = [abs(_srp(catalogue.objects[k]) / fit_srp - 1.0) for k, _ in outside]
+    if outside and not settings_solve_cr(results):
+        print(f"    outside: {len(outside)}, of which C_r A/m off the fit's by > 10 %: "
+              f"{sum(m > 0.1 for m in mismatch)}, > 50 %: {sum(m > 0.5 for m in mismatch)}")
+    for (k, v), m in list(zip(outside, mismatch, strict=True))[:OUTSIDE_LISTED]:
         o = catalogue.objects[k]
-        amr = o.spec.area_m2 / o.spec.mass_kg
-        print(f"    outside: {o.spec.id} d^2 {v:.1f}, A/m {amr:.3f} m^2/kg (fit's "
-              f"{DEFAULT_AREA / DEFAULT_MASS:.3f}), cluster {o.cluster}, "
+        print(f"    outside: {o.spec.id} d^2 {v:.1f}, C_r A/m {_srp(o):.4f} m^2/kg ({m:+.0%} "
+              f"off the fit's {fit_srp:.4f}), cluster {o.cluster}, "
               f"{len(catalogue.observations[k])} observations")
     if n_objects >= 1040:
         print(f"  1,040-object goal {GOAL_1040_S} s: wall {wall / GOAL_1040_S:.2f} x goal")
@@ -289,9 +305,12 @@ def main(argv: list[str] | None = None) -> int:
                         help="truth SRP: each object's own (default) or the fit's for all")
     parser.add_argument("--solve-cr", action="store_true",
                         help="estimate each object's C_r (no a priori), the fit's A/m fixed")
+    parser.add_argument("--step", type=float, default=None,
+                        help="RK5 step of the fits, s (default: the hybrid space's, 600 s)")
     args = parser.parse_args(argv)
-    settings = BatchSettings(solve_cr=args.solve_cr)
-    print(f"settings: solve_cr={args.solve_cr}; truth SRP: {args.truth_srp}")
+    settings = BatchSettings(solve_cr=args.solve_cr, step=args.step)
+    print(f"settings: solve_cr={args.solve_cr}, step={args.step or 'default'}; truth SRP: "
+          f"{args.truth_srp}")
     for n in args.objects:
         report(n, args.singles, args.seed, args.truth_srp == "own", settings)
     return 0

@@ -104,13 +104,13 @@ def hybrid_rates_many(space: HybridSpace, t: float, y: F64, force, cram: F64 | N
 
     """
     mu, omega = space.mu, space.clock.omega
-    lam, da, ex, ey, q1, q2 = y.T
+    cols = np.ascontiguousarray(y.T)  # (6, K): each element contiguous, faster ufuncs
+    lam, da, ex, ey, q1, q2 = cols
     with np.errstate(invalid="ignore"):
-        valid = (np.all(np.isfinite(y), axis=1) & (np.hypot(q1, q2) <= 1.0)
+        valid = (np.isfinite(cols).all(axis=0) & (np.hypot(q1, q2) <= 1.0)
                  & (np.hypot(ex, ey) < 1.0) & (da > -1.0))  # fmt: skip
-    if not np.all(valid):
-        y = np.where(valid[:, None], y, 0.0)
-        lam, da, ex, ey, q1, q2 = y.T
+    if not valid.all():
+        cols[:, ~valid] = 0.0
     s = lam + space.clock.angle(t)
     a = A_GEO * (1.0 + da)
     p = a * (1.0 - ex * ex - ey * ey)
@@ -120,13 +120,18 @@ def hybrid_rates_many(space: HybridSpace, t: float, y: F64, force, cram: F64 | N
     px, py = r * cs, r * sn
     ux, uy = -k * (ey + sn), k * (ex + cs)
     fx, fy, fz, gx, gy, gz, wx, wy, wz = _frame(q1, q2)
-    x = np.stack([px * fx + py * gx, px * fy + py * gy, px * fz + py * gz,
-                  ux * fx + uy * gx, ux * fy + uy * gy, ux * fz + uy * gz], axis=1)  # fmt: skip
-    pos = x[:, 0:3]
-    rn2 = pos[:, 0] * pos[:, 0] + pos[:, 1] * pos[:, 1] + pos[:, 2] * pos[:, 2]
+    xt = np.empty((6, y.shape[0]))  # the GCRF states, element-major; x = xt.T (K, 6)
+    for row, (e1, e2, f1, f2) in enumerate(((px, py, fx, gx), (px, py, fy, gy), (px, py, fz, gz),
+                                            (ux, uy, fx, gx), (ux, uy, fy, gy),
+                                            (ux, uy, fz, gz))):  # fmt: skip
+        np.add(e1 * f1, e2 * f2, out=xt[row])
+    x = xt.T
+    rx, ry, rz = xt[0], xt[1], xt[2]
+    rn2 = rx * rx + ry * ry + rz * rz
     total = batch_derivatives(force, t, x, cram)[:, 3:6]
-    pert = total + (mu / (rn2 * np.sqrt(rn2)))[:, None] * pos
-    ax, ay, az = pert.T
+    central = mu / (rn2 * np.sqrt(rn2))
+    ax, ay, az = total[:, 0] + central * rx, total[:, 1] + central * ry, total[:, 2] + central * rz
+    pert = np.stack([ax, ay, az], axis=1)
     af = ax * fx + ay * fy + az * fz
     ag = ax * gx + ay * gy + az * gz
     ah = ax * wx + ay * wy + az * wz
@@ -135,22 +140,17 @@ def hybrid_rates_many(space: HybridSpace, t: float, y: F64, force, cram: F64 | N
     c_h = q2 * sn - q1 * cs
     rh, pr = r / h, p / r
     c = r / (2.0 * h) * (1.0 + q1 * q1 + q2 * q2) * ah
-    rates = np.stack([
-        h / (r * r) + rh * c_h * ah - omega,
-        2.0 * A_GEO * (da + 1.0) ** 2 / h * ((ex * sn - ey * cs) * ar + pr * at),
-        rh * (pr * sn * ar + (ex + (1.0 + pr) * cs) * at - ey * c_h * ah),
-        rh * (-pr * cs * ar + (ey + (1.0 + pr) * sn) * at + ex * c_h * ah),
-        c * sn,
-        c * cs,
-    ], axis=1)  # fmt: skip
+    rates = np.empty((6, y.shape[0]))
+    rates[0] = h / (r * r) + rh * c_h * ah - omega
+    rates[1] = 2.0 * A_GEO * (da + 1.0) ** 2 / h * ((ex * sn - ey * cs) * ar + pr * at)
+    rates[2] = rh * (pr * sn * ar + (ex + (1.0 + pr) * cs) * at - ey * c_h * ah)
+    rates[3] = rh * (-pr * cs * ar + (ey + (1.0 + pr) * sn) * at + ex * c_h * ah)
+    rates[4] = c * sn
+    rates[5] = c * cs
     hr2p = h / (r * r * p)
-    zero = np.zeros_like(r)
-    a_row = np.stack([
-        2.0 * h / (r * p) * (ey * cs - ex * sn),
-        -1.5 * h / (r * r * (1.0 + da)),
-        hr2p * (3.0 * a * ex + 2.0 * r * cs),
-        hr2p * (3.0 * a * ey + 2.0 * r * sn),
-        zero,
-        zero,
-    ], axis=1)  # fmt: skip
-    return HybridRates(rates, x, pert, total, a_row, valid)
+    a_row = np.zeros((6, y.shape[0]))
+    a_row[0] = 2.0 * h / (r * p) * (ey * cs - ex * sn)
+    a_row[1] = -1.5 * h / (r * r * (1.0 + da))
+    a_row[2] = hr2p * (3.0 * a * ex + 2.0 * r * cs)
+    a_row[3] = hr2p * (3.0 * a * ey + 2.0 * r * sn)
+    return HybridRates(rates.T, x, pert, total, a_row.T, valid)

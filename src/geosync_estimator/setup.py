@@ -28,6 +28,7 @@ setup(
     entry_points={
         "console_scripts": [
             "estimator_node = geosync_estimator.estimator_node:main",
+            "association_node = geosync_estimator.association_node:main",
         ],
         "geosync.commands": [
             "fit = geosync_estimator.cli_fit:register",

@@ -1,0 +1,285 @@
+"""ROS 2 node: correlate unidentified tracklets with the catalogue (issue 12, item 2).
+
+Subscribes ``detections`` (``geosync_msgs/Tracklet`` with an empty ``object_id``; remap the
+sensor's ``tracklets`` onto it), ``orbit_estimates`` (latched: the catalogue, the newest
+converged estimate per object) and ``sensor_sites`` (latched). Publishes one
+``geosync_msgs/Association`` per accepted tracklet on ``associations`` and every ASSIGNED
+tracklet again on ``tracklets`` with its ``object_id`` (and its observations') set, so that
+the estimator ingests it unchanged. All numerics are in ``core.association``.
+
+Batching: a tracklet waits until its scan can have closed: until the newest observation
+received from its site is ``scan_latency`` s (data time) past the tracklet's last
+observation, or until no tracklet has arrived for ``idle_flush`` s (wall time: the end of a
+night or of a replay). The ready tracklets are associated together (one object per
+tracklet in each scan, ``core.association``). A tracklet arriving after its scan was
+decided is decided with the next batch (on its own scan).
+
+Bad input is rejected with a reason, counted and logged (rate-limited), never raised:
+tracklets (``core.association.tracklet_problems``: empty id, unknown site, < 2
+observations, NaN or out of range, mixed, unordered), estimates (empty id, non-finite
+state, bad covariance; not converged ones are counted apart) and sites. Tracklets that
+arrive while the catalogue is empty are counted ``no_catalogue`` and kept until it is not
+(``pending``).
+
+``/diagnostics`` (``association`` status, every ``diagnostics_period`` s): ``received``,
+``assigned``, ``new``, ``ambiguous``, ``no_catalogue`` (waiting), ``pending``,
+``rejected_<reason>``, ``catalogue_objects``, ``estimates_rejected``,
+``estimates_not_converged``, ``sites``, ``sites_rejected``, ``batches``,
+``last_batch_s`` (wall s of the last association), ``failures`` and ``failed_tracklets``
+(an association that raised, e.g. an epoch outside the EOP table: its tracklets are
+counted and logged, not retried).
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from collections import Counter
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rclpy.node import Node
+
+from geosync_estimator.core.association import (
+    DOF,
+    AssociationConfig,
+    AssociationError,
+    associate,
+    tracklet_problems,
+)
+from geosync_msgs.msg import Association, OrbitEstimate, SensorSite, Tracklet
+from geosync_propagator.conversions import epoch_from_stamp, stamp_from_epoch
+from geosync_propagator.core.catalogue_prediction import CatalogueConfig
+from geosync_propagator.core.observation import Site
+from geosync_propagator.core.prediction import OrbitState, checked_covariance
+from geosync_propagator.ros_common import (
+    LATCHED_QOS,
+    OBSERVATION_KEEP_ALL_QOS,
+    ORBIT_ESTIMATES_TOPIC,
+    SENSOR_SITES_TOPIC,
+    TRACKLET_QOS,
+    TRACKLETS_TOPIC,
+    declare_checked,
+    declare_eop_file,
+    describe_exception,
+    guarded,
+    run_node,
+)
+from geosync_sim_sensor.conversions import msg_to_observation
+from geosync_sim_sensor.core.records import TrackletRecord
+
+DETECTIONS_TOPIC = "detections"
+ASSOCIATIONS_TOPIC = "associations"
+DIAGNOSTICS_TOPIC = "/diagnostics"
+NANOSECONDS = 1_000_000_000
+
+
+def _record(msg: Tracklet) -> TrackletRecord:
+    observations = tuple(msg_to_observation(o) for o in msg.observations)
+    return TrackletRecord(msg.tracklet_id, msg.object_id, msg.site_id, observations)
+
+
+def _orbit(estimate: OrbitEstimate) -> OrbitState:
+    """Return the GCRF state and covariance of a converged estimate (ValueError if not)."""
+    if not estimate.object_id:
+        raise ValueError("empty object_id")
+    c = estimate.cartesian
+    state = np.array([c.position.x, c.position.y, c.position.z,
+                      c.velocity.x, c.velocity.y, c.velocity.z])  # fmt: skip
+    if not np.all(np.isfinite(state)):
+        raise ValueError("non-finite state")
+    covariance = checked_covariance(estimate.covariance_cartesian)
+    return OrbitState(epoch_from_stamp(estimate.header.stamp), state, covariance)
+
+
+class AssociationNode(Node):
+    """Buffers tracklets, associates them in batches, publishes the decisions (module doc).
+
+    Attributes
+    ----------
+    counts : collections.Counter
+        The ``/diagnostics`` counters (module docstring).
+
+    """
+
+    def __init__(self, **node_options) -> None:
+        super().__init__("association", **node_options)
+        declare_eop_file(self)
+        self.config = AssociationConfig(
+            gate_probability=declare_checked(self, "gate_probability", 0.999,
+                                             "chi-square gate quantile on d2 (4 dof)",
+                                             (1e-6, 1.0 - 1e-12)),
+            ambiguity_margin=declare_checked(self, "ambiguity_margin", 2.0 * math.log(100.0),
+                                             "d2 margin below which an alternative "
+                                             "assignment makes a decision AMBIGUOUS",
+                                             (0.0, 1e6)),
+            step=declare_checked(self, "prediction_step", 600.0,
+                                 "s, catalogue prediction grid step", (1.0, 3600.0)),
+            catalogue=CatalogueConfig(forces=declare_checked(
+                self, "forces", CatalogueConfig.forces, "catalogue prediction force model")),
+        )  # fmt: skip
+        self.scan_latency = declare_checked(self, "scan_latency", 600.0, "s of data time "
+                                            "after a tracklet before its scan is closed",
+                                            (0.0, 86_400.0))  # fmt: skip
+        self.idle_flush = declare_checked(self, "idle_flush", 5.0, "s of wall time without "
+                                          "tracklets after which every waiting one is "
+                                          "associated", (0.01, 3600.0))  # fmt: skip
+        period = declare_checked(self, "diagnostics_period", 1.0, "s between /diagnostics",
+                                 (0.01, 3600.0))  # fmt: skip
+        self.counts: Counter[str] = Counter()
+        self._lock = threading.Lock()
+        self._pending: list[tuple[TrackletRecord, Tracklet]] = []
+        self._newest: dict[str, int] = {}  # site -> newest observation stamp, POSIX ns
+        self._last_arrival = time.monotonic()
+        self._catalogue: dict[str, OrbitState] = {}
+        self._sites: dict[str, Site] = {}
+        self._associations = self.create_publisher(Association, ASSOCIATIONS_TOPIC,
+                                                   TRACKLET_QOS)  # fmt: skip
+        self._tracklets = self.create_publisher(Tracklet, TRACKLETS_TOPIC, TRACKLET_QOS)
+        self._diagnostics = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
+        self.create_subscription(Tracklet, DETECTIONS_TOPIC, self._on_tracklet,
+                                 OBSERVATION_KEEP_ALL_QOS)  # fmt: skip
+        self.create_subscription(OrbitEstimate, ORBIT_ESTIMATES_TOPIC, self._on_estimate,
+                                 LATCHED_QOS)  # fmt: skip
+        self.create_subscription(SensorSite, SENSOR_SITES_TOPIC, self._on_site, LATCHED_QOS)
+        self.create_timer(min(0.5, self.idle_flush), self._on_timer)
+        self.create_timer(period, self._publish_diagnostics)
+
+    def _reject(self, what: str, reason: str, detail: str) -> None:
+        self.counts[f"rejected_{reason}"] += 1
+        self.get_logger().error(f"rejected {what}: {detail}", throttle_duration_sec=10.0)
+
+    @guarded
+    def _on_tracklet(self, msg: Tracklet) -> None:
+        self.counts["received"] += 1
+        record = _record(msg)
+        with self._lock:
+            sites = dict(self._sites)
+        problems = tracklet_problems(record, sites)
+        if problems:
+            self._reject(f"tracklet {msg.tracklet_id!r}", problems[0].split(":")[0],
+                         problems[0])  # fmt: skip
+            return
+        with self._lock:
+            if not self._catalogue:
+                self.counts["no_catalogue"] += 1  # kept until the catalogue arrives
+            self._pending.append((record, msg))
+            last = record.observations[-1].stamp_ns
+            self._newest[record.site_id] = max(self._newest.get(record.site_id, last), last)
+            self._last_arrival = time.monotonic()
+
+    @guarded
+    def _on_estimate(self, estimate: OrbitEstimate) -> None:
+        if not (estimate.converged and estimate.status == OrbitEstimate.STATUS_OK):
+            self.counts["estimates_not_converged"] += 1
+            return
+        try:
+            orbit = _orbit(estimate)
+        except ValueError as error:
+            self.counts["estimates_rejected"] += 1
+            self.get_logger().error(f"rejected estimate of {estimate.object_id!r}: {error}",
+                                    throttle_duration_sec=10.0)  # fmt: skip
+            return
+        with self._lock:
+            served = self._catalogue.get(estimate.object_id)
+            if served is None or served.epoch <= orbit.epoch:
+                self._catalogue[estimate.object_id] = orbit
+
+    @guarded
+    def _on_site(self, msg: SensorSite) -> None:
+        try:
+            if not msg.site_id:
+                raise ValueError("empty site_id")
+            site = Site(msg.latitude, msg.longitude, msg.height, msg.site_id)
+        except ValueError as error:
+            self.counts["sites_rejected"] += 1
+            self.get_logger().error(f"rejected site {msg.site_id!r}: {error}",
+                                    throttle_duration_sec=10.0)  # fmt: skip
+            return
+        with self._lock:
+            self._sites[msg.site_id] = site
+
+    def _ready(self) -> list[tuple[TrackletRecord, Tracklet]]:
+        """Take the tracklets whose scans have closed (module docstring); lock held."""
+        if not self._catalogue:
+            return []
+        idle = time.monotonic() - self._last_arrival >= self.idle_flush
+        latency = int(self.scan_latency * NANOSECONDS)
+        ready = [p for p in self._pending if idle or p[0].observations[-1].stamp_ns
+                 + latency <= self._newest[p[0].site_id]]  # fmt: skip
+        taken = {id(p[1]) for p in ready}
+        self._pending = [p for p in self._pending if id(p[1]) not in taken]
+        return ready
+
+    @guarded
+    def _on_timer(self) -> None:
+        with self._lock:
+            ready = self._ready()
+            catalogue, sites = dict(self._catalogue), dict(self._sites)
+        if not ready:
+            return
+        started = time.monotonic()
+        try:
+            results = associate([r for r, _ in ready], sites, catalogue, self.config)
+        except (AssociationError, ValueError) as error:  # e.g. an epoch outside the EOP table
+            self.counts["failures"] += 1
+            self.counts["failed_tracklets"] += len(ready)
+            self.get_logger().error(
+                f"association of {len(ready)} tracklets failed (counted "
+                f"failed_tracklets): {describe_exception(error)}"
+            )
+            return
+        self.counts["batches"] += 1
+        self.counts["last_batch_s"] = round(time.monotonic() - started, 3)
+        gate = self.config.gate
+        for (_, msg), result in zip(ready, results, strict=True):
+            self.counts[result.decision.lower()] += 1
+            self._associations.publish(self._message(msg, result, gate))
+            if result.decision == Association.ASSIGNED:
+                msg.object_id = result.object_id
+                for obs in msg.observations:
+                    obs.object_id = result.object_id
+                self._tracklets.publish(msg)
+
+    @staticmethod
+    def _message(msg: Tracklet, result, gate: float) -> Association:
+        out = Association()
+        out.header.stamp = stamp_from_epoch(result.epoch)
+        out.header.frame_id = msg.header.frame_id
+        out.tracklet_id, out.site_id = msg.tracklet_id, msg.site_id
+        out.tracklet_stamp = msg.header.stamp
+        out.decision, out.object_id = result.decision, result.object_id
+        out.statistic, out.dof, out.gate = result.statistic, DOF, gate
+        out.runner_up_id = result.runner_up_id
+        out.runner_up_statistic = result.runner_up_statistic
+        out.candidates = result.candidates
+        return out
+
+    @guarded
+    def _publish_diagnostics(self) -> None:
+        with self._lock:
+            values = dict(self.counts)
+            values["pending"] = len(self._pending)
+            values["catalogue_objects"] = len(self._catalogue)
+            values["sites"] = len(self._sites)
+        failed = values.get("failures", 0) > 0
+        status = DiagnosticStatus(
+            level=DiagnosticStatus.WARN if failed else DiagnosticStatus.OK,
+            name=f"{self.get_fully_qualified_name()}: association",
+            message="association failures (see log)" if failed else "ok",
+            hardware_id="geosync",
+            values=[KeyValue(key=k, value=str(v)) for k, v in sorted(values.items())],
+        )
+        array = DiagnosticArray(status=[status])
+        array.header.stamp = self.get_clock().now().to_msg()
+        self._diagnostics.publish(array)
+
+
+def main(args: list[str] | None = None) -> int:
+    """Run the association node until SIGINT/SIGTERM (exit 0) or a bad configuration (2)."""
+    return run_node(AssociationNode, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -42,6 +42,7 @@ from __future__ import annotations
 
 import threading
 from collections import Counter
+from collections.abc import Callable
 
 import numpy as np
 from rclpy.callback_groups import ReentrantCallbackGroup
@@ -238,8 +239,14 @@ class PropagatorNode(Node):
         self.counts["sites_accepted"] += 1
 
     # ---- service ----------------------------------------------------------------------
-    def _on_predict(self, request: PredictEphemeris.Request,
-                    response: PredictEphemeris.Response) -> PredictEphemeris.Response:
+    def _serve(self, service: str, response, answer: Callable[[], None],
+               refused: Callable[[], object]):  # fmt: skip
+        """Run ``answer`` (it fills ``response``) in a prediction slot; always answer.
+
+        No free slot: "busy" at once. A ``ValueError`` is a refusal with its reason, any
+        other exception an internal error; both answer ``refused()`` (the response without
+        results) with ``success = false``.
+        """
         if not self._slots.acquire(blocking=False):
             self.counts["requests_busy"] += 1
             response.success = False
@@ -247,42 +254,47 @@ class PropagatorNode(Node):
                                 "(max_concurrent_requests); try again")
             return response
         try:
-            response.points = self._predict(request, response)
-            response.success = True
-            response.message = f"{len(response.points)} points for {request.object_id!r}"
+            answer()
             self.counts["requests_answered"] += 1
         except ValueError as error:
+            response = refused()
             response.success, response.message = False, str(error)
-            response.points = []
             self.counts["requests_refused"] += 1
-            self.get_logger().warn(f"predict_ephemeris refused: {error}")
+            self.get_logger().warn(f"{service} refused: {error}")
         except Exception as error:  # noqa: BLE001 - a service must answer, never crash
+            response = refused()
             response.success = False
-            response.points = []
             response.message = f"internal error: {describe_exception(error)}"
             self.counts["requests_failed"] += 1
-            self.get_logger().error(f"predict_ephemeris failed: {response.message}")
+            self.get_logger().error(f"{service} failed: {response.message}")
         finally:
             self._slots.release()
         return response
 
+    def _on_predict(self, request: PredictEphemeris.Request,
+                    response: PredictEphemeris.Response) -> PredictEphemeris.Response:
+        def answer() -> None:
+            response.points = self._predict(request, response)
+            response.success = True
+            response.message = f"{len(response.points)} points for {request.object_id!r}"
+
+        def refused() -> PredictEphemeris.Response:
+            response.points = []  # the estimate fields already set stay
+            return response
+
+        return self._serve(PREDICT_SERVICE, response, answer, refused)
+
     def _on_predict_catalogue(self, request: PredictCatalogue.Request,
                               response: PredictCatalogue.Response
                               ) -> PredictCatalogue.Response:  # fmt: skip
-        if not self._slots.acquire(blocking=False):
-            self.counts["requests_busy"] += 1
-            response.success = False
-            response.message = (f"busy: {self.max_concurrent_requests} predictions running "
-                                "(max_concurrent_requests); try again")
-            return response
-        try:
+        def answer() -> None:
             with self._lock:
                 orbits, failures = dict(self._orbits), dict(self._failures)
                 sites = dict(self._sites)
             job = catalogue_job(request, orbits, failures, sites, self._max_catalogue_points,
                                 self._max_span)  # fmt: skip
             self.get_logger().info(
-                f"predict_catalogue: {len(job.names)} objects x {job.count} points, site "
+                f"{CATALOGUE_SERVICE}: {len(job.names)} objects x {job.count} points, site "
                 f"{job.site.name!r}, {job.angle_type} {job.reduction}")
             result = predict_catalogue(
                 job.orbits, job.site, job.start, job.step, job.count,
@@ -290,19 +302,8 @@ class PropagatorNode(Node):
                 min_elevation=job.min_elevation, max_sun_elevation=job.max_sun_elevation,
                 config=self._catalogue)  # fmt: skip
             fill_response(response, job, result)
-            self.counts["requests_answered"] += 1
-        except ValueError as error:
-            response = PredictCatalogue.Response(success=False, message=str(error))
-            self.counts["requests_refused"] += 1
-            self.get_logger().warn(f"predict_catalogue refused: {error}")
-        except Exception as error:  # noqa: BLE001 - a service must answer, never crash
-            response = PredictCatalogue.Response(
-                success=False, message=f"internal error: {describe_exception(error)}")
-            self.counts["requests_failed"] += 1
-            self.get_logger().error(f"predict_catalogue failed: {response.message}")
-        finally:
-            self._slots.release()
-        return response
+
+        return self._serve(CATALOGUE_SERVICE, response, answer, PredictCatalogue.Response)
 
     def _predict(self, request: PredictEphemeris.Request,
                  response: PredictEphemeris.Response) -> list[EphemerisPoint]:

@@ -10,7 +10,7 @@ import math
 
 import numpy as np
 
-from geosync_propagator.core.constants import GM_DEFAULT, R_EGM96
+from geosync_propagator.core.constants import A_GEO, GM_DEFAULT, R_EGM96
 from geosync_propagator.core.elements import convert
 
 # The paper, Table 1: TDRS 8 osculating elements, 2 July 2005 0:0:0 UTC.
@@ -32,7 +32,19 @@ def keplerian_state(a, e, i_deg, raan_deg, argp_deg, m_deg) -> np.ndarray:
     k = [a, e] + [math.radians(d) for d in (i_deg, raan_deg, argp_deg, m_deg)]
     return convert(k, "keplerian", "cartesian")
 
-N_GEO = math.sqrt(GM_DEFAULT / 42_164_172.0**3)  # rad/s, GEO mean motion
+N_GEO = math.sqrt(GM_DEFAULT / A_GEO**3)  # rad/s, GEO mean motion
+
+
+def geo_states(n: int) -> np.ndarray:
+    """N GEO states (m, m/s, GCRF) spread in longitude, e ~ 1e-3, i ~ 0.6 deg."""
+    a = A_GEO
+    lon = np.linspace(0.0, 2.0 * math.pi, n, endpoint=False) + 0.3
+    vc = math.sqrt(GM_DEFAULT / a)
+    states = np.zeros((n, 6))
+    states[:, 0], states[:, 1] = a * np.cos(lon), a * np.sin(lon)
+    states[:, 3], states[:, 4] = -vc * np.sin(lon), 0.999 * vc * np.cos(lon)
+    states[:, 5] = 0.01 * vc
+    return states
 
 
 def tableau_roundoff_factor(tableau, step: float) -> float:

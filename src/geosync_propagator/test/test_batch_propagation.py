@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 import pytest
-from propagator_support import tableau_roundoff_factor
+from propagator_support import geo_states, tableau_roundoff_factor
 
 from geosync_propagator.core.batch_propagation import (
     BatchPropagationError,
@@ -32,17 +32,6 @@ AREA = np.array([65.65, 40.0, 20.0, 50.0])
 CR = np.array([1.38251, 1.5, 1.3, 1.8])
 
 
-def _geo_states(n: int) -> np.ndarray:
-    """N GEO states (m, m/s, GCRF) spread in longitude, e ~ 1e-3, i ~ 0.6 deg."""
-    lon = np.linspace(0.0, 2.0 * math.pi, n, endpoint=False) + 0.3
-    vc = math.sqrt(GM_DEFAULT / A_GEO)
-    states = np.zeros((n, 6))
-    states[:, 0], states[:, 1] = A_GEO * np.cos(lon), A_GEO * np.sin(lon)
-    states[:, 3], states[:, 4] = -vc * np.sin(lon), 0.999 * vc * np.cos(lon)
-    states[:, 5] = 0.01 * vc
-    return states
-
-
 def test_gravity_batch_equals_scalar_point_by_point() -> None:
     gravity = SphericalHarmonicGravity(load_gfc(egm96_path()), 8, 6, GM_DEFAULT)
     rng = np.random.default_rng(11)
@@ -66,7 +55,7 @@ def test_gravity_batch_equals_scalar_point_by_point() -> None:
 @pytest.mark.parametrize(("method", "step", "n_steps"), [("rk5", 600.0, 288),
                                                          ("rk8", 2880.0, 60)])  # fmt: skip
 def test_batch_equals_one_at_a_time(method: str, step: float, n_steps: int) -> None:
-    states0 = _geo_states(4)
+    states0 = geo_states(4)
     force = ForceModel.from_spec(EPOCH0, FORCES, mass=1.0, area=1.0, cr=1.0)
     times, batch = propagate_batch(force, states0, step, n_steps, mass=MASS, area=AREA, cr=CR,
                                    method=method)  # fmt: skip
@@ -100,7 +89,7 @@ def test_batch_equals_one_at_a_time(method: str, step: float, n_steps: int) -> N
 
 
 def test_states_at_any_time_equal_hermite_trajectory() -> None:
-    step, states0 = 600.0, _geo_states(3)
+    step, states0 = 600.0, geo_states(3)
     t_eval = np.array([0.0, 137.0, 600.0, 4321.5, 20_000.0, 43_199.0, 43_200.0])
     force = ForceModel.from_spec(EPOCH0, FORCES, mass=1.0, area=1.0, cr=1.0)
     batch = propagate_batch_at(force, states0, step, t_eval, mass=MASS[:3], area=AREA[:3],
@@ -141,7 +130,7 @@ def test_rk8_is_eighth_order() -> None:
 
 def test_single_object_and_every() -> None:
     force = ForceModel.from_spec(EPOCH0, "twobody,gravity2x0,moon")
-    state = _geo_states(1)
+    state = geo_states(1)
     times, states = propagate_batch(force, state, 300.0, 12, every=4)
     assert np.array_equal(times, np.array([0.0, 1200.0, 2400.0, 3600.0]))
     _, every_step = propagate_batch(force, state, 300.0, 12)
@@ -157,11 +146,11 @@ def test_single_object_and_every() -> None:
         (np.zeros(6), {}),
         (np.zeros((0, 6)), {}),
         (np.full((2, 6), np.nan), {}),
-        (_geo_states(2), {"step": 0.0}),
-        (_geo_states(2), {"n_steps": -1}),
-        (_geo_states(2), {"srp": True}),
-        (_geo_states(2), {"srp": True, "mass": [1.0, -1.0], "area": 1.0, "cr": 1.0}),
-        (_geo_states(2), {"srp": True, "mass": [1.0, 1.0, 1.0], "area": 1.0, "cr": 1.0}),
+        (geo_states(2), {"step": 0.0}),
+        (geo_states(2), {"n_steps": -1}),
+        (geo_states(2), {"srp": True}),
+        (geo_states(2), {"srp": True, "mass": [1.0, -1.0], "area": 1.0, "cr": 1.0}),
+        (geo_states(2), {"srp": True, "mass": [1.0, 1.0, 1.0], "area": 1.0, "cr": 1.0}),
     ],
 )
 def test_bad_input_refused(states: np.ndarray, kwargs: dict) -> None:
@@ -176,4 +165,4 @@ def test_bad_input_refused(states: np.ndarray, kwargs: dict) -> None:
 def test_ric_force_model_refused() -> None:
     force = ForceModel(EPOCH0, ric_acceleration=[0.0, 1e-9, 0.0])
     with pytest.raises(BatchPropagationError, match="RIC"):
-        propagate_batch(force, _geo_states(1), 60.0, 1)
+        propagate_batch(force, geo_states(1), 60.0, 1)

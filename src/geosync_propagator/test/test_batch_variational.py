@@ -7,7 +7,7 @@ import math
 
 import numpy as np
 import pytest
-from propagator_support import tableau_roundoff_factor
+from propagator_support import geo_states, tableau_roundoff_factor
 
 from geosync_propagator.core.batch_epochs import propagate_to_epoch
 from geosync_propagator.core.batch_propagation import (
@@ -37,16 +37,6 @@ CR = np.array([1.38251, 1.5, 1.3])
 G_RELATIVE = 1.3e-9
 
 
-def _geo_states(n: int) -> np.ndarray:
-    lon = np.linspace(0.0, 2.0 * math.pi, n, endpoint=False) + 0.3
-    vc = math.sqrt(GM_DEFAULT / A_GEO)
-    states = np.zeros((n, 6))
-    states[:, 0], states[:, 1] = A_GEO * np.cos(lon), A_GEO * np.sin(lon)
-    states[:, 3], states[:, 4] = -vc * np.sin(lon), 0.999 * vc * np.cos(lon)
-    states[:, 5] = 0.01 * vc
-    return states
-
-
 def _roundoff(step: float, n_steps: int) -> float:
     """m: bound on a propagation's position round-off (test_batch_propagation's argument:
     C u h |v| and C h (u |a| + force-term round-off) per step, grown by the Kepler STM)."""
@@ -69,7 +59,7 @@ def _stm_tolerance(phi: np.ndarray, roundoff_m: float) -> np.ndarray:
 
 def test_gradient_matches_central_differences_of_the_rates() -> None:
     force = ForceModel.from_spec(EPOCH0, FORCES, mass=1.0, area=1.0, cr=1.0)
-    r = _geo_states(3)[:, :3]
+    r = geo_states(3)[:, :3]
     force.prepare(np.array([0.0]))
     env = batch_environment(force, 0.0)
     g = acceleration_gradient_batch(force, env, r)
@@ -89,7 +79,7 @@ def test_gradient_matches_central_differences_of_the_rates() -> None:
 
 def test_stm_equals_central_differences_of_propagate_batch() -> None:
     step, n_steps = 600.0, 144  # one day
-    states0 = _geo_states(3)
+    states0 = geo_states(3)
     force = ForceModel.from_spec(EPOCH0, FORCES, mass=1.0, area=1.0, cr=1.0)
     kw = {"mass": MASS, "area": AREA, "cr": CR}
     _, _, phi = propagate_batch(force, states0, step, n_steps, stm=True, every=n_steps, **kw)
@@ -107,7 +97,7 @@ def test_stm_equals_central_differences_of_propagate_batch() -> None:
 
 def test_stm_equals_one_object_transition_matrices() -> None:
     step = 600.0
-    states0 = _geo_states(2)
+    states0 = geo_states(2)
     t_eval = np.array([0.0, 1800.0, 4321.5, 43_199.0, 43_200.0])
     force = ForceModel.from_spec(EPOCH0, FORCES, mass=1.0, area=1.0, cr=1.0)
     trajectory = BatchTrajectory(force, states0, step, 72, mass=MASS[:2], area=AREA[:2],
@@ -131,7 +121,7 @@ def test_stm_equals_one_object_transition_matrices() -> None:
 
 def test_objects_at_different_epochs_join_the_grid() -> None:
     step = 600.0
-    states0 = _geo_states(3)
+    states0 = geo_states(3)
     epochs = np.array([-3000.0, -1234.5, 777.0])  # on, off and after the target's grid
     force = ForceModel.from_spec(EPOCH0, FORCES, mass=1.0, area=1.0, cr=1.0)
     y, phi = propagate_to_epoch(force, states0, epochs, 0.0, step, mass=MASS, area=AREA, cr=CR)
@@ -170,8 +160,8 @@ def test_objects_at_different_epochs_join_the_grid() -> None:
 def test_bad_epochs_refused() -> None:
     force = ForceModel.from_spec(EPOCH0, "twobody")
     with pytest.raises(BatchPropagationError):
-        propagate_to_epoch(force, _geo_states(2), [0.0], 0.0, 600.0)
+        propagate_to_epoch(force, geo_states(2), [0.0], 0.0, 600.0)
     with pytest.raises(BatchPropagationError):
-        propagate_to_epoch(force, _geo_states(1), [math.nan], 0.0, 600.0)
+        propagate_to_epoch(force, geo_states(1), [math.nan], 0.0, 600.0)
     with pytest.raises(BatchPropagationError):
-        propagate_to_epoch(force, _geo_states(1), [0.0], 0.0, -1.0)
+        propagate_to_epoch(force, geo_states(1), [0.0], 0.0, -1.0)

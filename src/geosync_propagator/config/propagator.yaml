@@ -27,9 +27,10 @@
     # str, fixed-step method of PredictCatalogue's vectorised Cowell run: rk8 (DOP853's
     # eighth order) or rk5 (default "rk8").
     catalogue_method: "rk8"
-    # s, its grid step, [1, 7200] (default 1800.0: rk8 is 2e-4 m from a 60 s run after
-    # 2 days at GEO, bench/bench_catalogue_propagation.py; the Hermite between nodes 4e-3 m).
-    catalogue_step: 1800.0
+    # s, its grid step, [1, 7200] (default 2880.0: rk8 is 8.5e-3 m from an rk5 60 s run
+    # after 2 days at GEO, bench/bench_catalogue_propagation.py; the Hermite between nodes
+    # 0.08 m).
+    catalogue_step: 2880.0
     # objects x points of one PredictCatalogue answer, [1, 1e8] (default 1000000; 169 bytes
     # per object-point in the response: 1,040 objects x 12 h at 60 s is 749,840, 127 MB).
     max_catalogue_points: 1000000

@@ -32,7 +32,7 @@ Parameters (SI units; see config/propagator.yaml):
   cr (1.38251), model (str, "hybrid"), step (s, 600.0), max_points (int, 10000),
   max_span (s, 2592000.0 = 30 days), max_concurrent_requests (int, 2), eop_file (str, "":
   the shipped table; a file that cannot be read or parsed refuses the start, exit code 2),
-  catalogue_method (str, "rk8") and catalogue_step (s, 1800.0): the Cowell fixed-step
+  catalogue_method (str, "rk8") and catalogue_step (s, 2880.0): the Cowell fixed-step
   method and grid step of catalogue predictions,
   max_catalogue_points (int, 1000000: objects x points of one PredictCatalogue answer,
   169 bytes each in the response).

@@ -42,7 +42,7 @@ from .reductions import Reduction, reduction_jacobian
 __all__ = ["AngleRates", "angle_rates"]
 
 F64 = NDArray[np.float64]
-_NEU = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])  # ENU -> (N, E, U)
+_NEU = [1, 0, 2]  # ENU -> (N, E, U), a permutation of the rows
 
 
 @dataclass(frozen=True)
@@ -136,11 +136,11 @@ def angle_rates(
         p = geometry.predict(provider, reduction=reduction)
         tau, state = p.light_time, p.state_transmit
         rho = state[:, :3] - geometry.site_gcrf
-        to_frame = _NEU @ geometry.gcrf_to_enu
+        to_frame = geometry.gcrf_to_enu[:, _NEU]
         jred = None
         if reduction != "geometric":
             jred = reduction_jacobian(rho, reduction, geometry.motion)
-        x = p.rho_enu @ _NEU.T
+        x = p.rho_enu[:, _NEU]
         angles = np.stack([p.azimuth, p.elevation], axis=1)
     else:
         raise ValueError(f"angle_type must be 'AZEL' or 'RADEC', got {angle_type!r}")

@@ -72,10 +72,10 @@ class CatalogueConfig:
     method : {"rk8", "rk5"}
         Fixed-step method of the Cowell grid (``integrators.FIXED_STEP_METHODS``).
     step : float
-        s, grid step. RK8 at 1800 s: 2e-4 m from a 60 s run after 2 days at GEO (RK5 at
-        600 s: 0.33 m; bench/bench_catalogue_propagation.py), and the quintic Hermite
-        between nodes errs by ``(n h)^6 r / 46080`` = 4e-3 m: far below any estimate's
-        uncertainty.
+        s, grid step. RK8 at 2880 s: 8.5e-3 m from an RK5 60 s run after 2 days at GEO
+        (RK5 at 600 s: 0.33 m; bench/bench_catalogue_propagation.py), and the quintic
+        Hermite between nodes errs by ``(n h)^6 r / 46080`` = 0.08 m (1800 s: 2e-4 m and
+        5e-3 m): far below any estimate's uncertainty (1 arcsec is 170 m at GEO range).
 
     """
 
@@ -84,7 +84,7 @@ class CatalogueConfig:
     area: float = DEFAULT_AREA
     cr: float = DEFAULT_CR
     method: str = "rk8"
-    step: float = 1800.0
+    step: float = 2880.0
 
 
 @dataclass(frozen=True)

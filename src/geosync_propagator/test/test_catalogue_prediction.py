@@ -94,8 +94,9 @@ def test_azel_and_sigmas_equal_the_one_object_predictor() -> None:
 
 def test_radec_sigmas_and_rates_equal_the_predictor() -> None:
     orbits = _orbits()
-    cp = predict_catalogue(orbits, SITE, START, 300.0, 7, angle_type="RADEC", frame="EME2000",
-                           config=RK5_CONFIG)
+    cp = predict_catalogue(
+        orbits, SITE, START, 300.0, 7, angle_type="RADEC", frame="EME2000", config=RK5_CONFIG
+    )
     for i, orbit in enumerate(orbits):
         p = _reference(orbit, cp.epochs, ("astrometric", "EME2000"))
         assert np.max(np.abs(cp.angles[i] - p.radec.values())) <= ANGLE_TOL

@@ -5,6 +5,7 @@
     gate_probability: 0.999     # chi-square gate quantile on d2 (4 dof: two angles, two rates); 0.999 -> d2 <= 18.47, [1e-6, 1 - 1e-12] (default 0.999)
     ambiguity_margin: 9.2103    # d2 units: an assignment whose best alternative (the tracklet to another object) costs less than this more is AMBIGUOUS; 2 ln 100 = the chosen hypothesis < 100x as likely, [0, 1e6] (default 9.2103)
     prediction_step: 600.0      # s, catalogue prediction grid step; cubic Hermite interpolation between nodes, error <= 1.9e-8 rad at 600 s (grows as step^4), [1, 3600] (default 600.0)
+    propagation_step: 1200.0    # s, RK5 step of the catalogue propagation (with STMs); truncation ~ step^5: ~11 m after 2 days at 1200 s, [1, 3600] (default 1200.0)
     forces: "twobody,gravity4x4,sun,moon,srp"  # catalogue prediction force model (default as shown)
     scan_latency: 600.0         # s of data time: a tracklet is associated once its site's newest observation is this far past its last one (its scan has closed), [0, 86400] (default 600.0)
     idle_flush: 5.0             # s of wall time without a new tracklet after which every waiting tracklet is associated (end of night / replay), [0.01, 3600] (default 5.0)

@@ -36,12 +36,14 @@ import math
 import threading
 import time
 from collections import Counter
+from dataclasses import replace
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.node import Node
 
 from geosync_estimator.core.association import (
+    CATALOGUE_DYNAMICS,
     DOF,
     AssociationConfig,
     AssociationError,
@@ -116,8 +118,13 @@ class AssociationNode(Node):
                                              (0.0, 1e6)),
             step=declare_checked(self, "prediction_step", 600.0,
                                  "s, catalogue prediction grid step", (1.0, 3600.0)),
-            catalogue=CatalogueConfig(forces=declare_checked(
-                self, "forces", CatalogueConfig.forces, "catalogue prediction force model")),
+            catalogue=replace(
+                CATALOGUE_DYNAMICS,
+                forces=declare_checked(self, "forces", CatalogueConfig.forces,
+                                       "catalogue prediction force model"),
+                step=declare_checked(self, "propagation_step", CATALOGUE_DYNAMICS.step,
+                                     "s, RK5 step of the catalogue propagation",
+                                     (1.0, 3600.0))),
         )  # fmt: skip
         self.scan_latency = declare_checked(self, "scan_latency", 600.0, "s of data time "
                                             "after a tracklet before its scan is closed",

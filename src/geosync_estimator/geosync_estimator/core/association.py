@@ -88,6 +88,7 @@ from geosync_sim_sensor.core.records import TrackletRecord, observation_problems
 __all__ = [
     "AMBIGUOUS",
     "ANGULAR_ACCELERATION_MAX",
+    "CATALOGUE_DYNAMICS",
     "APPARENT_AMPLITUDE",
     "ASSIGNED",
     "DEFAULT_STEP",
@@ -109,6 +110,10 @@ OMEGA_SIDEREAL = 7.292115e-5  # rad/s, Earth rotation rate (IERS Conventions 201
 APPARENT_AMPLITUDE = 2.0  # rad, bound on the apparent motion's harmonics (module docstring)
 ANGULAR_ACCELERATION_MAX = APPARENT_AMPLITUDE * OMEGA_SIDEREAL**2  # rad/s^2, 1.1e-8
 DEFAULT_STEP = 600.0  # s, prediction grid: Hermite error <= 1.9e-8 rad (module docstring)
+# RK5 at 1200 s: truncation ~ h^5, 0.33 m after 2 days at 600 s (CatalogueConfig) x 2^5 = 11 m,
+# 0.06 arcsec at GEO range against 2 arcsec sigmas; half the cost of 600 s (the propagation
+# with STMs is most of the association's time).
+CATALOGUE_DYNAMICS = CatalogueConfig(step=1200.0)
 
 
 class AssociationError(ValueError):
@@ -133,14 +138,14 @@ class AssociationConfig:
     step : float
         s, catalogue prediction grid step (``DEFAULT_STEP``).
     catalogue : CatalogueConfig
-        Dynamics of the predictions.
+        Dynamics of the predictions; default ``CATALOGUE_DYNAMICS`` (RK5 step 1200 s).
 
     """
 
     gate_probability: float = 0.999
     ambiguity_margin: float = 2.0 * math.log(100.0)
     step: float = DEFAULT_STEP
-    catalogue: CatalogueConfig = field(default_factory=CatalogueConfig)
+    catalogue: CatalogueConfig = field(default_factory=lambda: CATALOGUE_DYNAMICS)
 
     def __post_init__(self) -> None:
         if not 0.0 < self.gate_probability < 1.0:

@@ -89,7 +89,7 @@
     site_grace: 5.0             # s (wall), hold an observation of a not yet known site this long for its SensorSite, then reject it as unknown_site; 0 = reject at once, [0, 3600] (default 5.0)
     max_observations_per_object: 50000  # most retained observations of one object; beyond: rejected as object_full (default 50000)
     max_observations: 1000000   # most retained observations in all (~312 bytes each); beyond: rejected as store_full (default 1000000)
-    max_pending_fits: 8         # most fits queued or running; more ready windows wait (windows_waiting, fit_queue_full in /diagnostics) (default 8)
+    max_pending_fits: 2048      # most windows in flight: the largest batch fitted in lock-step; more ready windows wait (windows_waiting, fit_queue_full in /diagnostics) (default 2048)
     max_prior_age: 2592000.0    # s, an older previous estimate is not used as start or a priori; the IOD is (default 2592000.0 = 30 days)
     state_dir: ""               # directory of the durable state (SQLite, WAL), restored at start-up; "" = memory only (default "")
     eop_file: ""                # IERS finals2000A file replacing the shipped EOP table; "" = astropy-iers-data's (default "")

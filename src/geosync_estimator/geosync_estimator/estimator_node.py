@@ -81,7 +81,7 @@ Parameters (SI units):
   mass (kg, 1733.4973), area (m^2, 65.65), cr (1.38251), step (s, 60.0),
   max_iterations (int, 25), shard_index (int, 0), shard_count (int, 1),
   diagnostics_period (s, 1.0), site_grace (s, 5.0), max_observations_per_object (int,
-  50000), max_observations (int, 1000000), max_pending_fits (int, 8: windows per batch),
+  50000), max_observations (int, 1000000), max_pending_fits (int, 2048: windows per batch),
   max_prior_age (s,
   2592000.0 = 30 days: an older previous estimate is not used), state_dir (str, "",
   memory only), eop_file (str, finals2000A path; "" = the table shipped by
@@ -295,7 +295,7 @@ class EstimatorNode(Node):
         period = self._declare("diagnostics_period", 1.0, "s, /diagnostics period",
                                (0.01, 3600.0))
         self._max_pending = self._declare_int(
-            "max_pending_fits", 8, "most windows in flight (one batch); more ready windows "
+            "max_pending_fits", 2048, "most windows in flight (one batch); more ready windows "
             "wait for the next batch", 1, 1_000_000)
         workers = self._declare_int("workers", 0, "processes per batch; 0 or 1 = the worker "
                                     "thread", 0, 256)

@@ -19,8 +19,13 @@ from geosync_estimator.core.batch import (
 )
 from geosync_estimator.core.batch_dynamics import hybrid_rates_many, srp_parameters
 from geosync_estimator.core.batch_trajectory import propagate_trajectories
-from geosync_estimator.core.catalogue_fit import LOCK_STEP_MIN, FitProblem, fit_batch_many
-from geosync_estimator.core.fit_setup import CR_STEP
+from geosync_estimator.core.catalogue_fit import (
+    LOCK_STEP_MIN,
+    FitProblem,
+    _LockStep,
+    fit_batch_many,
+)
+from geosync_estimator.core.fit_setup import CR_STEP, FitSetup
 from geosync_estimator.core.measurements import ARCSEC
 from geosync_estimator.core.stm import SrpScaledForce, propagate_trajectory
 
@@ -290,3 +295,21 @@ def test_small_batches_are_evaluated_one_at_a_time(twobody_scenario, start_facto
         one = fit_batch(p.observations, "hybrid", sc.force, sc.epoch, p.initial_cartesian)
         np.testing.assert_array_equal(result.state, one.state)
         np.testing.assert_array_equal(result.covariance_full, one.covariance_full)
+
+
+def test_chunked_propagation_equals_one_run(twobody_noisy, start_factory):
+    """Cartesian batches run in chunks (CARTESIAN_CHUNK); chunks of 2 give the evaluations
+    of one run of all: the same per-object arithmetic, rounded alike up to the order of the
+    stage sums (angle_round_off)."""
+    sc = twobody_noisy
+    setups = {i: FitSetup.of(sc.observations, "cartesian", sc.force, sc.epoch,
+                             start_factory(sc.truth, seed=20 + i)) for i in range(3)}  # fmt: skip
+    trials = {i: s.params0 for i, s in setups.items()}
+    whole = _LockStep(setups, None, 1).evaluate(trials)
+    chunked = _LockStep(setups, 2, 1).evaluate(trials)
+    for i in setups:
+        np.testing.assert_allclose(chunked[i].normalised, whole[i].normalised, rtol=0,
+                                   atol=angle_round_off(60.0) / SIGMA)
+        np.testing.assert_allclose(chunked[i].design, whole[i].design, rtol=0,
+                                   atol=(position_round_off(60.0) / R_MAX + 64 * EPS)
+                                   * np.abs(whole[i].design).max())

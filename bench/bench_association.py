@@ -66,7 +66,8 @@ def _subset(population, count: int) -> list:
     return (clustered + others)[:count]
 
 
-def _catalogue(population, rng) -> dict[str, OrbitState]:
+def perturbed_catalogue(population, rng) -> dict[str, OrbitState]:
+    """Each object's true state at its epoch plus a draw from N(0, P) (docstring), with P."""
     result = {}
     for o in population:
         state = convert(np.array(o.spec.keplerian), "keplerian", "cartesian", mu=GM_EGM96)
@@ -128,7 +129,7 @@ def main() -> None:
         args.objects, args.seed, schedule=survey_schedule(EPOCH, args.nights)
     )
     tracklets, truth = _simulation(args, scenario, population)
-    catalogue = _catalogue(population, np.random.default_rng([args.seed, 12]))
+    catalogue = perturbed_catalogue(population, np.random.default_rng([args.seed, 12]))
     srp = {o.spec.id: (o.spec.mass_kg, o.spec.area_m2, o.spec.cr) for o in population}
     sites = {s.id: Site.from_degrees(s.latitude_deg, s.longitude_deg, s.height_m, s.id)
              for s in scenario.sites}  # fmt: skip

@@ -8,18 +8,15 @@ candidates), each the truth plus a draw from its stated covariance (bench_associ
 
 from __future__ import annotations
 
+import importlib.util
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from geosync_estimator.core.association import ASSIGNED, NEW, associate
-from geosync_propagator.core.constants import GM_EGM96
-from geosync_propagator.core.elements import convert
-from geosync_propagator.core.frames import ric_matrix
 from geosync_propagator.core.observation import Site
-from geosync_propagator.core.prediction import OrbitState
-from geosync_propagator.core.timescales import Epoch
 from geosync_sim_sensor.core.catalogue import NETWORK_SITES, generate_population, survey_schedule
 from geosync_sim_sensor.core.detections import CLUTTER
 from geosync_sim_sensor.core.scenario import Scenario
@@ -27,20 +24,12 @@ from geosync_sim_sensor.core.scenario_sections import DetectionsSpec
 from geosync_sim_sensor.core.simulator import simulate
 
 EPOCH = "2016-01-01T00:00:00Z"
-RIC_SIGMAS = np.array([50.0, 200.0, 50.0, 0.015, 0.004, 0.004])  # m, m/s (bench_association)
-
-
-def _catalogue(population, rng) -> dict[str, OrbitState]:
-    result = {}
-    for o in population:
-        state = convert(np.array(o.spec.keplerian), "keplerian", "cartesian", mu=GM_EGM96)
-        rot = ric_matrix(state[:3], state[3:])
-        t = np.zeros((6, 6))
-        t[:3, :3] = t[3:, 3:] = rot.T
-        p = t @ np.diag(RIC_SIGMAS**2) @ t.T
-        result[o.spec.id] = OrbitState(Epoch.from_utc_iso(o.spec.epoch),
-                                       rng.multivariate_normal(state, p), p)  # fmt: skip
-    return result
+# The benchmark's catalogue of estimates (truth + draws from its stated covariance), reused.
+_spec = importlib.util.spec_from_file_location(
+    "bench_association", Path(__file__).parents[3] / "bench" / "bench_association.py"
+)
+bench = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(bench)
 
 
 @pytest.mark.slow
@@ -57,7 +46,7 @@ def test_simulated_unlabelled_night_is_associated_with_derived_precision_and_rec
     )
     sim = simulate(scenario)
     truth = sim.detection_truth
-    catalogue = _catalogue(population, np.random.default_rng(12))
+    catalogue = bench.perturbed_catalogue(population, np.random.default_rng(12))
     srp = {o.spec.id: (o.spec.mass_kg, o.spec.area_m2, o.spec.cr) for o in population}
     site = Site.from_degrees(ogs.latitude_deg, ogs.longitude_deg, ogs.height_m, ogs.id)
     result = associate(sim.tracklets, {ogs.id: site}, catalogue, srp=srp)

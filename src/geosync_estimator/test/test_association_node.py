@@ -89,9 +89,10 @@ def _tracklet(tracklet_id: str, angles: np.ndarray, first: int,
 class _Peer:
     """The association node and a peer publishing its inputs and reading its outputs."""
 
-    def __init__(self, context) -> None:
+    def __init__(self, context, idle_flush: float = 1.0) -> None:
         self.node = AssociationNode(context=context, parameter_overrides=[
-            Parameter("forces", value="twobody"), Parameter("idle_flush", value=1.0),
+            Parameter("forces", value="twobody"), Parameter("idle_flush", value=idle_flush),
+            Parameter("scan_latency", value=600.0),
             Parameter("diagnostics_period", value=0.2)])  # fmt: skip
         self.peer = rclpy.create_node("association_peer", context=context)
         self.executor = SingleThreadedExecutor(context=context)
@@ -135,6 +136,41 @@ class _Peer:
         self.executor.shutdown()
         for node in (self.node, self.peer):
             node.destroy_node()
+
+
+def _publish_inputs(graph: _Peer, states: np.ndarray) -> None:
+    graph.sites.publish(SensorSite(site_id="OGS", latitude=OGS.lat, longitude=OGS.lon,
+                                   height=OGS.h))  # fmt: skip
+    for o, state in zip(OBJECTS, states, strict=True):
+        graph.estimates.publish(_estimate(o.id, state))
+    graph.spin_until(lambda: "OGS" in graph.node._sites
+                     and len(graph.node._catalogue) == len(OBJECTS))  # fmt: skip
+
+
+def test_a_scan_is_decided_once_the_data_time_passes_its_latency(ros_context):
+    """idle_flush 1 h: only data time closes scans. A tracklet at minute 30 waits while the
+    next one is within scan_latency (600 s) of it, and is decided when one 15 min later
+    arrives; that last one still waits (its own scan is open)."""
+    graph = _Peer(ros_context, idle_flush=3600.0)
+    try:
+        states = _states()
+        _publish_inputs(graph, states)
+        orbits = [OrbitState(START, s, COVARIANCE) for s in states]
+        pred = predict_catalogue(orbits, OGS, START, 60.0, 50,
+                                 config=CatalogueConfig(forces="twobody"))  # fmt: skip
+        graph.detections.publish(_tracklet("OGS-a", pred.angles[0, 30:34], 30))
+        graph.detections.publish(_tracklet("OGS-b", pred.angles[1, 35:39], 35))  # +5 min
+        graph.spin_until(lambda: graph.count("received") == 2)
+        time.sleep(1.0)  # several timer periods (0.5 s): nothing is ready
+        graph.spin_until(lambda: graph.count("pending") == 2)
+        assert graph.associations == []
+        graph.detections.publish(_tracklet("OGS-c", pred.angles[2, 46:50], 46))  # +16 min
+        graph.spin_until(lambda: len(graph.associations) == 2)
+        assert {a.tracklet_id: a.object_id for a in graph.associations} == {
+            "OGS-a": OBJECTS[0].id, "OGS-b": OBJECTS[1].id}  # fmt: skip
+        graph.spin_until(lambda: graph.count("pending") == 1 and graph.count("batches") == 1)
+    finally:
+        graph.close()
 
 
 def test_association_node_assigns_relabels_and_counts(ros_context):

@@ -11,11 +11,11 @@ Attributable
     covariance of ``(a_1, a_2, b_1, b_2)`` (the angles are independent). Model error: the
     curvature of the apparent motion ``c = y''/2`` biases ``a`` by ``c mean((t - t_m)^2)``
     and not ``b`` (for symmetric spacing); with ``|y''| <= ANGULAR_ACCELERATION_MAX`` and
-    4 points 60 s apart, ``mean((t - t_m)^2) = 4500 s^2``: ``<= 2.2e-5 rad`` (4.6 arcsec).
+    4 points 60 s apart, ``mean((t - t_m)^2) = 4500 s^2``: ``<= 2.4e-5 rad`` (4.9 arcsec).
     The association statistic is free of it: the residual is the same linear fit applied
     to the observed-minus-predicted angles at the observation times, so the curvature the
-    prediction shares with the truth cancels; what is left (the curvature of the prediction
-    error over minutes) is below 1e-12 rad.
+    prediction shares with the truth cancels; what is left is the curvature of the prediction
+    error, ``(error / range) omega^2 mean(tau^2) / 2``: 7e-11 rad for a 200 m error.
 Predicted attributables
     ``predict_catalogue`` once per (site, angle type, frame, reduction) on a grid of
     ``step`` s covering the tracklets, never once per tracklet-object pair. Between nodes

@@ -280,10 +280,11 @@ def report(n_objects: int, singles: int, seed: int, own_srp: bool = True,
           f"(goal >= {GOAL_FRACTION})")
     outside = [(k, v) for k, v in sorted(d2, key=lambda kv: -kv[1]) if v > CHI2_6DOF_999]
     fit_srp = DEFAULT_CR * DEFAULT_AREA / DEFAULT_MASS
-    mismatch = [abs(_srp(catalogue.objects[k]) / fit_srp - 1.0) for k, _ in outside]
+    mismatch = [_srp(catalogue.objects[k]) / fit_srp - 1.0 for k, _ in outside]
     if outside and not settings_solve_cr(results):
         print(f"    outside: {len(outside)}, of which C_r A/m off the fit's by > 10 %: "
-              f"{sum(m > 0.1 for m in mismatch)}, > 50 %: {sum(m > 0.5 for m in mismatch)}")
+              f"{sum(abs(m) > 0.1 for m in mismatch)}, > 50 %: "
+              f"{sum(abs(m) > 0.5 for m in mismatch)}")
     for (k, v), m in list(zip(outside, mismatch, strict=True))[:OUTSIDE_LISTED]:
         o = catalogue.objects[k]
         print(f"    outside: {o.spec.id} d^2 {v:.1f}, C_r A/m {_srp(o):.4f} m^2/kg ({m:+.0%} "

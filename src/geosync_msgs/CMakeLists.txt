@@ -21,6 +21,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/OrbitEstimate.msg"
   "msg/EphemerisPoint.msg"
   "msg/Association.msg"
+  "msg/ManeuverEvent.msg"
   "srv/PredictEphemeris.srv"
   "srv/PredictCatalogue.srv"
   DEPENDENCIES builtin_interfaces geometry_msgs std_msgs

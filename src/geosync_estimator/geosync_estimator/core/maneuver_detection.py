@@ -1,0 +1,248 @@
+"""Maneuver detection: a new night of a known object against its previous converged estimate.
+
+:func:`assess_night` runs two tests of the hypothesis "no burn since the prior" (the prior:
+the object's last converged estimate, GCRF state and covariance at its epoch, a
+``window_fit.PriorEstimate``). Everything is evaluated at the common epoch ``t_c`` = the
+new night's last observation (the estimator's window epoch):
+
+a. **Residual chi-square.** The prior is carried to ``t_c`` with the full-force STM and the
+   white-noise-acceleration process noise of the gap (``window_fit.bridge_prior`` with
+   ``apriori_scale`` 1: the prior's information is not re-used here), giving
+   ``P_c = Phi P Phi^T + Q(dt)`` in hybrid elements. The night's residuals ``r`` (N, 2,
+   over their sigmas) and design matrix ``D`` (over sigmas) at that state give
+
+       chi2_r = r^T (I + D P_c D^T)^-1 r,   dof = 2 N,
+
+   chi-square with 2 N dof without a burn, to first order (the mapped prior covariance plus
+   the unit measurement noise). A burn of 5 cm/s in-track moves the object ~3 dv t = 13 km
+   along-track after a day (Clohessy-Wiltshire secular term), some 70 arcsec at GEO range.
+b. **Hybrid elements before and after.** The new night is fitted alone (``fit_batch``, no
+   a priori, started from the bridged prior), at ``t_c``. The difference of the two
+   estimates of the same propagated state, ``dy = y_post - y_pre(t_c)``, is tested per
+   element group with the Mahalanobis distance weighted by ``P_c + P_post`` (the two
+   estimates come from disjoint observations: independent). The natural dynamics (drift,
+   libration, precession, luni-solar and SRP terms) is in the propagation of the prior, so
+   what remains without a burn is the two fits' noise and the force-model error; the latter
+   is the process noise ``Q(dt)`` already in ``P_c`` (``WindowFitConfig.acceleration_psd``,
+   default 1e-13 m^2/s^3: an unmodelled 1e-9 m/s^2, 15 m after a day). Groups (2 dof each):
+   east-west ``(lambda, delta_a)`` (longitude and drift rate: tangential burns), north-south
+   ``(q1, q2)`` (inclination vector: cross-track burns), eccentricity ``(ex, ey)``.
+
+Gates: the false-alarm budget ``false_alarm_probability`` per object-night (default 1e-4,
+ten times below the goal of 1 per 1,000 object-nights, so that model mismatch of the
+chi-square tails has room) is shared Bonferroni-style among the four tests (one residual,
+three groups): each gated at ``chi2.isf(p / 4, dof)``; the union's false-alarm probability
+is then at most ``p``.
+
+Time: epochs are :class:`Epoch`, durations SI seconds; states GCRF (m, m/s).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.stats import chi2
+
+from geosync_propagator.core.elements import DELTA_A, EX, EY, INC1, INC2, LAMBDA, ElementError
+from geosync_propagator.core.forces import ForceModel
+from geosync_propagator.core.timescales import Epoch
+
+from .batch import STATUS_OK, FitResult, fit_batch, fit_space, force_cache_size
+from .fit_setup import EstimationError, FitSetup
+from .measurements import MeasurementModel, Observations
+from .window_fit import PriorEstimate, WindowFitConfig, bridge_prior
+
+__all__ = [
+    "ECCENTRICITY",
+    "EAST_WEST",
+    "ELEMENT_GROUPS",
+    "NORTH_SOUTH",
+    "DetectionConfig",
+    "ManeuverAssessment",
+    "assess_night",
+    "element_statistics",
+    "residual_statistic",
+]
+
+EAST_WEST = "EAST_WEST"
+NORTH_SOUTH = "NORTH_SOUTH"
+ECCENTRICITY = "ECCENTRICITY"
+#: Hybrid element indices of each group (``elements`` order), the ManeuverEvent.msg order.
+ELEMENT_GROUPS: dict[str, tuple[int, int]] = {
+    EAST_WEST: (LAMBDA, DELTA_A),
+    NORTH_SOUTH: (INC1, INC2),
+    ECCENTRICITY: (EX, EY),
+}
+N_TESTS = 1 + len(ELEMENT_GROUPS)
+
+
+@dataclass(frozen=True)
+class DetectionConfig:
+    """How nights are tested (module docstring).
+
+    Attributes
+    ----------
+    false_alarm_probability : float
+        Budget per object-night (dimensionless, (0, 1)), shared by the four tests.
+    window : WindowFitConfig
+        Force model, batch settings and process noise (``acceleration_psd``, m^2/s^3) of
+        the prior's bridge and of the new night's fit (its ``apriori_scale`` is not used).
+
+    """
+
+    false_alarm_probability: float = 1e-4
+    window: WindowFitConfig = field(default_factory=WindowFitConfig)
+
+    def __post_init__(self) -> None:
+        if not 0.0 < self.false_alarm_probability < 1.0:
+            raise ValueError("false_alarm_probability must be in (0, 1): "
+                             f"{self.false_alarm_probability!r}")  # fmt: skip
+
+    @property
+    def test_probability(self) -> float:
+        """The false-alarm probability of each of the four tests (Bonferroni share)."""
+        return self.false_alarm_probability / N_TESTS
+
+
+@dataclass(frozen=True)
+class ManeuverAssessment:
+    """What :func:`assess_night` found (ManeuverEvent.msg's detection fields).
+
+    Attributes
+    ----------
+    detected : bool
+        A gate was exceeded.
+    epoch : Epoch
+        The common epoch ``t_c`` (the night's last observation).
+    residual_chi2, residual_gate : float
+        Test a (dimensionless) and its gate; ``residual_dof`` = 2 N.
+    element_chi2 : ndarray (3,)
+        Test b per group, ``ELEMENT_GROUPS`` order (NaN when the night's fit failed).
+    element_gate : float
+        Gate of each group (2 dof).
+    element_group : str
+        The group with the largest ``element_chi2 / element_gate`` ("" without a fit).
+    false_alarm_probability : float
+        The budget the gates were set for.
+    prior_state, prior_covariance : ndarray (6,), (6, 6)
+        The prior carried to ``epoch``: GCRF state (m, m/s); hybrid covariance with Q.
+    post_fit : FitResult or None
+        The night's own fit (None if it raised); its status says whether it converged.
+    message : str
+        Why test b is missing, else "".
+
+    """
+
+    detected: bool
+    epoch: Epoch
+    residual_chi2: float
+    residual_dof: int
+    residual_gate: float
+    element_chi2: NDArray[np.float64]
+    element_gate: float
+    element_group: str
+    false_alarm_probability: float
+    prior_state: NDArray[np.float64]
+    prior_covariance: NDArray[np.float64]
+    post_fit: FitResult | None
+    message: str = ""
+
+
+def residual_statistic(setup: FitSetup, covariance: NDArray[np.float64]) -> float:
+    """Test a: ``r^T (I + D P D^T)^-1 r`` at ``setup``'s starting state (module docstring).
+
+    ``covariance`` (6, 6) is that state's, in ``setup.space`` coordinates at ``setup.t0``.
+    """
+    ev = setup.evaluate(MeasurementModel(setup.observations, setup.force.eop_policy),
+                        setup.params0)  # fmt: skip
+    r = ev.normalised.reshape(-1)
+    d = ev.design[:, :, :6].reshape(r.size, 6)
+    s = np.eye(r.size) + d @ covariance @ d.T
+    return float(r @ np.linalg.solve(s, r))
+
+
+def element_statistics(space, t: float, prior_state: NDArray[np.float64],
+                       prior_covariance: NDArray[np.float64], post: FitResult
+                       ) -> NDArray[np.float64]:  # fmt: skip
+    """Test b: per-group Mahalanobis distance of ``post`` from the prior (both at ``t``).
+
+    ``space`` is the hybrid state space, ``prior_covariance`` hybrid (6, 6), ``post`` a
+    hybrid fit at ``t`` (s since the space's epoch).
+    """
+    dy = space.difference(post.state, space.from_cartesian(t, prior_state))
+    s = prior_covariance + post.covariance_hybrid
+    return np.array([float(dy[list(g)] @ np.linalg.solve(s[np.ix_(g, g)], dy[list(g)]))
+                     for g in ELEMENT_GROUPS.values()])  # fmt: skip
+
+
+def assess_night(
+    prior: PriorEstimate, observations: Observations, config: DetectionConfig | None = None
+) -> ManeuverAssessment:
+    """Test the new night ``observations`` of one object against its ``prior``.
+
+    Parameters
+    ----------
+    prior : PriorEstimate
+        The previous converged estimate (GCRF state and covariance at its epoch; the
+        covariance is required). Its epoch must precede the night's first observation.
+    observations : Observations
+        The new night of the object (only it: never the prior's nights).
+    config : DetectionConfig, optional
+        Gates, force model, settings.
+
+    Raises
+    ------
+    ValueError
+        The prior has no covariance, or is not older than the night.
+    ElementError, EstimationError
+        The prior is not a bound prograde orbit; too few observations for a fit.
+
+    """
+    config = config or DetectionConfig()
+    if prior.covariance is None:
+        raise ValueError("the prior needs a covariance to be tested against")
+    epoch = max(observations.epochs, key=lambda e: e - prior.epoch)
+    if not min(e - prior.epoch for e in observations.epochs) > 0.0:
+        raise ValueError("the prior's epoch must precede every observation of the night")
+    window = replace(config.window, apriori_scale=1.0)
+    span = epoch - min(observations.epochs, key=lambda e: e - prior.epoch)
+    force = ForceModel.from_spec(
+        epoch, window.forces, mass=window.mass, area=window.area, cr=window.cr,
+        cache_size=force_cache_size(span) + force_cache_size(epoch - prior.epoch,
+                                                             window.gap_step))  # fmt: skip
+    x_c, p_c = bridge_prior(prior, "hybrid", force, window)
+    setup = FitSetup.of(observations, "hybrid", force, epoch, x_c, window.settings)
+    chi2_r = residual_statistic(setup, p_c)
+    dof = 2 * len(observations)
+    gate_r = float(chi2.isf(config.test_probability, dof))
+    gate_e = float(chi2.isf(config.test_probability, 2))
+    post: FitResult | None = None
+    message = ""
+    element = np.full(len(ELEMENT_GROUPS), np.nan)
+    try:
+        post = fit_batch(observations, "hybrid", force, epoch, x_c, window.settings)
+    except (ElementError, EstimationError) as err:
+        message = f"the night's own fit failed: {err}"
+    if post is not None and post.status == STATUS_OK:
+        element = element_statistics(fit_space("hybrid", force), 0.0, x_c, p_c, post)
+    elif post is not None:
+        message = f"the night's own fit did not converge: {post.status_name}"
+    group = "" if np.isnan(element).all() else list(ELEMENT_GROUPS)[int(np.nanargmax(element))]
+    detected = bool(chi2_r > gate_r or np.any(element > gate_e))  # NaN: no vote
+    return ManeuverAssessment(
+        detected,
+        epoch,
+        chi2_r,
+        dof,
+        gate_r,
+        element,
+        gate_e,
+        group,
+        config.false_alarm_probability,
+        x_c,
+        p_c,
+        post,
+        message,
+    )

@@ -1,0 +1,228 @@
+"""Impulsive-burn estimation between a pre-burn and a post-burn estimate of one object.
+
+:func:`estimate_burn` takes the pre-burn estimate (the prior of the detection) and a fit
+that uses only post-burn observations (``ManeuverAssessment.post_fit``), both GCRF states
+with covariances (``window_fit.PriorEstimate``), and the gap between the last pre-burn and
+the first post-burn observation. Both are propagated across the gap with the full-force
+STM in hybrid elements (``stm.propagate_trajectory``); on a grid of candidate burn epochs
+``t_b`` (vectorised: one Hermite evaluation and one Jacobian call per estimate)
+
+    P_k(t_b) = S_k(t_b) P_k S_k(t_b)^T,   S_k = d x(t_b) / d y_k = J(t_b) Phi_k(t_b, t_k)
+
+(``J``: d(Cartesian)/d(hybrid)), and the burn epoch minimises the position mismatch
+
+    d2(t_b) = dr^T (P_pre,rr + P_post,rr)^-1 dr,   dr = r_post(t_b) - r_pre(t_b)
+
+(an impulsive burn leaves the position continuous; d2 ~ chi-square(3) at the true epoch).
+The grid minimum is refined by a bounded Brent search between its neighbours. The burn
+is then the velocity jump given that the position is continuous at ``t_b``: with
+``dx = x_post(t_b) - x_pre(t_b) ~ N((0, dv), P)``, ``P = P_pre + P_post``, the conditional
+(best linear unbiased) estimate ``dv = dx_v - P_vr P_rr^-1 dx_r``, covariance
+``P_vv - P_vr P_rr^-1 P_rv`` (the linearised equivalent of a fit of both sides with an
+impulsive dv solve-for at ``t_b``: the velocity errors of an angles-only fit are strongly
+correlated with its position errors, and the constraint removes that part), rotated into
+RIC by ``M = frames.ric_matrix`` of the pre-burn state (the simulator's convention).
+Neglected: the uncertainty of ``t_b`` itself (the
+velocity difference changes along the gap: for a tangential burn by ~2 dv n |dt| radially),
+of ``M`` (a rotation by position errors / r, 1e-5 rad), and any correlation of the two
+estimates (they come from disjoint observations). The process noise of the gap is not
+added (the estimates are propagated, not merged).
+
+The epoch window is where ``d2 <= d2_min + chi2.ppf(0.99, 1)`` (a 99 % likelihood interval
+of one parameter); its 1-sigma is half the width of the ``d2_min + 1`` interval.
+
+Limits. Position continuity is weak for tangential burns over short gaps: the mismatch
+grows only as ``dr_I ~ -3 dv_t (t - t_b)`` (secular) plus ``dr_R ~ 2 dv_t/n (1 - cos n dt)``,
+so with along-track sigmas of hundreds of metres the epoch is known to hours, and the
+radial component of the estimate picks up ``2 dv_t sin(n dt_b)`` from an epoch error
+``dt_b``. The along-track dv is fixed mainly by the change of the drift rate,
+``dv_t = n dA / 2`` (``dA`` = change of the semimajor axis), and does not depend on
+``t_b``; a cross-track burn changes the inclination vector by ``dv_c / V`` and its epoch is
+set by the node where the planes cross, with a 12 h ambiguity when the gap is longer.
+
+Time: epochs are :class:`Epoch`; durations SI seconds; GCRF (m, m/s); RIC m/s.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.optimize import minimize_scalar
+from scipy.stats import chi2
+
+from geosync_propagator.core.elements import convert
+from geosync_propagator.core.forces import ForceModel
+from geosync_propagator.core.frames import ric_matrix
+from geosync_propagator.core.timescales import Epoch
+
+from .batch import fit_space, force_cache_size
+from .stm import map_covariance, propagate_trajectory
+from .window_fit import PriorEstimate, WindowFitConfig
+
+__all__ = ["BurnEstimate", "estimate_burn"]
+
+#: d2 above its minimum bounding the 99 % window of the epoch (one parameter).
+WINDOW_D2 = float(chi2.ppf(0.99, 1))
+
+
+@dataclass(frozen=True)
+class BurnEstimate:
+    """An impulsive burn (ManeuverEvent.msg's estimate fields).
+
+    Attributes
+    ----------
+    epoch : Epoch
+        Estimated burn epoch.
+    sigma : float
+        [s] 1-sigma of the epoch (half the d2_min + 1 interval).
+    window : tuple of Epoch
+        The 99 % interval of the epoch (within the gap).
+    dv_ric : ndarray (3,)
+        [m/s] Radial, in-track, cross-track (pre-burn frame).
+    dv_covariance : ndarray (3, 3)
+        [m^2/s^2] Its covariance.
+    position_d2 : float
+        The position mismatch at ``epoch`` (chi-square(3) for a consistent pair).
+    last_pre, first_post : Epoch
+        The gap searched.
+
+    """
+
+    epoch: Epoch
+    sigma: float
+    window: tuple[Epoch, Epoch]
+    dv_ric: NDArray[np.float64]
+    dv_covariance: NDArray[np.float64]
+    position_d2: float
+    last_pre: Epoch
+    first_post: Epoch
+
+
+class _Leg:
+    """One estimate propagated across the gap, evaluated at candidate epochs."""
+
+    def __init__(self, estimate: PriorEstimate, force: ForceModel, lo: float, hi: float,
+                 step: float) -> None:  # fmt: skip
+        if estimate.covariance is None:
+            raise ValueError("burn estimation needs both estimates' covariances")
+        self.space = fit_space("hybrid", force)
+        t0 = estimate.epoch - force.epoch0
+        y0 = self.space.from_cartesian(t0, estimate.cartesian)
+        self.p0 = map_covariance(self.space.state_jacobian(t0, estimate.cartesian),
+                                 estimate.covariance)  # fmt: skip
+        self.trajectory = propagate_trajectory(self.space, force, force.epoch0, y0, t0,
+                                               min(lo, t0), max(hi, t0), stm="full",
+                                               step=step)  # fmt: skip
+
+    def at(self, t: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """GCRF states (K, 6) and their covariances (K, 6, 6) at ``t`` (s since epoch0)."""
+        x = self.trajectory.state_at(t)
+        y = convert(x, "cartesian", "hybrid", g=self.space.clock.angle(t), mu=self.space.mu)
+        s = self.space.cartesian_jacobian(t, y) @ self.trajectory.stm_at(t)
+        return x, s @ self.p0 @ np.transpose(s, (0, 2, 1))
+
+
+def _mismatch(pre: _Leg, post: _Leg, t: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Position mismatch d2 (K,) at ``t``."""
+    (x1, p1), (x2, p2) = pre.at(t), post.at(t)
+    dr = x2[:, :3] - x1[:, :3]
+    weighted = np.linalg.solve(p1[:, :3, :3] + p2[:, :3, :3], dr[:, :, None])[:, :, 0]
+    return np.einsum("ki,ki->k", dr, weighted)
+
+
+def _constrained_dv(dx: NDArray[np.float64], p: NDArray[np.float64]
+                    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:  # fmt: skip
+    """Return the velocity jump (GCRF, m/s) and its covariance given a continuous position.
+
+    ``dx`` ~ N((0, dv), p): conditioning on the true position difference being 0 removes
+    the part of the velocity difference that is correlated with the position mismatch,
+    ``dv = dx_v - P_vr P_rr^-1 dx_r``, ``cov = P_vv - P_vr P_rr^-1 P_rv``.
+    """
+    gain = np.linalg.solve(p[:3, :3], p[:3, 3:]).T
+    return dx[3:] - gain @ dx[:3], p[3:, 3:] - gain @ p[:3, 3:]
+
+
+def _interval(t: NDArray[np.float64], d2: NDArray[np.float64], level: float
+              ) -> tuple[float, float]:  # fmt: skip
+    """Return the span of the grid points with ``d2 <= level`` (the gap's ends when open)."""
+    inside = t[d2 <= level]
+    return float(inside.min()), float(inside.max())
+
+
+def estimate_burn(
+    pre: PriorEstimate,
+    post: PriorEstimate,
+    last_pre: Epoch,
+    first_post: Epoch,
+    config: WindowFitConfig | None = None,
+    points: int = 193,
+) -> BurnEstimate:
+    """Estimate the burn between ``last_pre`` and ``first_post`` (module docstring).
+
+    Parameters
+    ----------
+    pre, post : PriorEstimate
+        The pre-burn estimate and the post-burn one (from post-burn observations only),
+        each with its GCRF covariance.
+    last_pre, first_post : Epoch
+        The last pre-burn and the first post-burn observation: the gap searched.
+    config : WindowFitConfig, optional
+        Force model (``forces``, ``mass``, ``area``, ``cr``) and ``gap_step`` (s, RK5).
+    points : int
+        Grid points over the gap (>= 3) before the refinement.
+
+    Raises
+    ------
+    ValueError
+        An estimate without covariance, an empty gap, fewer than 3 points.
+    ElementError
+        An estimate is not a bound prograde orbit.
+
+    """
+    config = config or WindowFitConfig()
+    gap = first_post - last_pre
+    if not gap > 0.0:
+        raise ValueError(f"the gap must be positive: {gap!r} s")
+    if points < 3:
+        raise ValueError(f"points must be >= 3: {points!r}")
+    span = max(abs(e - last_pre) for e in (pre.epoch, post.epoch, first_post))
+    force = ForceModel.from_spec(
+        last_pre,
+        config.forces,
+        mass=config.mass,
+        area=config.area,
+        cr=config.cr,
+        cache_size=2 * force_cache_size(span, config.gap_step),
+    )
+    legs = [_Leg(e, force, 0.0, gap, config.gap_step) for e in (pre, post)]
+    t = np.linspace(0.0, gap, points)
+    d2 = _mismatch(*legs, t)
+    k = int(np.argmin(d2))
+    lo, hi = t[max(k - 1, 0)], t[min(k + 1, points - 1)]
+    best = minimize_scalar(lambda s: float(_mismatch(*legs, np.array([s]))[0]),
+                           bounds=(lo, hi), method="bounded",
+                           options={"xatol": 1e-3 * (t[1] - t[0])})  # fmt: skip
+    t_b = float(best.x) if best.fun < d2[k] else float(t[k])
+    d2_min = min(float(best.fun), float(d2[k]))
+    one = _interval(t, d2, d2_min + 1.0)
+    window = _interval(t, d2, d2_min + WINDOW_D2)
+    # The grid bounds the intervals to within one spacing: widen by it (never below it).
+    h = float(t[1] - t[0])
+    sigma = max(0.5 * (one[1] - one[0]), h)
+    window = (max(window[0] - h, 0.0), min(window[1] + h, gap))
+    (x1, p1), (x2, p2) = (leg.at(np.array([t_b])) for leg in legs)
+    dv, cov = _constrained_dv(x2[0] - x1[0], p1[0] + p2[0])
+    m = ric_matrix(x1[0, :3], x1[0, 3:])
+    dv, cov = m @ dv, m @ cov @ m.T
+    return BurnEstimate(
+        last_pre + t_b,
+        sigma,
+        (last_pre + window[0], last_pre + window[1]),
+        dv,
+        cov,
+        d2_min,
+        last_pre,
+        first_post,
+    )

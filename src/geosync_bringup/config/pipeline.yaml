@@ -83,6 +83,8 @@
     cr: 1.38251                 # reflectivity coefficient C_r, [0, 2] (default 1.38251)
     step: 60.0                  # s, fixed RK5 step of the fit, [1, 3600] (default 60.0)
     max_iterations: 25          # batch iteration limit (default 25)
+    solve_cr: false             # estimate each object's SRP coefficient C_r (a priori: cr; the force model's area/mass fixed, so C_r carries the object's area-to-mass ratio; needs srp in forces): what a catalogue of unknown objects needs (default false)
+    cr_sigma: 0.0               # a priori 1-sigma of a solved C_r, dimensionless, [0, 1e6]; 0 = no a priori information (default 0.0)
     shard_index: 0              # this node's shard: crc32(object_id) % shard_count == shard_index (default 0)
     shard_count: 1              # number of estimator shards, >= 1 (default 1)
     diagnostics_period: 0.5     # s, /diagnostics period (default 1.0; 0.5 here so the end of a run is seen sooner)

@@ -79,7 +79,8 @@ Parameters (SI units):
   1800.0), workers (int, 0), max_future (s, 86400.0),
   method ("hybrid" | "cartesian", "hybrid"), forces (str, "twobody,gravity4x4,sun,moon,srp"),
   mass (kg, 1733.4973), area (m^2, 65.65), cr (1.38251), step (s, 60.0),
-  max_iterations (int, 25), shard_index (int, 0), shard_count (int, 1),
+  max_iterations (int, 25), solve_cr (bool, false), cr_sigma (0.0: none),
+  shard_index (int, 0), shard_count (int, 1),
   diagnostics_period (s, 1.0), site_grace (s, 5.0), max_observations_per_object (int,
   50000), max_observations (int, 1000000), max_pending_fits (int, 2048: windows per batch),
   max_prior_age (s,
@@ -280,7 +281,13 @@ class EstimatorNode(Node):
                                (1.0, 3600.0)),
             max_iterations=self._declare_int("max_iterations", 25, "batch iteration limit",
                                              1, 1000),
+            solve_cr=self._declare("solve_cr", False, "estimate each object's SRP "
+                                   "coefficient C_r (a priori: cr)"),
+            cr_sigma=self._declare("cr_sigma", 0.0, "a priori 1-sigma of a solved C_r; 0 = "
+                                   "no a priori information", (0.0, 1e6)) or None,
         )  # fmt: skip
+        if self._settings.solve_cr and "srp" not in self._forces.split(","):
+            raise ValueError(f"solve_cr needs srp in forces ({self._forces!r})")
         self._shard_index = self._declare_int("shard_index", 0, "this node's shard", 0, 65535)
         self._shard_count = self._declare_int("shard_count", 1, "number of shards", 1, 65536)
         if self._shard_index >= self._shard_count:

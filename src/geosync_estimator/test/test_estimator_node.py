@@ -100,6 +100,8 @@ class _Graph:
         ({"forces": "twobody,warp"}, "warp"),
         ({"shard_index": 2, "shard_count": 2}, "shard_index"),
         ({"shard_count": 0}, "shard_count"),
+        ({"solve_cr": True, "forces": "twobody,gravity4x4"}, "solve_cr needs srp"),
+        ({"cr_sigma": -1.0}, "cr_sigma"),
     ],
 )
 def test_invalid_parameters_are_rejected_at_start_up(ros_context, parameters, error):

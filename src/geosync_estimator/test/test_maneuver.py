@@ -1,0 +1,195 @@
+"""Maneuver detection and burn estimation on the simulator's burns (two-body, AMOS, TDRS 8).
+
+Real scenarios: ``scenario_from_dict`` + ``simulate`` with one impulsive burn between the
+second and the third night (2005-07-04T00:00Z, AMOS observes ~06-15 UTC), 2 arcsec noise.
+The prior is the fit of nights 1-2; the third night is tested against it
+(``assess_night``); the burn is estimated from the prior and a fit of nights 3-4 only
+(``estimate_burn``). Two-body keeps the simulation and the fits fast; the force model is
+the truth's, so the process noise only adds margin.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+import pytest
+
+from geosync_estimator.core.batch import STATUS_OK, BatchSettings, FitResult, fit_batch
+from geosync_estimator.core.iod import circular_geo_iod
+from geosync_estimator.core.maneuver_detection import (
+    EAST_WEST,
+    ELEMENT_GROUPS,
+    NORTH_SOUTH,
+    DetectionConfig,
+    ManeuverAssessment,
+    assess_night,
+)
+from geosync_estimator.core.maneuver_estimation import BurnEstimate, estimate_burn
+from geosync_estimator.core.measurements import Observations
+from geosync_estimator.core.window_fit import PriorEstimate, WindowFitConfig
+from geosync_propagator.core.constants import A_GEO, GM_DEFAULT
+from geosync_propagator.core.forces import ForceModel
+from geosync_propagator.core.observation import Site
+from geosync_propagator.core.timescales import Epoch
+from geosync_sim_sensor.core.scenario import scenario_from_dict
+from geosync_sim_sensor.core.simulator import Simulation, simulate
+
+START = Epoch.from_utc_iso("2005-07-02T00:00:00Z")
+BURN_UTC = "2005-07-04T00:00:00Z"
+DAY_S = 86_400.0
+WINDOW = WindowFitConfig(forces="twobody", settings=BatchSettings(step=60.0))
+CONFIG = DetectionConfig(window=WINDOW)
+#: rad/s, mean motion of a geosynchronous orbit.
+N_GEO = math.sqrt(GM_DEFAULT / A_GEO**3)
+#: m/s, the issue's goal on |dv error|: 10 % of the burn or 5 mm/s, whichever is larger.
+GOAL_ABS = 5e-3
+
+
+def _simulate(dv: Sequence[float] | None, nights: int, seed: int) -> Simulation:
+    obj: dict = {"id": "TDRS-8", "forces": "twobody"}
+    if dv is not None:
+        obj["maneuvers"] = [{"utc": BURN_UTC, "dv_ric_mps": list(dv)}]
+    return simulate(scenario_from_dict({
+        "objects": [obj], "noise": {"seed": seed},
+        "schedule": {"nights": nights, "cadence_s": 300.0, "truth_step_s": 300.0}}))  # fmt: skip
+
+
+def _nights(sim: Simulation, days: Sequence[int]) -> Observations:
+    """The observations of the UTC days ``days`` (day 0 = 2005-07-02; one night each)."""
+    sites = {s.id: Site.from_degrees(s.latitude_deg, s.longitude_deg, s.height_m, s.id)
+             for s in sim.scenario.sites}  # fmt: skip
+    picked = [(Epoch.from_utc_posix(o.stamp_sec, o.stamp_nanosec), o) for o in sim.observations]
+    picked = [(e, o) for e, o in picked if int((e - START) // DAY_S) in days]
+    return Observations.build([e for e, _ in picked], [o.azimuth for _, o in picked],
+                              [o.elevation for _, o in picked],
+                              [o.sigma_azimuth for _, o in picked],
+                              [o.sigma_elevation for _, o in picked],
+                              [sites[o.site_id] for _, o in picked])  # fmt: skip
+
+
+def _fit(obs: Observations) -> FitResult:
+    """Hybrid fit at the last observation, started from the circular GEO IOD."""
+    epoch = obs.epochs[-1]
+    force = ForceModel.from_spec(epoch, "twobody")
+    start = circular_geo_iod(obs, epoch, force.mu).cartesian
+    result = fit_batch(obs, "hybrid", force, epoch, start, WINDOW.settings)
+    assert result.status == STATUS_OK, result.message
+    return result
+
+
+def _estimate(fit: FitResult) -> PriorEstimate:
+    return PriorEstimate(fit.epoch, fit.cartesian, fit.covariance_cartesian)
+
+
+def _burn_case(dv: Sequence[float]) -> tuple[Simulation, ManeuverAssessment, BurnEstimate]:
+    sim = _simulate(dv, nights=4, seed=3)
+    before, third = _nights(sim, (0, 1)), _nights(sim, (2,))
+    prior = _estimate(_fit(before))
+    assessment = assess_night(prior, third, CONFIG)
+    post = _estimate(_fit(_nights(sim, (2, 3))))
+    burn = estimate_burn(prior, post, before.epochs[-1], third.epochs[0], WINDOW)
+    return sim, assessment, burn
+
+
+@pytest.fixture(scope="module")
+def in_track() -> tuple[Simulation, ManeuverAssessment, BurnEstimate]:
+    return _burn_case((0.0, 0.05, 0.0))
+
+
+@pytest.fixture(scope="module")
+def cross_track() -> tuple[Simulation, ManeuverAssessment, BurnEstimate]:
+    return _burn_case((0.0, 0.0, 0.05))
+
+
+def _truth_epoch(sim: Simulation) -> Epoch:
+    (burn,) = sim.truth["TDRS-8"].burns
+    return Epoch.from_utc_iso(sim.scenario.objects[0].epoch) + burn.t_s
+
+
+def _goal(dv: float) -> float:
+    return max(0.1 * abs(dv), GOAL_ABS)
+
+
+def test_in_track_burn_is_detected_at_the_first_night_after_it(in_track):
+    _, a, _ = in_track
+    assert a.detected
+    # 5 cm/s in-track: ~3 dv t = 13 km along-track a day later, ~70 arcsec against 2 arcsec
+    # noise: both tests fire, and the drift-rate group moves the most.
+    assert a.residual_chi2 > a.residual_gate
+    assert a.element_chi2[list(ELEMENT_GROUPS).index(EAST_WEST)] > a.element_gate
+    assert a.element_group == EAST_WEST
+
+
+def test_cross_track_burn_is_detected_as_north_south(cross_track):
+    _, a, _ = cross_track
+    assert a.detected
+    assert a.element_group == NORTH_SOUTH
+    assert a.element_chi2[list(ELEMENT_GROUPS).index(NORTH_SOUTH)] > a.element_gate
+
+
+def test_gates_are_the_bonferroni_shares_of_the_budget(in_track):
+    from scipy.stats import chi2
+
+    _, a, _ = in_track
+    share = CONFIG.false_alarm_probability / 4  # one residual test and three groups
+    assert a.residual_gate == pytest.approx(chi2.isf(share, a.residual_dof), rel=1e-12)
+    assert a.element_gate == pytest.approx(chi2.isf(share, 2), rel=1e-12)
+
+
+def test_in_track_burn_is_estimated_within_the_goal(in_track):
+    sim, _, burn = in_track
+    truth = _truth_epoch(sim)
+    assert burn.window[0] - truth <= 0.0 <= burn.window[1] - truth
+    dv = burn.dv_ric
+    assert abs(dv[1] - 0.05) <= _goal(0.05)
+    assert abs(dv[2]) <= GOAL_ABS
+    # Radial: a tangential burn's relative velocity turns radial as 2 dv sin(n dt) away
+    # from the burn epoch (Clohessy-Wiltshire), so an epoch anywhere in the 99 % window
+    # leaves at most 2 dv sin(n w) (w: the window's larger half-width), plus 3 sigma of
+    # the estimate's own noise.
+    w = max(truth - burn.window[0], burn.window[1] - truth)
+    bound = 2 * 0.05 * math.sin(N_GEO * w) + 3 * math.sqrt(burn.dv_covariance[0, 0])
+    assert abs(dv[0]) <= bound
+
+
+def test_cross_track_burn_is_estimated_within_the_goal(cross_track):
+    sim, _, burn = cross_track
+    truth = _truth_epoch(sim)
+    assert burn.window[0] - truth <= 0.0 <= burn.window[1] - truth
+    error = burn.dv_ric - np.array([0.0, 0.0, 0.05])
+    assert np.all(np.abs(error) <= _goal(0.05))
+    # The error is consistent with the covariance: chi-square(3) at 99.9 % (16.27).
+    assert error @ np.linalg.solve(burn.dv_covariance, error) <= 16.27
+
+
+@pytest.mark.slow
+def test_burn_free_nights_raise_no_false_alarm():
+    # Rolling: each night against the fit of the two before it, three object-nights. With
+    # the gates' budget of 1e-4 per object-night, a correct detector raises any alarm here
+    # with probability <= 3e-4 (union bound); a miscalibrated one (e.g. a covariance too
+    # small by a factor of a few) fires on most nights. bench/bench_maneuvers.py counts
+    # false alarms over many more object-nights.
+    sim = _simulate(None, nights=5, seed=11)
+    alarms = []
+    for day in range(2, 5):
+        prior = _estimate(_fit(_nights(sim, (day - 2, day - 1))))
+        a = assess_night(prior, _nights(sim, (day,)), CONFIG)
+        assert np.all(np.isfinite(a.element_chi2)), a.message
+        alarms.append(a.detected)
+    assert not any(alarms)
+
+
+def test_bad_input_is_refused():
+    sim = _simulate(None, nights=2, seed=1)
+    first, second = _nights(sim, (0,)), _nights(sim, (1,))
+    fit = _fit(first)
+    with pytest.raises(ValueError, match="covariance"):
+        assess_night(PriorEstimate(fit.epoch, fit.cartesian), second, CONFIG)
+    with pytest.raises(ValueError, match="precede"):
+        assess_night(_estimate(fit), first, CONFIG)
+    with pytest.raises(ValueError, match="gap"):
+        estimate_burn(_estimate(fit), _estimate(fit), second.epochs[0], first.epochs[-1])
+    with pytest.raises(ValueError, match="false_alarm"):
+        DetectionConfig(false_alarm_probability=0.0)

@@ -15,10 +15,12 @@ acceleration ``lambda'' = -k sin 2 (L - lambda_s)`` of the slot ``L`` known
 (``catalogue.libration_constant``, zero without a tesseral gravity term), and:
 
 * **East-west** (in-track burn, now): if the forecast parabola leaves ``L +- box`` within
-  the day, the drift rate is reset so that the parabola's apex lies at ``TARGET_FRACTION``
-  of the box on the far side, ``lambda'_new = s sqrt(2 |lambda''| max(0, s (far - c0)))``,
-  ``s = -sign(lambda'')``: the classical E-W cycle, 2 sqrt(4 box / |lambda''|) long (3 weeks
-  at 0.0017 deg/day^2 and 0.05 deg). Gauss: ``d lambda' = -3 dv / a`` (``da = 2 dv / n``,
+  the day (or, already outside, moves further out), the drift rate is reset so that the
+  parabola's apex lies at ``TARGET_FRACTION`` of the box on the far side (zero drift when
+  beyond it: the box is regained as the parabola returns),
+  ``lambda'_new = s sqrt(2 |lambda''| max(0, s (far - c0)))``, ``s = -sign(lambda'')``:
+  the classical E-W cycle, 2 sqrt(4 box / |lambda''|) long (3 weeks at 0.0017 deg/day^2
+  and 0.05 deg). Gauss: ``d lambda' = -3 dv / a`` (``da = 2 dv / n``,
   ``d lambda' = -1.5 n da / a``), so ``dv_i = -a (lambda'_new - c1) / 3``: ~0.1 m/s.
 * **North-south** (cross-track burn, at the next node): if the inclination exceeds
   ``inclination_max_deg``, the velocity is rotated about the radius at the next node
@@ -150,9 +152,14 @@ class StationkeepingPlanner:
         return burns
 
     def _leaves_box(self, c0: float, c1: float, box: float) -> bool:
-        """Whether ``c0 + c1 t + lambda'' t^2 / 2`` leaves [-box, box] within a day."""
+        """Whether ``c0 + c1 t + lambda'' t^2 / 2`` leaves [-box, box] within a day.
+
+        A parabola already outside counts only if it goes further out: one returning by
+        itself (after an apex a little beyond the far edge) needs no burn.
+        """
         day = SECONDS_PER_DAY
         times = [0.0, day]
         if self.acceleration and 0.0 < -c1 / self.acceleration < day:
             times.append(-c1 / self.acceleration)
-        return any(abs(c0 + c1 * t + 0.5 * self.acceleration * t * t) > box for t in times)
+        path = [c0 + c1 * t + 0.5 * self.acceleration * t * t for t in times]
+        return max(path) > max(box, c0) or min(path) < min(-box, c0)

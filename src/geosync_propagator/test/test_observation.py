@@ -122,9 +122,14 @@ def test_bad_site_and_provider():
 
 
 def test_geometry_vectorised_equals_per_epoch_path():
-    """The EpochArray-built geometry gives the per-Epoch path's bits (two sites, 2 days)."""
+    """The EpochArray-built geometry gives the per-Epoch path's bits (two sites, 2 days).
+
+    Epochs repeat out of order (each distinct epoch's rotation is computed once and indexed
+    per observation: the same bits wherever it lands).
+    """
     epoch0 = Epoch.from_utc_iso("2005-07-02T06:00:00")
-    epochs = [epoch0 + t for t in np.arange(0.0, 2 * 86_400.0, 997.3)]
+    base = [epoch0 + t for t in np.arange(0.0, 2 * 86_400.0, 997.3)]
+    epochs = base + base[::-3]
     sites = [Site.from_degrees(20.7083, -156.2567, 3058.0, "AMOS"),
              Site.from_degrees(-31.0, 149.0, 1100.0, "SSO")]  # fmt: skip
     per_obs = [sites[k % 2] for k in range(len(epochs))]

@@ -263,9 +263,10 @@ def _as_sites(site: Site | Sequence[Site], n: int) -> list[Site]:
 class ObservationGeometry:
     """Epoch-dependent, state-independent part of the model for N observations.
 
-    Built once (one vectorised GCRF -> ITRF rotation, time-scale and EOP pass for all
-    epochs, through ``EpochArray``) and reused for every prediction over the same
-    observations (every light-time step, every batch iteration).
+    Built once (one vectorised GCRF -> ITRF rotation, time-scale and EOP pass over the
+    DISTINCT epochs, through ``EpochArray``; observations sharing an epoch, e.g. many
+    objects of one survey frame, share its rotation) and reused for every prediction over
+    the same observations (every light-time step, every batch iteration).
 
     Parameters
     ----------
@@ -286,23 +287,28 @@ class ObservationGeometry:
         if n == 0:
             raise ObservationValueError("no observation epochs", n)
         self.sites = _as_sites(site, n)
-        # One vectorised pass (time scales, EOP, ERFA) over an EpochArray: element by
-        # element the arithmetic of the per-Epoch path, so the same bits (tested).
+        # One vectorised pass (time scales, EOP, ERFA) over the distinct epochs: element by
+        # element the arithmetic of the per-Epoch path, so the same bits (tested), each
+        # epoch's factors then indexed per observation.
         self.epoch_array = EpochArray.of(self.epochs)
-        rot = earth_rotation(self.epoch_array, eop_policy=eop_policy)
-        matrix = rot.matrix  # (N, 3, 3) GCRF -> ITRF
-        distinct = list(dict.fromkeys(self.sites))
-        index = np.array([distinct.index(s) for s in self.sites]) if len(distinct) > 1 else 0
-        r_itrf = np.broadcast_to(np.array([s.itrf for s in distinct])[index], (n, 3))
-        enu = np.broadcast_to(np.array([s.enu for s in distinct])[index], (n, 3, 3))
+        tt = np.stack((self.epoch_array.tt1, self.epoch_array.tt2), axis=1)
+        unique, where = np.unique(tt, axis=0, return_inverse=True)
+        where = where.reshape(-1)
+        rot = earth_rotation(EpochArray(unique[:, 0].copy(), unique[:, 1].copy()),
+                             eop_policy=eop_policy)  # fmt: skip
+        matrix, pom = rot.matrix[where], rot.pom[where]  # (N, 3, 3) GCRF -> ITRF, TIRS -> ITRF
+        lookup = {s: k for k, s in enumerate(dict.fromkeys(self.sites))}
+        index = np.array([lookup[s] for s in self.sites]) if len(lookup) > 1 else 0
+        r_itrf = np.broadcast_to(np.array([s.itrf for s in lookup])[index], (n, 3))
+        enu = np.broadcast_to(np.array([s.enu for s in lookup])[index], (n, 3, 3))
         self.gcrf_to_enu = enu @ matrix
         self.site_gcrf = np.einsum("nji,nj->ni", matrix, r_itrf)
         # Rotation velocity of the site, omega x r about the CIP axis (the TIRS z axis;
         # reductions and angle rates).
-        r_tirs = np.einsum("nji,nj->ni", rot.pom, r_itrf)
-        omega = np.asarray(rot.omega)[:, None]
+        r_tirs = np.einsum("nji,nj->ni", pom, r_itrf)
+        omega = np.asarray(rot.omega)[where][:, None]
         v_tirs = omega * np.stack((-r_tirs[:, 1], r_tirs[:, 0], np.zeros(n)), axis=1)
-        self.site_velocity_gcrf = np.einsum("nji,nj->ni", rot.c2tirs, v_tirs)
+        self.site_velocity_gcrf = np.einsum("nji,nj->ni", rot.c2tirs[where], v_tirs)
 
     def __len__(self) -> int:
         return len(self.epochs)

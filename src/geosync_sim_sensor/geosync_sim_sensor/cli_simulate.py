@@ -10,12 +10,16 @@ IERS finals2000A table. With ``detections: {labelled: false}`` or clutter in the
 bag's observations are as the sensor issues them (unlabelled: empty object ids) and
 ``DIR/detections_truth.csv`` (or ``--truth FILE``) names the object (or ``clutter``) behind
 each; with burns (``maneuvers:``, ``stationkeeping:``) ``DIR/maneuvers_truth.csv`` lists
-every burn executed.
+every burn executed. With ``--tracklets`` the bag records each track as one
+``geosync_msgs/Tracklet`` on ``/tracklets`` (as a survey sensor publishes it, and as
+``sim_sensor_node`` does unlabelled) instead of its single observations on ``/observations``;
+the observations, ids, stamps and angles are the same.
 """
 
 from __future__ import annotations
 
 import argparse
+import shutil
 import time
 from dataclasses import replace
 from pathlib import Path
@@ -23,11 +27,11 @@ from pathlib import Path
 from geosync_propagator.cli import add_eop_argument
 from geosync_propagator.core.constants import NANOSECONDS_PER_SECOND
 from geosync_propagator.core.timescales import Epoch
-from geosync_sim_sensor.core.bag_io import STORAGES
+from geosync_sim_sensor.core.bag_io import STORAGES, write_bag
 from geosync_sim_sensor.core.detections import CLUTTER
 from geosync_sim_sensor.core.scenario import default_scenario, load_scenario
 from geosync_sim_sensor.core.schedule import dark_runs
-from geosync_sim_sensor.core.simulator import simulate, write_simulation
+from geosync_sim_sensor.core.simulator import Simulation, simulate, write_simulation
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -43,6 +47,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--truth", type=Path, default=None,
                         help="detection truth CSV (default DIR/detections_truth.csv; written "
                              "when the scenario is unlabelled or has clutter)")
+    parser.add_argument("--tracklets", action="store_true",
+                        help="record each track as one Tracklet on /tracklets instead of its "
+                             "single observations on /observations")
     add_eop_argument(parser)
     parser.set_defaults(func=run_simulate)
 
@@ -61,7 +68,7 @@ def run_simulate(args: argparse.Namespace) -> int:
     started = time.perf_counter()
     sim = simulate(scenario)
     elapsed = time.perf_counter() - started
-    paths = write_simulation(sim, args.out, storage=args.storage, truth_path=args.truth)
+    paths = _write(sim, args)
     clutter = sum(truth == CLUTTER for truth in sim.detection_truth.values())
     burns = sum(len(truth.burns) for truth in sim.truth.values())
     print(f"geosync simulate: {len(sim.observations)} observations in {elapsed:.1f} s; "
@@ -79,6 +86,22 @@ def run_simulate(args: argparse.Namespace) -> int:
     for path in paths:
         print(f"  wrote {path}")
     return 0
+
+
+def _write(sim: Simulation, args: argparse.Namespace) -> list[Path]:
+    """Write the outputs; with ``--tracklets`` the bag holds the sites and the tracklets.
+
+    ``write_simulation`` writes its bag of single observations (here only the sites, cheap),
+    which is then replaced by one with the tracklets.
+    """
+    if not args.tracklets:
+        return write_simulation(sim, args.out, storage=args.storage, truth_path=args.truth)
+    paths = write_simulation(replace(sim, observations=[]), args.out, storage=args.storage,
+                             truth_path=args.truth)
+    bag = args.out / "bag"
+    shutil.rmtree(bag)
+    write_bag(bag, (), sim.sites, storage=args.storage, tracklets=sim.tracklets)
+    return paths
 
 
 def _utc(stamp_ns: int) -> str:

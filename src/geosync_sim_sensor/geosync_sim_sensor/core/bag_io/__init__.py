@@ -1,8 +1,9 @@
 """Observation nights as standard rosbag2 bags: writing, and reading with integrity checks.
 
 Bags are rosbag2 directories (``metadata.yaml`` version 9, the ROS 2 Jazzy format) holding
-``/sensor_sites`` (``geosync_msgs/msg/SensorSite``) and ``/observations``
-(``geosync_msgs/msg/AngularObservation``) in MCAP (default) or SQLite 3 storage, written with
+``/sensor_sites`` (``geosync_msgs/msg/SensorSite``), ``/observations``
+(``geosync_msgs/msg/AngularObservation``) and optionally ``/tracklets``
+(``geosync_msgs/msg/Tracklet``) in MCAP (default) or SQLite 3 storage, written with
 the pure-Python ``rosbags`` library, that ``ros2 bag info`` / ``ros2 bag play`` of a full ROS 2
 install read. Reading never trusts the bag: :func:`read_bag` returns every intact message
 together with a list of :class:`BagIssue` naming the file and the damage.
@@ -31,14 +32,20 @@ from geosync_sim_sensor.core.bag_io.definitions import (
     SENSOR_SITES_TOPIC,
     SITE_TYPE,
     STORAGES,
+    TRACKLET_TYPE,
+    TRACKLETS_TOPIC,
     BagDamagedError,
     BagError,
     BagIssue,
     find_msg_dir,
     geosync_typestore,
+    tracklet_problems,
 )
 from geosync_sim_sensor.core.bag_io.definitions import (
     SITES_QOS_DEPTH as SITES_QOS_DEPTH,
+)
+from geosync_sim_sensor.core.bag_io.definitions import (
+    TRACKLET_QOS_DEPTH as TRACKLET_QOS_DEPTH,
 )
 from geosync_sim_sensor.core.bag_io.definitions import (
     message_definition as message_definition,
@@ -54,6 +61,8 @@ __all__ = [
     "SENSOR_SITES_TOPIC",
     "SITE_TYPE",
     "STORAGES",
+    "TRACKLETS_TOPIC",
+    "TRACKLET_TYPE",
     "BagContents",
     "BagDamagedError",
     "BagError",
@@ -66,5 +75,6 @@ __all__ = [
     "format_bag_info",
     "geosync_typestore",
     "read_bag",
+    "tracklet_problems",
     "write_bag",
 ]

@@ -3,7 +3,8 @@
 The message counts are checked against the metadata, the payloads against the recorded
 CRC-32, the storage order for late and repeated messages, and the recorded type hashes
 against the installed definitions; every geosync message is decoded and range-checked
-(:mod:`..records`), and one that fails is reported and left out.
+(:mod:`..records`; a tracklet as a whole, :func:`.definitions.tracklet_problems`), and one
+that fails is reported and left out.
 
 A geosync topic recorded with another definition (its embedded text differs from the
 installed one, e.g. ``AngularObservation`` before ``angle_type``) is decoded with the bag's own
@@ -22,27 +23,40 @@ from rosbags.serde import SerdeError
 
 from geosync_sim_sensor.core.bag_io.contents import BagContents, BagMessage, _Raw
 from geosync_sim_sensor.core.bag_io.definitions import (
+    GEOSYNC_TYPES,
     LOG_TIME_IS_STAMP,
     LOG_TIME_KEY,
     OBSERVATION_TYPE,
     PAYLOAD_CRC_KEY,
     SITE_TYPE,
+    TRACKLET_TYPE,
     BagIssue,
     _iso,
     _observation_message,
     _observation_record,
     _site_message,
     _site_record,
+    _tracklet_message,
+    _tracklet_record,
     geosync_typestore,
     message_definition,
     recorded_typestore,
+    tracklet_problems,
 )
 from geosync_sim_sensor.core.records import (
     ObservationRecord,
     SiteRecord,
+    TrackletRecord,
     observation_problems,
     site_problems,
 )
+
+#: Per geosync type: decoded message -> record, its problems, record -> message.
+_CODECS: dict[str, tuple[Any, Any, Any]] = {
+    OBSERVATION_TYPE: (_observation_record, observation_problems, _observation_message),
+    SITE_TYPE: (_site_record, site_problems, lambda site: _site_message(site, site.stamp_ns)),
+    TRACKLET_TYPE: (_tracklet_record, tracklet_problems, _tracklet_message),
+}
 
 
 def _check_counts(contents: BagContents, raw: _Raw, where: Path) -> None:
@@ -100,7 +114,7 @@ def _recorded_stores(contents: BagContents, file: Path) -> dict[str, Any]:
     """Typestores of the geosync topics recorded with another definition (by topic name)."""
     stores: dict[str, Any] = {}
     for summary in contents.topics.values():
-        if summary.msgtype not in (OBSERVATION_TYPE, SITE_TYPE):
+        if summary.msgtype not in GEOSYNC_TYPES:
             continue
         installed, installed_hash = message_definition(summary.msgtype)
         other_hash = summary.type_hash and summary.type_hash != installed_hash
@@ -135,7 +149,7 @@ def _decode(contents: BagContents, file: Path) -> None:
     kept: list[BagMessage] = []
     observation_keys: dict[tuple[str, str, int], int] = {}
     for message in contents.messages:
-        if message.msgtype not in (OBSERVATION_TYPE, SITE_TYPE):
+        if message.msgtype not in GEOSYNC_TYPES:
             kept.append(message)
             continue
         where = f"{message.topic} message received at {_iso(message.log_time_ns)}"
@@ -145,12 +159,9 @@ def _decode(contents: BagContents, file: Path) -> None:
         except (SerdeError, ValueError, IndexError) as error:
             contents.issues.append(BagIssue("undecodable", file, f"{where}: {error}"))
             continue
-        if message.msgtype == OBSERVATION_TYPE:
-            record: ObservationRecord | SiteRecord = _observation_record(decoded)
-            problems = observation_problems(record)
-        else:
-            record = _site_record(decoded)
-            problems = site_problems(record)
+        to_record, check, to_message = _CODECS[message.msgtype]
+        record: ObservationRecord | SiteRecord | TrackletRecord = to_record(decoded)
+        problems = check(record)
         if stamp_is_log_time and record.stamp_ns != message.log_time_ns:
             problems.append(f"header.stamp {record.stamp_ns} ns differs from the receive "
                             "time, which this bag records as equal")
@@ -158,18 +169,24 @@ def _decode(contents: BagContents, file: Path) -> None:
             contents.issues.append(BagIssue("invalid", file, f"{where}: {'; '.join(problems)}"))
             continue
         if message.topic in recorded:
-            converted = (_observation_message(record) if isinstance(record, ObservationRecord)
-                         else _site_message(record, record.stamp_ns))
-            message = replace(message, data=bytes(store.serialize_cdr(converted,
+            message = replace(message, data=bytes(store.serialize_cdr(to_message(record),
                                                                       message.msgtype)))
-        kept.append(message)
-        if isinstance(record, ObservationRecord):
-            if record.object_id:  # unidentified ones at one stamp are different objects
-                key = (record.object_id, record.site_id, record.stamp_ns)
-                observation_keys[key] = observation_keys.get(key, 0) + 1
-            contents.observations.append(record)
-        else:
+        if isinstance(record, SiteRecord):
             contents.sites.append(record)
+            kept.append(message)
+            continue
+        if isinstance(record, TrackletRecord):
+            contents.tracklets.append(record)
+            carried: tuple[ObservationRecord, ...] = record.observations
+        else:
+            carried = (record,)
+        kept.append(replace(message, observations=len(carried)))
+        for obs in carried:
+            if obs.object_id:  # unidentified ones at one stamp are different objects
+                key = (obs.object_id, obs.site_id, obs.stamp_ns)
+                observation_keys[key] = observation_keys.get(key, 0) + 1
+        contents.observations.extend(carried)
+    contents.observations.sort(key=lambda obs: obs.stamp_ns)  # stable: as stored at a stamp
     contents.messages = kept
     repeated = {key: n for key, n in observation_keys.items() if n > 1}
     if repeated:
@@ -179,5 +196,5 @@ def _decode(contents: BagContents, file: Path) -> None:
             f"an (object, site, stamp) already seen, e.g. {object_id} from {site_id} at "
             f"{_iso(stamp)} (kept)"))
     for summary in contents.topics.values():
-        if summary.msgtype in (OBSERVATION_TYPE, SITE_TYPE):
+        if summary.msgtype in GEOSYNC_TYPES:
             summary.count = sum(1 for m in kept if m.topic == summary.name)

@@ -14,7 +14,7 @@ from typing import Any
 from rosbags.rosbag2.metadata import parse_qos
 
 from geosync_sim_sensor.core.bag_io.definitions import BagDamagedError, BagIssue
-from geosync_sim_sensor.core.records import ObservationRecord, SiteRecord
+from geosync_sim_sensor.core.records import ObservationRecord, SiteRecord, TrackletRecord
 
 
 @dataclass(frozen=True)
@@ -47,13 +47,18 @@ class TopicSummary:
 
 @dataclass(frozen=True)
 class BagMessage:
-    """One serialized message as stored: ``log_time_ns`` is the receive time (UTC POSIX ns)."""
+    """One serialized message as stored: ``log_time_ns`` is the receive time (UTC POSIX ns).
+
+    ``observations`` is how many observations it carries once decoded and checked: 1 for an
+    AngularObservation, the number in a Tracklet, 0 for any other message.
+    """
 
     topic: str
     msgtype: str
     log_time_ns: int
     data: bytes
     position: int  # storage order key
+    observations: int = 0
 
 
 @dataclass
@@ -65,7 +70,10 @@ class BagContents:
     messages : list of BagMessage
         Every intact message, in time order (receive time, then storage order).
     observations, sites : lists of records
-        The decoded, valid geosync messages, in time order.
+        The decoded, valid geosync messages, in time order; ``observations`` holds every
+        observation, published alone or in a tracklet (then also in ``tracklets``).
+    tracklets : list of TrackletRecord
+        The decoded, valid tracklets, in time order (of their first observation).
     issues : list of BagIssue
         Everything found wrong, each naming the file.
 
@@ -78,6 +86,7 @@ class BagContents:
     messages: list[BagMessage] = field(default_factory=list)
     observations: list[ObservationRecord] = field(default_factory=list)
     sites: list[SiteRecord] = field(default_factory=list)
+    tracklets: list[TrackletRecord] = field(default_factory=list)
     issues: list[BagIssue] = field(default_factory=list)
     expected_count: int | None = None
     custom_data: dict[str, str] = field(default_factory=dict)

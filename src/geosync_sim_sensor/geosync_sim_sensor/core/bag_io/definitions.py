@@ -1,12 +1,14 @@
 """Topics, types, offered QoS, errors and message definitions of geosync bags.
 
-A geosync bag holds ``/sensor_sites`` (``geosync_msgs/msg/SensorSite``) and ``/observations``
-(``geosync_msgs/msg/AngularObservation``). The message definitions are embedded (the ``.msg``
-text of the geosync type followed by its dependencies, rosbag2's ``ros2msg`` encoding) together
-with their RIHS01 type hashes, and the offered QoS profiles are recorded (reliable; transient
-local for the sites), so ``ros2 bag info`` / ``ros2 bag play`` of a full ROS 2 install read the
-bag and a replay republishes the sites latched. Records (:mod:`..records`) are converted to
-and from the messages of the typestore built from the installed ``.msg`` files.
+A geosync bag holds ``/sensor_sites`` (``geosync_msgs/msg/SensorSite``), ``/observations``
+(``geosync_msgs/msg/AngularObservation``) and, if a sensor issued tracks in one message,
+``/tracklets`` (``geosync_msgs/msg/Tracklet``, its AngularObservations nested). The message
+definitions are embedded (the ``.msg`` text of the geosync type followed by its dependencies,
+rosbag2's ``ros2msg`` encoding) together with their RIHS01 type hashes, and the offered QoS
+profiles are recorded (reliable; transient local for the sites; tracklets 100 deep as
+``ros_common.TRACKLET_QOS``), so ``ros2 bag info`` / ``ros2 bag play`` of a full ROS 2 install
+read the bag and a replay republishes the sites latched. Records (:mod:`..records`) are
+converted to and from the messages of the typestore built from the installed ``.msg`` files.
 
 A bag recorded with another definition of a geosync type (e.g. ``AngularObservation`` before
 ``angle_type`` existed) is decoded with the definition embedded in the bag
@@ -43,13 +45,19 @@ from geosync_sim_sensor.core.records import (
     ANGLE_TYPE_CODES,
     ObservationRecord,
     SiteRecord,
+    TrackletRecord,
     angle_type_name,
+    observation_problems,
 )
 
 OBSERVATIONS_TOPIC = "/observations"
 SENSOR_SITES_TOPIC = "/sensor_sites"
+TRACKLETS_TOPIC = "/tracklets"
 OBSERVATION_TYPE = "geosync_msgs/msg/AngularObservation"
 SITE_TYPE = "geosync_msgs/msg/SensorSite"
+TRACKLET_TYPE = "geosync_msgs/msg/Tracklet"
+#: The geosync types a bag's messages are decoded and checked as.
+GEOSYNC_TYPES = (OBSERVATION_TYPE, SITE_TYPE, TRACKLET_TYPE)
 STORAGES = ("mcap", "sqlite3")
 ROSBAG2_VERSION = 9  # metadata.yaml version written by rosbag2 in ROS 2 Jazzy
 METADATA_FILE = "metadata.yaml"
@@ -62,12 +70,14 @@ LOG_TIME_IS_STAMP = "header.stamp"
 PAYLOAD_CRC_KEY = "geosync.payload_crc32"
 WRITER_KEY = "geosync.writer"
 
-# Offered QoS, equal to geosync_propagator.ros_common's OBSERVATION_QOS and LATCHED_QOS (the
+# Offered QoS, equal to geosync_propagator.ros_common's OBSERVATION_QOS, TRACKLET_QOS and
+# LATCHED_QOS (the
 # core cannot import rclpy; test_bag_io checks they agree). Durations "infinite" are written
 # as rosbag2 Jazzy writes them.
 _INFINITE = QosTime(9223372036, 854775807)
 OBSERVATION_QOS_DEPTH = 1000
 SITES_QOS_DEPTH = 100
+TRACKLET_QOS_DEPTH = 100
 
 
 def _offered_qos(depth: int, durability: QosDurability) -> Qos:
@@ -79,6 +89,7 @@ _TOPICS = {
     OBSERVATIONS_TOPIC: (OBSERVATION_TYPE,
                          _offered_qos(OBSERVATION_QOS_DEPTH, QosDurability.VOLATILE)),
     SENSOR_SITES_TOPIC: (SITE_TYPE, _offered_qos(SITES_QOS_DEPTH, QosDurability.TRANSIENT_LOCAL)),
+    TRACKLETS_TOPIC: (TRACKLET_TYPE, _offered_qos(TRACKLET_QOS_DEPTH, QosDurability.VOLATILE)),
 }
 
 
@@ -209,6 +220,39 @@ def _observation_message(obs: ObservationRecord) -> object:
         sigma_declination=obs.sigma_declination)
 
 
+def _tracklet_message(tracklet: TrackletRecord) -> object:
+    """Return the Tracklet message (header stamp and frame of its first observation)."""
+    store = geosync_typestore()
+    first = tracklet.observations[0]
+    return store.types[TRACKLET_TYPE](
+        header=_header(store, first.stamp_sec, first.stamp_nanosec, first.frame_id),
+        tracklet_id=tracklet.tracklet_id, object_id=tracklet.object_id,
+        site_id=tracklet.site_id,
+        observations=[_observation_message(obs) for obs in tracklet.observations])
+
+
+def tracklet_problems(tracklet: TrackletRecord) -> list[str]:
+    """Return what is wrong with ``tracklet`` (empty if nothing): as a bag must hold it.
+
+    Its id and observations must be non-empty, every observation valid
+    (:func:`~geosync_sim_sensor.core.records.observation_problems`, prefixed by its index)
+    and of the tracklet's object and site, and the observations oldest first.
+    """
+    problems = [] if tracklet.tracklet_id else ["empty tracklet_id"]
+    if not tracklet.observations:
+        return [*problems, "no observations"]
+    for k, obs in enumerate(tracklet.observations):
+        problems += [f"observation {k}: {p}" for p in observation_problems(obs)]
+        if (obs.object_id, obs.site_id) != (tracklet.object_id, tracklet.site_id):
+            problems.append(f"observation {k}: object/site ({obs.object_id!r}, "
+                            f"{obs.site_id!r}) differ from the tracklet's "
+                            f"({tracklet.object_id!r}, {tracklet.site_id!r})")
+    stamps = [obs.stamp_ns for obs in tracklet.observations]
+    if any(later < earlier for earlier, later in zip(stamps, stamps[1:], strict=False)):
+        problems.append("observations not oldest first")
+    return problems
+
+
 def _site_message(site: SiteRecord, stamp_ns: int) -> object:
     store = geosync_typestore()
     sec, nanosec = divmod(stamp_ns, NANOSECONDS_PER_SECOND)
@@ -236,6 +280,13 @@ def _observation_record(msg: Any) -> ObservationRecord:
         declination=getattr(msg, "declination", 0.0),
         sigma_right_ascension=getattr(msg, "sigma_right_ascension", 0.0),
         sigma_declination=getattr(msg, "sigma_declination", 0.0))
+
+
+def _tracklet_record(msg: Any) -> TrackletRecord:
+    """Return the record of a decoded Tracklet of any recorded definition."""
+    return TrackletRecord(tracklet_id=msg.tracklet_id, object_id=msg.object_id,
+                          site_id=msg.site_id,
+                          observations=tuple(_observation_record(o) for o in msg.observations))
 
 
 def _site_record(msg: Any) -> SiteRecord:

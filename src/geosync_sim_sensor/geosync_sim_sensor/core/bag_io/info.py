@@ -24,6 +24,9 @@ def format_bag_info(contents: BagContents) -> str:
                         for q in summary.offered_qos) or "no QoS recorded"
         lines.append(f"  {summary.name}  {summary.msgtype}  {summary.count} msgs  [{qos}]")
     if contents.observations:
+        carried = sum(len(t.observations) for t in contents.tracklets)
+        lines.append(f"observations: {len(contents.observations)} ({carried} in "
+                     f"{len(contents.tracklets)} tracklets)")
         objects = sorted({o.object_id for o in contents.observations})
         lines.append(f"objects:    {', '.join(objects)}")
     if contents.sites:

@@ -83,14 +83,17 @@ def _estimate(fit: FitResult) -> PriorEstimate:
     return PriorEstimate(fit.epoch, fit.cartesian, fit.covariance_cartesian)
 
 
+def _pair(sim: Simulation) -> tuple[PriorEstimate, PriorEstimate, Epoch, Epoch]:
+    """Pre-burn (nights 1-2) and post-burn (nights 3-4) estimates and the gap's ends."""
+    before, after = _nights(sim, (0, 1)), _nights(sim, (2, 3))
+    return _estimate(_fit(before)), _estimate(_fit(after)), before.epochs[-1], after.epochs[0]
+
+
 def _burn_case(dv: Sequence[float]) -> tuple[Simulation, ManeuverAssessment, BurnEstimate]:
     sim = _simulate(dv, nights=4, seed=3)
-    before, third = _nights(sim, (0, 1)), _nights(sim, (2,))
-    prior = _estimate(_fit(before))
-    assessment = assess_night(prior, third, CONFIG)
-    post = _estimate(_fit(_nights(sim, (2, 3))))
-    burn = estimate_burn(prior, post, before.epochs[-1], third.epochs[0], WINDOW)
-    return sim, assessment, burn
+    prior, post, last_pre, first_post = _pair(sim)
+    assessment = assess_night(prior, _nights(sim, (2,)), CONFIG)
+    return sim, assessment, estimate_burn(prior, post, last_pre, first_post, WINDOW)
 
 
 @pytest.fixture(scope="module")
@@ -152,6 +155,23 @@ def test_in_track_burn_is_estimated_within_the_goal(in_track):
     w = max(truth - burn.window[0], burn.window[1] - truth)
     bound = 2 * 0.05 * math.sin(N_GEO * w) + 3 * math.sqrt(burn.dv_covariance[0, 0])
     assert abs(dv[0]) <= bound
+
+
+def test_without_a_radial_component_the_epoch_of_a_tangential_burn_is_minutes(in_track):
+    sim, _, free = in_track
+    # The same pair under the stationkeeping hypothesis (no radial thrust): a wrong epoch
+    # turns the jump radial at 2 dv n = 7.3 mm/s per 1,000 s, against sigma(dv_R) ~ 1 mm/s.
+    prior, post, last_pre, first_post = _pair(sim)
+    burn = estimate_burn(prior, post, last_pre, first_post, WINDOW, radial_free=False)
+    truth = _truth_epoch(sim)
+    assert burn.window[0] - truth <= 0.0 <= burn.window[1] - truth
+    assert burn.window[1] - burn.window[0] < free.window[1] - free.window[0]
+    # 99 % window of the epoch: dv_R within 2 dv sin(n w) + 3 sigma as above, now ~ mm/s.
+    w = max(truth - burn.window[0], burn.window[1] - truth)
+    bound = 2 * 0.05 * math.sin(N_GEO * w) + 3 * math.sqrt(burn.dv_covariance[0, 0])
+    assert abs(burn.dv_ric[0]) <= bound
+    assert abs(burn.dv_ric[0]) <= GOAL_ABS
+    assert abs(burn.dv_ric[1] - 0.05) <= _goal(0.05)
 
 
 def test_cross_track_burn_is_estimated_within_the_goal(cross_track):

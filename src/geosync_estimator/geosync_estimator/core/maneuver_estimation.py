@@ -22,14 +22,15 @@ is then the velocity jump given that the position is continuous at ``t_b``: with
 impulsive dv solve-for at ``t_b``: the velocity errors of an angles-only fit are strongly
 correlated with its position errors, and the constraint removes that part), rotated into
 RIC by ``M = frames.ric_matrix`` of the pre-burn state (the simulator's convention).
-Neglected: the uncertainty of ``t_b`` itself (the
-velocity difference changes along the gap: for a tangential burn by ~2 dv n |dt| radially),
-of ``M`` (a rotation by position errors / r, 1e-5 rad), and any correlation of the two
-estimates (they come from disjoint observations). The process noise of the gap is not
-added (the estimates are propagated, not merged).
+Neglected: the uncertainty of ``t_b`` itself (the velocity difference changes along the
+gap: for a tangential burn by ~2 dv n |dt| radially), of ``M`` (a rotation by position
+errors / r, 1e-5 rad), and any correlation of the two estimates (they come from disjoint
+observations). The process noise of the gap is not added (the estimates are propagated,
+not merged).
 
-The epoch window is where ``d2 <= d2_min + chi2.ppf(0.99, 1)`` (a 99 % likelihood interval
-of one parameter); its 1-sigma is half the width of the ``d2_min + 1`` interval.
+The epoch window is where the epoch statistic is ``<= min + chi2.ppf(0.99, 1)`` (a 99 %
+likelihood interval of one parameter); its 1-sigma is half the width of the ``min + 1``
+interval.
 
 Limits. Position continuity is weak for tangential burns over short gaps: the mismatch
 grows only as ``dr_I ~ -3 dv_t (t - t_b)`` (secular) plus ``dr_R ~ 2 dv_t/n (1 - cos n dt)``,
@@ -40,11 +41,19 @@ radial component of the estimate picks up ``2 dv_t sin(n dt_b)`` from an epoch e
 ``t_b``; a cross-track burn changes the inclination vector by ``dv_c / V`` and its epoch is
 set by the node where the planes cross, with a 12 h ambiguity when the gap is longer.
 
+Stationkeeping burns are tangential (east-west) or normal (north-south): a radial thrust
+is inefficient for both. Under that hypothesis (``radial_free=False``) the radial dv is
+known to be 0, and because a wrong epoch turns the tangential jump radial at
+``2 dv_t n`` per second (7 mm/s per 1,000 s for 5 cm/s), the epoch statistic becomes
+``d2 + dv_R(t_b)^2 / var(dv_R)`` (chi-square(4) at the truth), which fixes the epoch of a
+tangential burn to minutes. The default keeps the direction free.
+
 Time: epochs are :class:`Epoch`; durations SI seconds; GCRF (m, m/s); RIC m/s.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -83,8 +92,9 @@ class BurnEstimate:
         [m/s] Radial, in-track, cross-track (pre-burn frame).
     dv_covariance : ndarray (3, 3)
         [m^2/s^2] Its covariance.
-    position_d2 : float
-        The position mismatch at ``epoch`` (chi-square(3) for a consistent pair).
+    statistic : float
+        The epoch statistic at ``epoch``: the position mismatch (chi-square(3) for a
+        consistent pair), plus the radial term with ``radial_free=False`` (chi-square(4)).
     last_pre, first_post : Epoch
         The gap searched.
 
@@ -95,7 +105,7 @@ class BurnEstimate:
     window: tuple[Epoch, Epoch]
     dv_ric: NDArray[np.float64]
     dv_covariance: NDArray[np.float64]
-    position_d2: float
+    statistic: float
     last_pre: Epoch
     first_post: Epoch
 
@@ -124,24 +134,34 @@ class _Leg:
         return x, s @ self.p0 @ np.transpose(s, (0, 2, 1))
 
 
-def _mismatch(pre: _Leg, post: _Leg, t: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Position mismatch d2 (K,) at ``t``."""
-    (x1, p1), (x2, p2) = pre.at(t), post.at(t)
-    dr = x2[:, :3] - x1[:, :3]
-    weighted = np.linalg.solve(p1[:, :3, :3] + p2[:, :3, :3], dr[:, :, None])[:, :, 0]
-    return np.einsum("ki,ki->k", dr, weighted)
+def _statistic(legs: Sequence[_Leg], t: NDArray[np.float64], radial_free: bool
+               ) -> NDArray[np.float64]:  # fmt: skip
+    """Return the epoch statistic (K,) at ``t``: d2 [+ radial dv^2 over its variance]."""
+    d2, dv, cov, x_pre = _candidates(legs, t)
+    if radial_free:
+        return d2
+    radial = x_pre[:, :3] / np.linalg.norm(x_pre[:, :3], axis=1)[:, None]
+    dv_r = np.einsum("ki,ki->k", radial, dv)
+    return d2 + dv_r**2 / np.einsum("ki,kij,kj->k", radial, cov, radial)
 
 
-def _constrained_dv(dx: NDArray[np.float64], p: NDArray[np.float64]
-                    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:  # fmt: skip
-    """Return the velocity jump (GCRF, m/s) and its covariance given a continuous position.
+def _candidates(legs: Sequence[_Leg], t: NDArray[np.float64]) -> tuple[NDArray[np.float64], ...]:
+    """Return d2, the velocity jump, its covariance and the pre-burn state at ``t`` (K,).
 
-    ``dx`` ~ N((0, dv), p): conditioning on the true position difference being 0 removes
-    the part of the velocity difference that is correlated with the position mismatch,
-    ``dv = dx_v - P_vr P_rr^-1 dx_r``, ``cov = P_vv - P_vr P_rr^-1 P_rv``.
+    Shapes (K,), (K, 3) (GCRF, m/s, given a continuous position), (K, 3, 3), (K, 6).
+
+    ``dx = x_post - x_pre ~ N((0, dv), P)``, ``P = P_pre + P_post``: conditioning on the
+    true position difference being 0 removes the part of the velocity difference that is
+    correlated with the position mismatch, ``dv = dx_v - P_vr P_rr^-1 dx_r``,
+    ``cov = P_vv - P_vr P_rr^-1 P_rv``.
     """
-    gain = np.linalg.solve(p[:3, :3], p[:3, 3:]).T
-    return dx[3:] - gain @ dx[:3], p[3:, 3:] - gain @ p[:3, 3:]
+    (x1, p1), (x2, p2) = (leg.at(t) for leg in legs)
+    dx, p = x2 - x1, p1 + p2
+    p_rr = p[:, :3, :3]
+    d2 = np.einsum("ki,ki->k", dx[:, :3], np.linalg.solve(p_rr, dx[:, :3, None])[:, :, 0])
+    gain = np.transpose(np.linalg.solve(p_rr, p[:, :3, 3:]), (0, 2, 1))
+    dv = dx[:, 3:] - (gain @ dx[:, :3, None])[:, :, 0]
+    return d2, dv, p[:, 3:, 3:] - gain @ p[:, :3, 3:], x1
 
 
 def _interval(t: NDArray[np.float64], d2: NDArray[np.float64], level: float
@@ -158,6 +178,7 @@ def estimate_burn(
     first_post: Epoch,
     config: WindowFitConfig | None = None,
     points: int = 193,
+    radial_free: bool = True,
 ) -> BurnEstimate:
     """Estimate the burn between ``last_pre`` and ``first_post`` (module docstring).
 
@@ -172,6 +193,11 @@ def estimate_burn(
         Force model (``forces``, ``mass``, ``area``, ``cr``) and ``gap_step`` (s, RK5).
     points : int
         Grid points over the gap (>= 3) before the refinement.
+    radial_free : bool
+        True: the burn may have any direction (epoch by position continuity alone).
+        False: the hypothesis of stationkeeping burns, tangential and normal only (no
+        radial component): the epoch minimises d2 plus the radial dv's squared
+        Mahalanobis distance from 0 (module docstring, *Limits*).
 
     Raises
     ------
@@ -198,10 +224,10 @@ def estimate_burn(
     )
     legs = [_Leg(e, force, 0.0, gap, config.gap_step) for e in (pre, post)]
     t = np.linspace(0.0, gap, points)
-    d2 = _mismatch(*legs, t)
+    d2 = _statistic(legs, t, radial_free)
     k = int(np.argmin(d2))
     lo, hi = t[max(k - 1, 0)], t[min(k + 1, points - 1)]
-    best = minimize_scalar(lambda s: float(_mismatch(*legs, np.array([s]))[0]),
+    best = minimize_scalar(lambda s: float(_statistic(legs, np.array([s]), radial_free)[0]),
                            bounds=(lo, hi), method="bounded",
                            options={"xatol": 1e-3 * (t[1] - t[0])})  # fmt: skip
     t_b = float(best.x) if best.fun < d2[k] else float(t[k])
@@ -212,10 +238,9 @@ def estimate_burn(
     h = float(t[1] - t[0])
     sigma = max(0.5 * (one[1] - one[0]), h)
     window = (max(window[0] - h, 0.0), min(window[1] + h, gap))
-    (x1, p1), (x2, p2) = (leg.at(np.array([t_b])) for leg in legs)
-    dv, cov = _constrained_dv(x2[0] - x1[0], p1[0] + p2[0])
-    m = ric_matrix(x1[0, :3], x1[0, 3:])
-    dv, cov = m @ dv, m @ cov @ m.T
+    _, dv, cov, x_pre = _candidates(legs, np.array([t_b]))
+    m = ric_matrix(x_pre[0, :3], x_pre[0, 3:])
+    dv, cov = m @ dv[0], m @ cov[0] @ m.T
     return BurnEstimate(
         last_pre + t_b,
         sigma,

@@ -68,10 +68,15 @@ TRACKLET_QOS = QoSProfile(
     durability=DurabilityPolicy.VOLATILE,
 )
 
-#: Latched descriptions (sites, latest estimates): late joiners receive the last ones.
+#: Latched descriptions (sites, latest estimates): late joiners receive the last
+#: ``LATCHED_DEPTH`` of them. A catalogue's estimates must all reach a late joiner (a
+#: restarted estimator restores its priors from them; the propagator and the association
+#: node serve and correlate every object): 1,040 GEO objects x two state spaces x a few
+#: windows, so 8192 (100 kept only the last 100 objects' estimates).
+LATCHED_DEPTH = 8192
 LATCHED_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST,
-    depth=100,
+    depth=LATCHED_DEPTH,
     reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.TRANSIENT_LOCAL,
 )

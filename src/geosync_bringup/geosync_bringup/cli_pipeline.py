@@ -17,10 +17,13 @@ the shared ones, so each has its own ``close_nights`` service and diagnostics na
 ``/**/estimator`` section of the parameters file still applies.
 
 Counting end to end: the source reports on ``/diagnostics`` how many observations it had to
-publish and published (:mod:`geosync_sim_sensor.timed_playback`), every estimator how many
-it received; after the source has exited the supervisor waits until every shard received
-every observation (each shard sees all of them and skips the other shards' objects), or until
-the counts stop moving for ``STALL_S``. Exit codes of the command:
+publish and published (``observations_total``, ``observations_published`` of
+:mod:`geosync_sim_sensor.timed_playback`: single ``AngularObservation`` messages and the
+observations inside ``Tracklet`` messages alike, so a bag of singles, of tracklets or of both
+is counted exactly), every estimator how many it received (alone or in tracklets); after the
+source has exited the supervisor waits until every shard received every observation (each
+shard sees all of them and skips the other shards' objects), or until the counts stop moving
+for ``STALL_S``. Exit codes of the command:
 
 * 0 — every observation received by every estimator, and every object fitted has a
   converged latest estimate;
@@ -253,11 +256,7 @@ class Supervisor:
         from geosync_msgs.msg import OrbitEstimate
         from geosync_msgs.srv import PredictEphemeris
         from geosync_propagator.propagator_node import PREDICT_SERVICE
-        from geosync_propagator.ros_common import (
-            LATCHED_QOS,
-            OBSERVATIONS_TOPIC,
-            ORBIT_ESTIMATES_TOPIC,
-        )
+        from geosync_propagator.ros_common import LATCHED_QOS, ORBIT_ESTIMATES_TOPIC
         from geosync_sim_sensor.timed_playback import PLAYBACK_STATUS_SUFFIX
 
         self.node = rclpy.create_node("geosync_supervisor", context=context)
@@ -269,7 +268,6 @@ class Supervisor:
         #: latest playback report by source node name: (wall time, {key: value})
         self.playback: dict[str, tuple[float, dict[str, str]]] = {}
         self._playback_suffix = PLAYBACK_STATUS_SUFFIX
-        self.observations_topic = "/" + OBSERVATIONS_TOPIC
         self.node.create_subscription(OrbitEstimate, ORBIT_ESTIMATES_TOPIC, self._on_estimate,
                                       LATCHED_QOS)
         self.node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diagnostics,
@@ -421,8 +419,8 @@ class Pipeline:
             raise PipelineError("the source exited without reporting its totals on "
                                 f"/diagnostics:\n{self.log_tail('source')}")
         (_, values), = sup.playback.values()
-        topic = sup.observations_topic
-        return (int(values.get(f"total.{topic}", 0)), int(values.get(f"published.{topic}", 0)),
+        return (int(values.get("observations_total", 0)),
+                int(values.get("observations_published", 0)),
                 values.get("acknowledged") == "true")
 
     def wait_until_settled(self, timeout_s: float, stall_s: float = STALL_S) -> int:

@@ -12,8 +12,9 @@ logged.
 Nothing is lost at ``rate: 0``: playback waits for every reader's acknowledgement every
 ``ack_batch`` messages and before exiting, and each writer's history is at least
 ``ack_batch`` deep (:mod:`geosync_sim_sensor.timed_playback`, flow control). The totals
-published per topic are reported on ``/diagnostics`` and in the last log line; a bag whose
-readers did not acknowledge everything makes the node exit with code 1.
+published per topic, and the observations they carry (alone on ``/observations``, several in
+each ``/tracklets`` message), are reported on ``/diagnostics`` and in the last log line; a bag
+whose readers did not acknowledge everything makes the node exit with code 1.
 
 Parameters (see ``config/bag_player.yaml``): bag (str, required), allow_damaged (false), and
 the playback parameters of :class:`~geosync_sim_sensor.timed_playback.TimedPlaybackNode`
@@ -76,7 +77,7 @@ class BagPlayerNode(TimedPlaybackNode):
             for name, topic in contents.topics.items() if topic.count
         }
         events = [Event(m.log_time_ns, publishers[m.topic].topic_name,
-                        partial(publishers[m.topic].publish, m.data))
+                        partial(publishers[m.topic].publish, m.data), m.observations)
                   for m in contents.messages]
         self.get_logger().info(
             f"playing {len(events)} messages of {self._bag_path} on {sorted(publishers)} at "

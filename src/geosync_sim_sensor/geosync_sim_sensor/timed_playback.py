@@ -1,10 +1,11 @@
 """Shared base of ``bag_player_node`` and ``sim_sensor_node``: publish timed events, lose none.
 
 A subclass builds its list of :class:`Event` (``time_ns``, the UTC POSIX time the event
-represents — a message's receive time or an observation's stamp —, the resolved topic and a
-``publish`` callable) and calls :meth:`TimedPlaybackNode.start_playback`. A thread then calls
-every ``publish`` in time order, at wall time ``start + (time_ns - first time_ns) / rate``
-(``rate: 0`` = as fast as the subscribers take them), optionally publishing ``/clock``
+represents — a message's receive time or an observation's stamp —, the resolved topic, a
+``publish`` callable and the number of observations the message carries) and calls
+:meth:`TimedPlaybackNode.start_playback`. A thread then calls every ``publish`` in time order,
+at wall time ``start + (time_ns - first time_ns) / rate`` (``rate: 0`` = as fast as the
+subscribers take them), optionally publishing ``/clock``
 (rosgraph_msgs/Clock) with the event time before each event and ``clock_frequency`` times
 per wall second in between, so that nodes with ``use_sim_time: true`` follow the replay.
 Publishing from this thread is safe in rclpy; the executor runs the diagnostics timer and a
@@ -35,9 +36,11 @@ the failure (log, ``/diagnostics``) and exits with :data:`EXIT_UNDELIVERED`.
 
 Counting: ``/diagnostics`` carries a status ``"<node>: playback"`` every
 ``diagnostics_period`` and once more at the end, with ``published`` (events published),
-``published.<topic>`` and ``total.<topic>`` per topic, ``done`` and ``acknowledged``; the
-last log line states the same totals. ``geosync pipeline`` compares them with what the
-estimators received.
+``published.<topic>`` and ``total.<topic>`` per topic (messages), ``observations_total`` and
+``observations_published`` (observations, alone or in tracklets: :attr:`Event.observations`),
+``done`` and ``acknowledged``; the last log line states the same totals. ``geosync pipeline``
+compares the observation totals with what the estimators received (which counts observations
+alone or in tracklets alike).
 
 Parameters declared here (units, defaults; see ``config/bag_player.yaml``):
 rate (1.0), publish_clock (false), clock_frequency (Hz, 40), start_delay (s, 0.5),
@@ -81,6 +84,9 @@ class Event(NamedTuple):
     time_ns: int  #: UTC POSIX ns the event represents (bag receive time, observation stamp)
     topic: str  #: resolved topic name, for the per-topic counts
     publish: Callable[[], None]
+    #: observations the message carries: 1 for an AngularObservation, the number in a
+    #: Tracklet, 0 for anything else (a site)
+    observations: int = 0
 
 
 class TimedPlaybackNode(Node):
@@ -122,6 +128,9 @@ class TimedPlaybackNode(Node):
             self._exit_when_done = False  # a looping node runs until stopped
         self.published: Counter[str] = Counter()
         self.totals: Counter[str] = Counter()
+        #: observations (alone or in tracklets) published so far, and to publish per pass
+        self.observations_published = 0
+        self.observations_total = 0
         #: why playback failed ("" = it did not): a batch not acknowledged in time
         self.failure = ""
         self._acknowledged = False
@@ -158,6 +167,7 @@ class TimedPlaybackNode(Node):
         """
         self._events = sorted(events, key=lambda event: event.time_ns)
         self.totals = Counter(event.topic for event in self._events)
+        self.observations_total = sum(event.observations for event in self._events)
         self._publishers_to_ack = list(publishers)
         if self._publish_clock:
             self._clock_publisher = self.create_publisher(Clock, "/clock", 10)
@@ -201,11 +211,16 @@ class TimedPlaybackNode(Node):
                            for topic in sorted(self.totals))
         if self.failure:
             self.get_logger().error(f"published {sum(self.published.values())} messages "
-                                    f"({counts}); {self.failure}")
+                                    f"({counts}; {self._observation_counts()}); "
+                                    f"{self.failure}")
         else:
             self.get_logger().info(f"published {sum(self.published.values())} messages "
-                                   f"({counts}); every reader acknowledged every message")
+                                   f"({counts}; {self._observation_counts()}); every reader "
+                                   "acknowledged every message")
         self._stop.wait(self._linger)
+
+    def _observation_counts(self) -> str:
+        return f"observations {self.observations_published}/{self.observations_total}"
 
     def _wait_for_subscribers(self) -> bool:
         if not self._wait_for:
@@ -247,7 +262,7 @@ class TimedPlaybackNode(Node):
         next_clock = wall_start
         clock = self._clock_publisher
         unacknowledged = 0
-        for time_ns, topic, publish in self._events:
+        for time_ns, topic, publish, observations in self._events:
             if self.rate > 0.0:
                 due = wall_start + (time_ns - first_ns) / NANO / self.rate
                 while True:
@@ -270,6 +285,7 @@ class TimedPlaybackNode(Node):
                 self._publish_clock_ns(time_ns)
             publish()
             self.published[topic] += 1
+            self.observations_published += observations
             unacknowledged += 1
 
     def _publish_clock_ns(self, time_ns: int) -> None:
@@ -285,6 +301,8 @@ class TimedPlaybackNode(Node):
         values = {"published": sum(self.published.values()),
                   **{f"published.{t}": self.published[t] for t in sorted(self.totals)},
                   **{f"total.{t}": n for t, n in sorted(self.totals.items())},
+                  "observations_total": self.observations_total,
+                  "observations_published": self.observations_published,
                   "done": done, "acknowledged": self._acknowledged}
         if self.failure:
             level, message = DiagnosticStatus.ERROR, self.failure

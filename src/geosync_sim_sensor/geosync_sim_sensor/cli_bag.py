@@ -1,8 +1,9 @@
 """``geosync play BAG`` and ``geosync bag-info BAG``: replay and inspect rosbag2 bags.
 
 ``play`` runs ``bag_player_node`` as a child process (``ros2 bag play`` is not available from
-the pip wheels) and returns its exit code; ``bag-info`` prints the topics, counts, time span
-and the integrity report of :func:`geosync_sim_sensor.core.bag_io.read_bag`, and exits with
+the pip wheels) and returns its exit code; ``bag-info`` prints the topics (``/tracklets`` too,
+if recorded), counts (messages per topic; observations, alone or in tracklets), time span and
+the integrity report of :func:`geosync_sim_sensor.core.bag_io.read_bag`, and exits with
 code 1 if the bag is damaged.
 """
 

@@ -100,13 +100,14 @@ class SimSensorNode(TimedPlaybackNode):
             observations = self.create_publisher(AngularObservation, OBSERVATIONS_TOPIC,
                                                  self.writer_qos(OBSERVATION_QOS))
             events += [Event(obs.stamp_ns, observations.topic_name,
-                             partial(observations.publish, observation_to_msg(obs)))
+                             partial(observations.publish, observation_to_msg(obs)), 1)
                        for obs in sim.observations]
         else:
             observations = self.create_publisher(Tracklet, TRACKLETS_TOPIC,
                                                  self.writer_qos(TRACKLET_QOS))
             events += [Event(t.stamp_ns, observations.topic_name,
-                             partial(observations.publish, tracklet_to_msg(t)))
+                             partial(observations.publish, tracklet_to_msg(t)),
+                             len(t.observations))
                        for t in sim.tracklets]
         self.scenario = scenario
         self.get_logger().info(

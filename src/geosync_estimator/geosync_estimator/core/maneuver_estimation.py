@@ -85,7 +85,7 @@ class BurnEstimate:
     epoch : Epoch
         Estimated burn epoch.
     sigma : float
-        [s] 1-sigma of the epoch (half the d2_min + 1 interval).
+        [s] 1-sigma of the epoch (half the width of the ``min + 1`` interval).
     window : tuple of Epoch
         The 99 % interval of the epoch (within the gap).
     dv_ric : ndarray (3,)
@@ -164,11 +164,20 @@ def _candidates(legs: Sequence[_Leg], t: NDArray[np.float64]) -> tuple[NDArray[n
     return d2, dv, p[:, 3:, 3:] - gain @ p[:, :3, 3:], x1
 
 
-def _interval(t: NDArray[np.float64], d2: NDArray[np.float64], level: float
-              ) -> tuple[float, float]:  # fmt: skip
-    """Return the span of the grid points with ``d2 <= level`` (the gap's ends when open)."""
+def _widened(t: NDArray[np.float64], d2: NDArray[np.float64], level: float,
+             bracket: tuple[float, float], coarse: float, fine: float, gap: float
+             ) -> tuple[float, float]:  # fmt: skip
+    """Return the span of the samples with ``d2 <= level``, widened and clipped to the gap.
+
+    Each edge is widened by its grid's spacing: ``fine`` inside ``bracket``, else ``coarse``.
+    """
     inside = t[d2 <= level]
-    return float(inside.min()), float(inside.max())
+    lo, hi = float(inside.min()), float(inside.max())
+
+    def spacing(edge: float) -> float:
+        return fine if bracket[0] < edge < bracket[1] else coarse
+
+    return max(lo - spacing(lo), 0.0), min(hi + spacing(hi), gap)
 
 
 def estimate_burn(
@@ -232,12 +241,17 @@ def estimate_burn(
                            options={"xatol": 1e-3 * (t[1] - t[0])})  # fmt: skip
     t_b = float(best.x) if best.fun < d2[k] else float(t[k])
     d2_min = min(float(best.fun), float(d2[k]))
-    one = _interval(t, d2, d2_min + 1.0)
-    window = _interval(t, d2, d2_min + WINDOW_D2)
-    # The grid bounds the intervals to within one spacing: widen by it (never below it).
-    h = float(t[1] - t[0])
-    sigma = max(0.5 * (one[1] - one[0]), h)
-    window = (max(window[0] - h, 0.0), min(window[1] + h, gap))
+    # Intervals on the coarse grid plus a fine one across the refinement's bracket (a sharp
+    # minimum may have no coarse point within d2_min + 1); each edge is widened by the
+    # spacing of the grid it lies on, so the sampled interval covers the true one.
+    fine = np.linspace(lo, hi, points)
+    t_all = np.concatenate([t, fine, [t_b]])
+    d2_all = np.concatenate([d2, _statistic(legs, fine, radial_free), [d2_min]])
+    one = _widened(t_all, d2_all, d2_min + 1.0, (lo, hi), float(t[1] - t[0]),
+                   float(fine[1] - fine[0]), gap)  # fmt: skip
+    window = _widened(t_all, d2_all, d2_min + WINDOW_D2, (lo, hi), float(t[1] - t[0]),
+                      float(fine[1] - fine[0]), gap)  # fmt: skip
+    sigma = 0.5 * (one[1] - one[0])
     _, dv, cov, x_pre = _candidates(legs, np.array([t_b]))
     m = ric_matrix(x_pre[0, :3], x_pre[0, 3:])
     dv, cov = m @ dv[0], m @ cov[0] @ m.T

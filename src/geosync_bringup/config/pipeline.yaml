@@ -72,7 +72,7 @@
     nights_per_window: 2        # closed nights per fit window, sliding by one night; >= 1 (default 2)
     window_mode: "silence"      # how nights are cut: "silence" (a night_gap silence of the object ends its night; estimate at the window's last observation) | "fixed" (a network around the clock: periods of window_period; every window closed at a boundary is estimated at it and fitted in one batch) (default "silence")
     window_period: 86400.0      # s, fixed mode: length of a period (a "night"), [1, 3.2e8] (default 86400.0)
-    window_alignment: 0.0       # s, fixed mode: boundaries at 2000-01-01T00:00 UTC + this + k window_period, SI seconds (default 0.0: UTC midnights, +1 s per leap second since 2000)
+    window_alignment: 0.0       # s, fixed mode: boundaries at 2000-01-01T00:00 UTC + this + k window_period, SI seconds (default 0.0: UTC midnights less 1 s per leap second since 2000, e.g. 23:59:56 UTC in 2016)
     close_latency: 1800.0       # s, fixed mode: a period closes once the node's live clock or any observation's stamp passes its end by this, or on close_nights (default 1800.0)
     workers: 0                  # processes a batch of windows is spread over (forkserver, kept alive); 0 or 1 = the node's worker thread (default 0)
     max_future: 86400.0         # s, reject stamps more than this after the node's clock (ROS time; use_sim_time + /clock in replays); past stamps are fine (default 86400.0)

@@ -222,6 +222,7 @@ def test_qos_depths_agree_with_ros_common():
 
     assert bag_io.OBSERVATION_QOS_DEPTH == ros_common.OBSERVATION_QOS.depth
     assert bag_io.SITES_QOS_DEPTH == ros_common.LATCHED_QOS.depth
+    assert bag_io.TRACKLET_QOS_DEPTH == ros_common.TRACKLET_QOS.depth
 
 
 # ---- writer input checks ------------------------------------------------------------------

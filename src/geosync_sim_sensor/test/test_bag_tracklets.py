@@ -8,7 +8,6 @@ from dataclasses import replace
 
 import pytest
 
-from geosync_propagator import ros_common
 from geosync_sim_sensor.core.bag_io import (
     OBSERVATIONS_TOPIC,
     SENSOR_SITES_TOPIC,
@@ -68,7 +67,6 @@ def test_a_night_as_tracklets_reads_back_bit_for_bit(tmp_path, sim, storage):
     (qos,) = topics[TRACKLETS_TOPIC].offered_qos
     assert (qos.reliability, qos.durability, qos.depth) == ("reliable", "volatile",
                                                             TRACKLET_QOS_DEPTH)
-    assert TRACKLET_QOS_DEPTH == ros_common.TRACKLET_QOS.depth
     definition, rihs01 = message_definition(TRACKLET_TYPE)
     assert "MSG: geosync_msgs/AngularObservation" in definition
     assert topics[TRACKLETS_TOPIC].type_hash == rihs01

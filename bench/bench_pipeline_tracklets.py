@@ -11,7 +11,10 @@ to the end (``reported``), the command's wall time, what it counted (published, 
 verdict), the ingest rate (observations / reported time) and the ratio tracklets / singles.
 
 Usage: ``.venv/bin/python bench/bench_pipeline_tracklets.py [--objects 100] [--cadence 120]
-[--track 600] [--gap 1800]``.
+[--track 600] [--gap 1800]`` (set ``ROS_DOMAIN_ID`` to a domain nobody else uses: the
+command's supervisor must hear one source only). Measured on the shared 2-core machine (load
+5) with the defaults: 27,121 observations, 5,430 tracklets (5 per track); singles 98.3 s
+(276 observations/s), tracklets 24.0 s (1,130 observations/s): ratio 4.1. Both "none lost".
 """
 
 from __future__ import annotations

@@ -11,6 +11,7 @@ from propagator_support import geo_states, tableau_roundoff_factor
 from geosync_propagator.core.batch_propagation import (
     BatchPropagationError,
     gravity_acceleration_batch,
+    perturbation_batch,
     propagate_batch,
     propagate_batch_at,
 )
@@ -50,6 +51,29 @@ def test_gravity_batch_equals_scalar_point_by_point() -> None:
     terms = gravity.term_matrix.shape[1]
     bound = (2 * terms + 2) * U * magnitude.T
     assert np.all(np.abs(batch - scalar) <= bound)
+
+
+def test_perturbation_batch_equals_force_model_perturbation() -> None:
+    """``perturbation_batch`` of 4 GEO objects (own C_r A/m) = ``ForceModel.perturbation``."""
+    states0 = geo_states(4)
+    force = ForceModel.from_spec(EPOCH0, FORCES, mass=1.0, area=1.0, cr=1.0)
+    t = 3600.0
+    batch = perturbation_batch(force, t, states0[:, :3], CR * AREA / MASS)
+    # The same terms in the same order, each element-wise the scalar arithmetic (the shadow
+    # function's arcsin/arccos may differ by an ulp, but these objects are in full Sun on
+    # 2005-07-02, far from eclipse season: nu = 1 exactly) except: the harmonics' term sum
+    # in another order, <= (2 T + 2) u of the terms' magnitudes (T = 72 for 4x4, each term
+    # below |a_J2| < 3e-5 m/s^2 at GEO, test_gravity_batch_equals_scalar_point_by_point);
+    # the two 3x3 rotations by matmul, 3-term dot products summed in another order, <= 2 x
+    # 3 u |a_harmonic| each (|m_ij| <= 1), the rotated position's 3 u |r| reaching the
+    # acceleration through a gradient < 1e-12 s^-2 (< 1e-19 m/s^2: negligible); C_r A/m
+    # rounded in another order (cr * area / mass both ways here: 0), so 3e-5 m/s^2 bounds:
+    bound = ((2 * 72 + 2) + 12) * U * 3e-5
+    for i in range(4):
+        single = ForceModel.from_spec(EPOCH0, FORCES, mass=MASS[i], area=AREA[i], cr=CR[i])
+        scalar = single.perturbation(t, states0[i, :3], states0[i, 3:])
+        assert np.linalg.norm(scalar) > 5e-6  # J2 alone at GEO: a real perturbation
+        assert np.max(np.abs(batch[i] - scalar)) <= bound
 
 
 @pytest.mark.parametrize(("method", "step", "n_steps"), [("rk5", 600.0, 288),

@@ -13,11 +13,10 @@ after the force model's ``epoch0``):
 * :func:`cartesian_rates_many`: ``batch_propagation.batch_derivatives``.
 
 The perturbation (GCRF, m/s^2, central term excluded) comes from the propagator's batched
-forces (``batch_propagation.batch_derivatives``: harmonics, Sun, Moon, SRP with the
-environment memoised per ``t``) as ``a_total + mu r / |r|^3``. Adding back the central term
-(0.224 m/s^2 at GEO) rounds it: the absolute error is <= 2 ulp(0.224) ~ 6e-17 m/s^2, ~1e-11
-of the perturbation (>= 5e-6 m/s^2 at GEO with J2), i.e. below 1e-6 m of position over two
-days (``0.5 * 6e-17 * (1.7e5 s)^2``).
+forces (``batch_forces.perturbation_batch``: ``ForceModel.perturbation``'s terms in its
+order, harmonics, Sun, Moon, SRP, with the environment memoised per ``t``); the total
+acceleration (the Hermite interpolants' node derivatives) is ``perturbation - mu r/|r|^3``
+as ``batch_propagation.batch_rates`` forms it.
 
 An object whose elements leave the hybrid set's domain (what makes ``elements`` raise an
 ``ElementError`` one object at a time: inclination above 90 deg, ``e >= 1``, ``delta_a <=
@@ -32,6 +31,7 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
+from geosync_propagator.core.batch_forces import perturbation_batch
 from geosync_propagator.core.batch_propagation import batch_derivatives
 from geosync_propagator.core.constants import A_GEO
 
@@ -98,7 +98,7 @@ def hybrid_rates_many(space: HybridSpace, t: float, y: F64, force, cram: F64 | N
     y : ndarray (K, 6)
         Hybrid elements ``lambda delta_a ex ey q1 q2``.
     force : ForceModel
-        The perturbations (no RIC term: ``batch_derivatives`` refuses none but ignores it).
+        The perturbations (no RIC term: ``perturbation_batch`` refuses none but ignores it).
     cram : ndarray (K,) or None
         ``C_r A / m`` per object (:func:`srp_parameters`), None without SRP.
 
@@ -128,10 +128,9 @@ def hybrid_rates_many(space: HybridSpace, t: float, y: F64, force, cram: F64 | N
     x = xt.T
     rx, ry, rz = xt[0], xt[1], xt[2]
     rn2 = rx * rx + ry * ry + rz * rz
-    total = batch_derivatives(force, t, x, cram)[:, 3:6]
-    central = mu / (rn2 * np.sqrt(rn2))
-    ax, ay, az = total[:, 0] + central * rx, total[:, 1] + central * ry, total[:, 2] + central * rz
-    pert = np.stack([ax, ay, az], axis=1)
+    pert = perturbation_batch(force, t, x[:, :3], cram)
+    total = pert - (force.mu / (rn2 * np.sqrt(rn2)))[:, None] * x[:, :3]
+    ax, ay, az = pert[:, 0], pert[:, 1], pert[:, 2]
     af = ax * fx + ay * fy + az * fz
     ag = ax * gx + ay * gy + az * gz
     ah = ax * wx + ay * wy + az * wz

@@ -1,6 +1,8 @@
 """Force terms of the batched propagation, evaluated across N objects with numpy.
 
-Each mirrors its scalar counterpart term by term (``gravity.py``, ``third_body``, ``srp``):
+Each mirrors its scalar counterpart term by term (``gravity.py``, ``third_body``, ``srp``),
+and :func:`perturbation_batch` sums them as ``ForceModel.perturbation`` does (same terms,
+same order; the RIC term is not offered):
 
 * the harmonics of a ``SphericalHarmonicGravity`` (its ``acceleration_many``: the V/W
   recursion of Montenbruck & Gill eqs. (3.29)-(3.33), same tables, vectorised over points);
@@ -20,12 +22,22 @@ import math
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from geosync_propagator.core.constants import AU, R_EARTH_SHADOW, R_SUN, SOLAR_PRESSURE_1AU
+from geosync_propagator.core.batch_variational import harmonic_acceleration_gcrf
+from geosync_propagator.core.constants import (
+    AU,
+    GM_MOON,
+    GM_SUN,
+    R_EARTH_SHADOW,
+    R_SUN,
+    SOLAR_PRESSURE_1AU,
+)
 from geosync_propagator.core.gravity import SphericalHarmonicGravity
 
 __all__ = [
     "BatchPropagationError",
     "gravity_acceleration_batch",
+    "perturbation_batch",
+    "perturbation_in",
     "srp_acceleration_batch",
     "third_body_batch",
 ]
@@ -136,3 +148,38 @@ def srp_acceleration_batch(
     dn = np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1] + d[:, 2] * d[:, 2])
     k = nu * SOLAR_PRESSURE_1AU * cr_area_over_mass * AU * AU / (dn * dn * dn)
     return np.where(nu[:, None] <= 0.0, 0.0, d * k[:, None])
+
+
+def perturbation_in(force, matrix: F64 | None, sun: F64 | None, moon: F64 | None, r: F64,
+                    cr_area_over_mass: F64 | None = None) -> F64:  # fmt: skip
+    """Perturbing acceleration (N, 3), m/s^2 GCRF, central term excluded, in an environment.
+
+    ``ForceModel.perturbation``'s terms in its order (harmonics, Sun, Moon, SRP) for N GCRF
+    positions ``r`` (N, 3), m. The environment: ``matrix`` GCRF -> ITRF, (3, 3) or (9,) for
+    all objects or (N, 3, 3) one each (``batch_variational.harmonic_acceleration_gcrf``),
+    ``sun`` and ``moon`` geocentric, m, GCRF, (3,) or (N, 3); ``cr_area_over_mass`` (N,)
+    ``C_r A / m``, m^2/kg (needed with SRP). The RIC term of ``force`` is ignored.
+    """
+    if matrix is not None and force.gravity is not None:
+        pert = harmonic_acceleration_gcrf(force.gravity, matrix, r)
+    else:
+        pert = np.zeros_like(r)
+    if force.sun:
+        pert += third_body_batch(r, sun, GM_SUN)
+    if force.moon:
+        pert += third_body_batch(r, moon, GM_MOON)
+    if force.srp:
+        pert += srp_acceleration_batch(r, sun, cr_area_over_mass, force.shadow)
+    return pert
+
+
+def perturbation_batch(force, t: float, r: F64, cr_area_over_mass: F64 | None = None) -> F64:
+    """Perturbing acceleration (N, 3), m/s^2 GCRF, of N positions ``r`` (N, 3), m, at ``t``.
+
+    ``t`` in SI seconds (TT) after ``force.epoch0``; the environment is the force model's
+    own (``ForceModel.environment``: memoised, ``force.prepare`` the times first for many
+    of them); :func:`perturbation_in` in it.
+    """
+    env = force.environment(float(t))
+    return perturbation_in(force, None if env.matrix is None else np.array(env.matrix),
+                           env.r_sun, env.r_moon, r, cr_area_over_mass)  # fmt: skip

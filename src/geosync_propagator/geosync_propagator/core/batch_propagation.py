@@ -29,15 +29,15 @@ from numpy.typing import ArrayLike, NDArray
 from geosync_propagator.core.batch_forces import (
     BatchPropagationError,
     gravity_acceleration_batch,
+    perturbation_batch,
+    perturbation_in,
     srp_acceleration_batch,
     third_body_batch,
 )
 from geosync_propagator.core.batch_variational import (
     acceleration_gradient_batch,
-    harmonic_acceleration_gcrf,
     variational_rates,
 )
-from geosync_propagator.core.constants import GM_MOON, GM_SUN
 from geosync_propagator.core.ephemeris import quintic_hermite
 from geosync_propagator.core.forces import ForceModel
 from geosync_propagator.core.integrators import (
@@ -56,6 +56,7 @@ __all__ = [
     "batch_environment",
     "batch_rates",
     "gravity_acceleration_batch",
+    "perturbation_batch",
     "propagate_batch",
     "propagate_batch_at",
     "fixed_step_tableau",
@@ -110,16 +111,7 @@ def batch_rates(
     Same sum order as ``ForceModel.perturbation`` and ``CartesianModel.rates``.
     """
     r, vel = states[:, 0:3], states[:, 3:6]
-    if env.matrix is not None and force.gravity is not None:
-        pert = harmonic_acceleration_gcrf(force.gravity, env.matrix, r)
-    else:
-        pert = np.zeros_like(r)
-    if force.sun:
-        pert += third_body_batch(r, env.sun, GM_SUN)
-    if force.moon:
-        pert += third_body_batch(r, env.moon, GM_MOON)
-    if force.srp:
-        pert += srp_acceleration_batch(r, env.sun, cr_area_over_mass, force.shadow)
+    pert = perturbation_in(force, env.matrix, env.sun, env.moon, r, cr_area_over_mass)
     rn2 = r[:, 0] * r[:, 0] + r[:, 1] * r[:, 1] + r[:, 2] * r[:, 2]
     out = np.empty_like(states)
     out[:, 0:3] = vel

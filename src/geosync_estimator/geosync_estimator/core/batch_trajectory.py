@@ -49,7 +49,8 @@ class BatchTrajectory:
     elements : ndarray (M, K, 6)
         States of the state space at the nodes.
     phi : ndarray (M, K, 6, 6)
-        d(state(t_node))/d(state(t0)) in the state space.
+        d(state(t_node))/d(state(t0)) in the state space (hybrid: built on request from
+        ``phi_rows``, its first row, the others those of the identity).
     valid : ndarray (K,) of bool
         False for an object whose states left the space's domain (its rows are meaningless).
 
@@ -57,14 +58,29 @@ class BatchTrajectory:
 
     def __init__(self, space: StateSpace, step: float, nodes: F64, states: F64, accel: F64,
                  elements: F64, phi: F64, valid: NDArray[np.bool_]) -> None:  # fmt: skip
+        """``phi`` (M, K, 6, 6), or (M, K, 6) its first rows (the rest the identity's)."""
         self.space = space
         self.step = step
         self.nodes = nodes
         self.states = states
         self._accel = accel
         self.elements = elements
-        self.phi = phi
+        self._phi = phi
         self.valid = valid
+
+    @property
+    def phi(self) -> F64:
+        """d(state(t_node))/d(state(t0)) (M, K, 6, 6) in the state space."""
+        return self._phi_of(slice(None), slice(None))
+
+    def _phi_of(self, node: NDArray[np.intp] | slice, which: NDArray[np.intp] | slice) -> F64:
+        """Phi at the (node, object) pairs ``node``, ``which`` (index arrays or slices)."""
+        phi = self._phi[node, which]
+        if self._phi.ndim == 4:
+            return phi
+        out = np.broadcast_to(np.eye(6), (*phi.shape[:-1], 6, 6)).copy()
+        out[..., 0, :] = phi
+        return out
 
     def state_at(self, obj: NDArray[np.intp], t: F64) -> F64:
         """GCRF states (L, 6) of objects ``obj`` (L,) at times ``t`` (L,), quintic Hermite."""
@@ -87,7 +103,7 @@ class BatchTrajectory:
         pairs, where = np.unique(keys, return_inverse=True)
         node, which = np.divmod(pairs, k)
         jac = self.space.cartesian_jacobian(self.nodes[node], self.elements[node, which])
-        sens = jac @ self.phi[node, which]
+        sens = jac @ self._phi_of(node, which)
         n = idx.size
         return hermite_position_sensitivity(sens[where[:n]], sens[where[n:]], s, self.step)
 
@@ -166,9 +182,8 @@ def propagate_trajectories(
     ahead, rec_ahead, phi_ahead = leg(step, nodes.size - 1 - k0, float(nodes[-1]))
     z = np.concatenate([back[:0:-1], ahead])
     states, accel = (np.array(c) for c in zip(*(rec_back[:0:-1] + rec_ahead), strict=True))
-    if reduced:
-        phi = np.tile(np.eye(6), (nodes.size, k, 1, 1))
-        phi[:, :, 0, :] = z[:, :, 6:]
+    if reduced:  # the first rows only (the others are the identity's)
+        phi = z[:, :, 6:]
     else:
         phi = np.concatenate([phi_back[0, :0:-1], phi_ahead[0]])
     return BatchTrajectory(space, step, nodes, states, accel, z[:, :, :6], phi, valid)

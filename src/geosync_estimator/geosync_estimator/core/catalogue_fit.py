@@ -8,10 +8,10 @@ all still-active objects together:
   grid ``epoch + k step`` covering every object's observations, the state-independent
   environment once per stage time, the rates of all objects in one numpy evaluation);
 * one prediction of all observations (``measurements.MeasurementModel`` of the
-  concatenated observations, built once: Earth rotation, site states and reductions are
-  computed once per observation, not per iteration). An object that is no longer active
-  (converged, failed) keeps its observations in that model at its last transmit states,
-  whose light time converges at once; its results are not used.
+  concatenated observations, built once: the Earth rotation once per distinct epoch,
+  site states and reductions once per observation, not per iteration). An object that is
+  no longer active (converged, failed) keeps its observations in that model at its last
+  transmit states, whose light time converges at once; its results are not used.
 
 Objects that converge or fail drop out of the batch; once fewer than ``lock_step_min``
 (default ``LOCK_STEP_MIN``) are active, their trials are evaluated one at a time (cheaper

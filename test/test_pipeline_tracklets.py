@@ -2,15 +2,18 @@
 the same estimates as the same nights replayed as single observations.
 
 The command runs as a user would run it (a child process starting bag_player_node,
-estimator_node and propagator_node). The two bags hold the same observations bit for bit
-(test_bag_tracklets), one as 1 ``AngularObservation`` message each on ``/observations``, the
-other as one ``Tracklet`` per track on ``/tracklets``; the playback report counts
-observations (not messages), so "none lost" compares like with like in both.
+estimator_node and propagator_node); the two replays run side by side, each in a ROS domain
+of its own (conftest's claim), so each supervisor hears its own player only. The two bags
+hold the same observations bit for bit (test_bag_tracklets), one as one
+``AngularObservation`` message each on ``/observations``, the other as one ``Tracklet`` per
+track on ``/tracklets``; the playback report counts observations (not messages), so "none
+lost" compares like with like in both.
 """
 
 from __future__ import annotations
 
 import csv
+import os
 import subprocess
 from pathlib import Path
 
@@ -18,6 +21,7 @@ import pytest
 import yaml
 from pipeline_support import DATA_DIR, TWOBODY, pipeline_params
 
+from conftest import _claim_domain_id
 from geosync_propagator.graph import node_command
 from geosync_sim_sensor.core.bag_io import read_bag, write_bag
 from geosync_sim_sensor.core.scenario import scenario_from_dict
@@ -28,13 +32,19 @@ SCENARIO = yaml.safe_load((DATA_DIR / "geo_cluster_scenario.yaml").read_text(enc
 SCENARIO["schedule"].update(track_s=3600.0, track_gap_s=1800.0)
 
 
-def _pipeline(params: Path, bag: Path, out: Path) -> tuple[str, list[dict[str, str]]]:
-    result = subprocess.run([node_command("geosync")[0], "pipeline", "--params", str(params),
+def _start(params: Path, bag: Path, out: Path, domain_id: int) -> subprocess.Popen:
+    """Start ``geosync pipeline --bag`` in its own ROS domain (so two run side by side)."""
+    return subprocess.Popen([node_command("geosync")[0], "pipeline", "--params", str(params),
                              "--bag", str(bag), "--rate", "0", "--out", str(out)],
-                            capture_output=True, text=True, timeout=300)
-    assert result.returncode == 0, result.stdout + result.stderr
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                            env={**os.environ, "ROS_DOMAIN_ID": str(domain_id)})
+
+
+def _finish(run: subprocess.Popen, out: Path) -> tuple[str, list[dict[str, str]]]:
+    printed, _ = run.communicate(timeout=300)
+    assert run.returncode == 0, printed
     with (out / "estimates.csv").open(encoding="utf-8") as handle:
-        return result.stdout, sorted(csv.DictReader(handle), key=lambda row: row["object_id"])
+        return printed, sorted(csv.DictReader(handle), key=lambda row: row["object_id"])
 
 
 @pytest.mark.slow
@@ -45,10 +55,20 @@ def test_a_tracklet_bag_loses_nothing_and_fits_as_the_singles(tmp_path, ros_doma
     total = len(sim.observations)
     assert len(read_bag(tracked).messages) < total / 2  # the tracklet bag is not singles
     params = pipeline_params(tmp_path / "params.yaml", estimator=TWOBODY, propagator=TWOBODY)
-    printed, tracked_rows = _pipeline(params, tracked, tmp_path / "out_tracked")
+    domain_id, lock = _claim_domain_id()  # the singles' run: a second graph, a second domain
+    runs: list[subprocess.Popen] = []
+    try:
+        runs.append(_start(params, tracked, tmp_path / "out_tracked", ros_domain))
+        runs.append(_start(params, singles, tmp_path / "out_singles", domain_id))
+        printed, tracked_rows = _finish(runs[0], tmp_path / "out_tracked")
+        printed_singles, single_rows = _finish(runs[1], tmp_path / "out_singles")
+    finally:
+        for run in runs:
+            if run.poll() is None:
+                run.kill()
+        lock.close()
     assert f"observations: {total} to publish, {total} published, received by /estimator " \
            f"{total}; none lost" in printed, printed
-    printed_singles, single_rows = _pipeline(params, singles, tmp_path / "out_singles")
     assert f"received by /estimator {total}; none lost" in printed_singles, printed_singles
     assert [row["object_id"] for row in tracked_rows] == sorted(o.id for o in
                                                                 sim.scenario.objects)

@@ -8,7 +8,9 @@
 #                 RADEC: the RA/Dec frame, "gcrf" or "eme2000".
 std_msgs/Header header
 
-# Catalogue identifier of the observed object (e.g. "TDRS-8" or a NORAD number); non-empty.
+# Catalogue identifier of the observed object (e.g. "TDRS-8" or a NORAD number); "" = not
+# identified (a survey sensor's detection: data association decides; the estimator counts
+# such observations as "unidentified" and keeps them out of the fits).
 string object_id
 # Identifier of the observing site; must match a published SensorSite.site_id.
 string site_id

@@ -12,10 +12,10 @@ Part 2, end to end (``--end-to-end``): the catalogue of ``geosync scenario catal
 rosbag2 bag (or ``--bag`` reuses one) and replayed at rate 0 through ``geosync pipeline
 --shards K`` for each K of ``--shards`` (default 1 and 2), with the estimator in
 fixed-window mode (``window_mode: fixed``: a network watches the belt around the clock, so
-no silence separates nights), C_r solved and ``workers: 2``. Printed per run: the command's
-wall time, its own figure from the start of the graph to the last estimate, observations
-published and received, estimates, converged objects, exit code, and the ratio of the time
-to the issue's goal (2 minutes with one shard).
+no silence separates nights), ``workers: 2`` and C_r solved (with SRP in the forces).
+Printed per run: the command's wall time, its own figure from the start of the graph to the
+last estimate, observations published and received, estimates, converged objects, exit
+code, and the ratio of the time to the issue's goal (2 minutes with one shard).
 
 Usage: ``.venv/bin/python bench/bench_catalogue.py [--scaling] [--sizes 10 100 1040]
 [--plot FILE] [--end-to-end] [--objects 1040] [--bag DIR] [--shards 1 2] [--forces SPEC]
@@ -52,7 +52,7 @@ GOAL_END_TO_END_S = 120.0  # issue [3/4]: 1,040 objects to the last estimate, on
 #: above the catalogue); the hybrid set's 600 s RK5 step (README "Studies and benchmarks":
 #: hybrid elements tolerate 600 s); the batch spread over both cores.
 ESTIMATOR = {"window_mode": "fixed", "window_period": 86_400.0, "max_pending_fits": 4096,
-             "step": 600.0, "workers": 2, "solve_cr": True}
+             "step": 600.0, "workers": 2}
 #: The refit's settings in part 1: the estimator's hybrid 600 s step, C_r solved.
 FIT_SETTINGS = BatchSettings(step=600.0, solve_cr=True)
 SINGLE_FITS = 3  # single-object fits timed per size, for the per-object ratio
@@ -124,7 +124,7 @@ def catalogue_bag(work: Path, objects: int, forces: str, seed: int = 1) -> tuple
 def end_to_end(bag: Path, work: Path, shards: int, forces: str,
                timeout_s: float = 3600.0) -> Replay:  # fmt: skip
     """Replay ``bag`` through ``geosync pipeline --shards`` with the catalogue settings."""
-    fit = {"forces": forces}
+    fit = {"forces": forces, "solve_cr": "srp" in forces.split(",")}  # C_r needs SRP
     params = pipeline_params(work / f"params{shards}.yaml", estimator={**ESTIMATOR, **fit},
                              propagator=fit)  # fmt: skip
     return replay(bag, params, work / f"out{shards}", timeout_s, shards)

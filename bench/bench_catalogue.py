@@ -18,9 +18,9 @@ last estimate, observations published and received, estimates, converged objects
 code, and the ratio of the time to the issue's goal (2 minutes with one shard).
 
 Usage: ``.venv/bin/python bench/bench_catalogue.py [--scaling] [--sizes 10 100 1040]
-[--plot FILE] [--end-to-end] [--objects 1040] [--bag DIR] [--shards 1 2] [--forces SPEC]
-[--keep DIR]`` (neither part named: both). ``--forces`` is the end-to-end truth's and fits'
-force model (default: the pipeline's, ``DEFAULT_FORCES``).
+[--plot FILE] [--end-to-end] [--objects 1040] [--bag DIR] [--singles] [--shards 1 2]
+[--forces SPEC] [--keep DIR]`` (neither part named: both). ``--forces`` is the end-to-end
+truth's and fits' force model (default: the pipeline's, ``DEFAULT_FORCES``).
 """
 
 from __future__ import annotations
@@ -108,8 +108,13 @@ def _plot(rows: list[dict[str, float]], path: Path) -> None:
     plt.close(fig)
 
 
-def catalogue_bag(work: Path, objects: int, forces: str, seed: int = 1) -> tuple[Path, float]:
-    """Write the catalogue scenario and simulate it into ``work/sim/bag``; (bag, wall s)."""
+def catalogue_bag(work: Path, objects: int, forces: str, seed: int = 1,
+                  tracklets: bool = True) -> tuple[Path, float]:  # fmt: skip
+    """Write the catalogue scenario and simulate it into ``work/sim/bag``; (bag, wall s).
+
+    ``tracklets``: each track recorded as one ``Tracklet`` (a survey sensor's output), else
+    one message per observation.
+    """
     geosync = node_command("geosync")[0]
     scenario = work / "catalogue.yaml"
     started = time.perf_counter()
@@ -117,7 +122,8 @@ def catalogue_bag(work: Path, objects: int, forces: str, seed: int = 1) -> tuple
                     str(seed), "--forces", forces, "--out", str(scenario)],
                    check=True)  # fmt: skip
     subprocess.run([geosync, "simulate", "--scenario", str(scenario), "--out",
-                    str(work / "sim")], check=True, stdout=subprocess.DEVNULL)  # fmt: skip
+                    str(work / "sim"), *(["--tracklets"] if tracklets else [])],
+                   check=True, stdout=subprocess.DEVNULL)  # fmt: skip
     return work / "sim" / "bag", time.perf_counter() - started
 
 
@@ -151,6 +157,8 @@ def main() -> int:
     parser.add_argument("--bag", type=Path, default=None, help="reuse this catalogue bag")
     parser.add_argument("--shards", type=int, nargs="+", default=[1, 2])
     parser.add_argument("--forces", default=DEFAULT_FORCES)
+    parser.add_argument("--singles", action="store_true",
+                        help="simulate the bag as single observations, not tracklets")
     parser.add_argument("--keep", type=Path, default=None, help="work directory to keep")
     args = parser.parse_args()
     both = not (args.scaling or args.end_to_end)
@@ -163,7 +171,8 @@ def main() -> int:
         work.mkdir(parents=True, exist_ok=True)
         bag = args.bag
         if bag is None:
-            bag, simulated = catalogue_bag(work, args.objects, args.forces)
+            bag, simulated = catalogue_bag(work, args.objects, args.forces,
+                                           tracklets=not args.singles)  # fmt: skip
             print(f"bench_catalogue: {args.objects} objects simulated into {bag} in "
                   f"{simulated:.0f} s")
         ok = True

@@ -65,6 +65,17 @@ def ros_domain(monkeypatch):
 
 
 @pytest.fixture
+def second_ros_domain(ros_domain):
+    """Give one test a second domain of its own, for a second graph beside ``ros_domain``'s.
+
+    Not set in ``os.environ``: pass it to that graph's processes.
+    """
+    domain_id, lock = _claim_domain_id()
+    yield domain_id
+    lock.close()
+
+
+@pytest.fixture
 def ros_context(ros_domain):
     """Yield a fresh rclpy context (in the test's own domain); shut it down afterwards."""
     import rclpy

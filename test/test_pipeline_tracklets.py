@@ -3,11 +3,11 @@ the same estimates as the same nights replayed as single observations.
 
 The command runs as a user would run it (a child process starting bag_player_node,
 estimator_node and propagator_node); the two replays run side by side, each in a ROS domain
-of its own (conftest's claim), so each supervisor hears its own player only. The two bags
-hold the same observations bit for bit (test_bag_tracklets), one as one
-``AngularObservation`` message each on ``/observations``, the other as one ``Tracklet`` per
-track on ``/tracklets``; the playback report counts observations (not messages), so "none
-lost" compares like with like in both.
+of its own (conftest's ``ros_domain`` and ``second_ros_domain``), so each supervisor hears
+its own player only. The two bags hold the same observations bit for bit
+(test_bag_tracklets), one as one ``AngularObservation`` message each on ``/observations``,
+the other as one ``Tracklet`` per track on ``/tracklets``; the playback report counts
+observations (not messages), so "none lost" compares like with like in both.
 """
 
 from __future__ import annotations
@@ -21,7 +21,6 @@ import pytest
 import yaml
 from pipeline_support import DATA_DIR, TWOBODY, pipeline_params
 
-from conftest import _claim_domain_id
 from geosync_propagator.graph import node_command
 from geosync_sim_sensor.core.bag_io import read_bag, write_bag
 from geosync_sim_sensor.core.scenario import scenario_from_dict
@@ -48,25 +47,25 @@ def _finish(run: subprocess.Popen, out: Path) -> tuple[str, list[dict[str, str]]
 
 
 @pytest.mark.slow
-def test_a_tracklet_bag_loses_nothing_and_fits_as_the_singles(tmp_path, ros_domain):
+def test_a_tracklet_bag_loses_nothing_and_fits_as_the_singles(tmp_path, ros_domain,
+                                                                 second_ros_domain):
     sim = simulate(scenario_from_dict(SCENARIO))
     singles = write_bag(tmp_path / "singles", sim.observations, sim.sites)
     tracked = write_bag(tmp_path / "tracked", (), sim.sites, tracklets=sim.tracklets)
     total = len(sim.observations)
     assert len(read_bag(tracked).messages) < total / 2  # the tracklet bag is not singles
     params = pipeline_params(tmp_path / "params.yaml", estimator=TWOBODY, propagator=TWOBODY)
-    domain_id, lock = _claim_domain_id()  # the singles' run: a second graph, a second domain
     runs: list[subprocess.Popen] = []
     try:
         runs.append(_start(params, tracked, tmp_path / "out_tracked", ros_domain))
-        runs.append(_start(params, singles, tmp_path / "out_singles", domain_id))
+        # the singles' run: a second graph, in a second domain
+        runs.append(_start(params, singles, tmp_path / "out_singles", second_ros_domain))
         printed, tracked_rows = _finish(runs[0], tmp_path / "out_tracked")
         printed_singles, single_rows = _finish(runs[1], tmp_path / "out_singles")
     finally:
         for run in runs:
             if run.poll() is None:
                 run.kill()
-        lock.close()
     assert f"observations: {total} to publish, {total} published, received by /estimator " \
            f"{total}; none lost" in printed, printed
     assert f"received by /estimator {total}; none lost" in printed_singles, printed_singles

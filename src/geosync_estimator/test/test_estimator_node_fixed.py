@@ -30,6 +30,7 @@ from geosync_propagator.ros_common import (
     ORBIT_ESTIMATES_TOPIC,
     SENSOR_SITES_TOPIC,
 )
+from geosync_sim_sensor.conversions import observation_to_msg
 from geosync_sim_sensor.core.scenario import scenario_from_dict
 from geosync_sim_sensor.core.simulator import simulate
 
@@ -85,13 +86,7 @@ class _Network:
         """Publish ``observations`` (simulator records) and wait until all were received."""
         start = self.node._received
         for o in observations:
-            msg = AngularObservation(object_id=o.object_id, site_id=o.site_id,
-                                     azimuth=o.azimuth, elevation=o.elevation,
-                                     sigma_azimuth=o.sigma_azimuth,
-                                     sigma_elevation=o.sigma_elevation)  # fmt: skip
-            msg.header.stamp.sec, msg.header.stamp.nanosec = o.stamp_sec, o.stamp_nanosec
-            msg.header.frame_id = f"{o.site_id}_enu"
-            self.observations.publish(msg)
+            self.observations.publish(observation_to_msg(o))
         self.spin_until(lambda: self.node._received == start + len(observations))
 
     def close_nights(self) -> str:

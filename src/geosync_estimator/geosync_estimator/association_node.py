@@ -56,6 +56,7 @@ from geosync_propagator.core.catalogue_prediction import CatalogueConfig
 from geosync_propagator.core.observation import Site
 from geosync_propagator.core.prediction import OrbitState, checked_covariance
 from geosync_propagator.ros_common import (
+    ASSOCIATIONS_TOPIC,
     LATCHED_QOS,
     OBSERVATION_KEEP_ALL_QOS,
     ORBIT_ESTIMATES_TOPIC,
@@ -72,7 +73,6 @@ from geosync_sim_sensor.conversions import msg_to_observation
 from geosync_sim_sensor.core.records import TrackletRecord
 
 DETECTIONS_TOPIC = "detections"
-ASSOCIATIONS_TOPIC = "associations"
 DIAGNOSTICS_TOPIC = "/diagnostics"
 NANOSECONDS = 1_000_000_000
 

@@ -24,6 +24,12 @@ builtin_interfaces/Time tracklet_stamp
 string ASSIGNED = "ASSIGNED"
 string NEW = "NEW"
 string AMBIGUOUS = "AMBIGUOUS"
+# Later decisions on a NEW tracklet (a second Association message for the same tracklet):
+# INITIATED: linked with other NEW tracklets into a new catalogue object, confirmed by a fit
+# (object_id = the new object's id, statistic = that fit's residual chi-square per degree
+# of freedom); CLUTTER: never linked within the linking horizon: judged a false detection.
+string INITIATED = "INITIATED"
+string CLUTTER = "CLUTTER"
 # One of the constants above.
 string decision
 

@@ -54,3 +54,22 @@ float64 gap_since_previous
 
 # Human-readable status, e.g. "converged in 4 iterations" or the reason of a failure.
 string message
+
+# Solar radiation pressure coefficient times area-to-mass ratio used by the fit, m^2/kg:
+# the fitted value with the estimator's solve_cr (its 1-sigma in srp_cr_area_to_mass_sigma),
+# else the configured cr * area / mass (sigma 0). Predictions from this estimate should use it.
+float64 srp_cr_area_to_mass
+float64 srp_cr_area_to_mass_sigma
+
+# Characterisation of the object from its history of converged estimates and detected burns
+# (geosync_estimator.core.characterisation): "ACTIVE" (stationkept), "DRIFTING" or
+# "LIBRATING" (inactive); "" when not characterised (e.g. this fit did not converge).
+string characterisation
+# Which rule decided, e.g. "2 burn(s) detected".
+string characterisation_reason
+# Converged estimates in the history behind it, and burns detected on the object.
+uint32 characterisation_estimates
+uint32 maneuvers_detected
+# rad/s, the mean-longitude drift rate of the history and its 1-sigma.
+float64 drift_rate
+float64 drift_rate_sigma

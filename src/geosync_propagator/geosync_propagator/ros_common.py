@@ -35,6 +35,8 @@ OBSERVATIONS_TOPIC = "observations"
 TRACKLETS_TOPIC = "tracklets"
 SENSOR_SITES_TOPIC = "sensor_sites"
 ORBIT_ESTIMATES_TOPIC = "orbit_estimates"
+MANEUVERS_TOPIC = "maneuvers"  # geosync_msgs/ManeuverEvent (estimator), LATCHED_QOS
+ASSOCIATIONS_TOPIC = "associations"  # geosync_msgs/Association (association_node)
 
 #: Observations: reliable and deep, so that a burst (bag replay, as fast as possible) is not
 #: dropped by a subscriber that is briefly busy.

@@ -1,0 +1,412 @@
+"""New catalogue objects from uncorrelated (NEW) tracklets (issue 12, item 3).
+
+A :class:`TrackletPool` keeps the tracklets that matched no catalogued object and, each time
+it is asked (:meth:`TrackletPool.initiate`), links them into new objects:
+
+Admissibility
+    A tracklet is kept for linking only if some near-geosynchronous orbit explains its
+    angles and rates (``angles_only_iod.admissible_hypotheses``: ``|a/A - 1| <=
+    max_delta_a``, ``e <= max_eccentricity``). A star (the simulator's clutter, fixed in
+    RA/Dec) has none. An inadmissible tracklet waits for the horizon and becomes CLUTTER.
+Chains (same site, cheap)
+    Tracklets of one site whose mid times are at most ``chain_gap_s`` apart are chained when
+    the later one's angles lie within the earlier one's straight-line extrapolation: per
+    angle, ``|y_j - (y_i + b_i dt)| <= k sqrt(var) + ANGULAR_ACCELERATION_MAX dt^2 / 2``
+    (``core.association``'s bound on the apparent acceleration of a GEO-like object,
+    ``var`` the variance of the difference from both attributables, ``k`` the normal
+    quantile of ``link_probability`` two-sided). Each tracklet keeps its best successor
+    (smallest normalised miss) and is the successor of at most one.
+Groups (across sites and nights, cheap pre-gate)
+    Two chains from different sites or nights are tried together only if their pseudo
+    sub-satellite points (the line of sight cut at the geosynchronous radius ``A``,
+    longitude in the Earth-fixed frame) agree within what a near-GEO orbit can do between
+    them: ``|d lambda| <= max_drift |dt| + 4.3 max_e + max_i^2 / 2`` (drift, the 2e sin M
+    equation of centre at both ends, the parallax of a range off by ``e A`` (<= 0.15 e),
+    the inclination's (i^2/4) sin 2u at both ends) and ``|d phi| <= 2 max_i + 0.15 max_e``.
+    A pair with fewer than ``min_tracklets`` tracklets is completed by a third chain gated
+    against both.
+Initial orbit and confirmation
+    ``iod.circular_geo_iod`` first, ``angles_only_iod.admissible_region_iod`` if that
+    fails or its weighted RMS exceeds ``iod_rms_max``; then ``batch.fit_batch`` with the
+    full force model and no editing. Promoted only if the fit is OK (converged, positive
+    definite covariance), its residual chi-square ``sum (r / sigma)^2`` is within the
+    ``gate_probability`` quantile of chi-square with ``2 N - 6`` degrees of freedom (the
+    residuals of a correct model with the stated sigmas), the tracklets span
+    ``>= 2`` sites or nights (``night_s`` apart), and the largest position sigma is at most
+    ``max_position_sigma``. A wrong link (two objects, or clutter) leaves residuals of
+    many sigmas on some observations and fails the chi-square gate.
+Clutter and bounds
+    A tracklet not linked ``horizon_s`` (data time: the newest observation seen) after its
+    mid time is judged CLUTTER. The pool holds at most ``capacity`` tracklets; beyond, the
+    oldest are judged CLUTTER early and counted ``dropped``. Every group tried is
+    remembered (by its tracklet ids) so that it is never fitted twice.
+
+Object ids: ``NEW-<site>-<tracklet id>`` of the group's first tracklet (deterministic,
+unique: tracklet ids are unique per site). Units: SI; epochs UTC; states GCRF.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.stats import chi2, norm
+
+from geosync_propagator.core.constants import A_GEO, NANOSECONDS_PER_SECOND, TWO_PI
+from geosync_propagator.core.forces import ForceModel
+from geosync_propagator.core.frames import greenwich_sidereal_angle
+from geosync_propagator.core.observation import Site
+from geosync_propagator.core.prediction import OrbitState
+from geosync_propagator.core.timescales import Epoch
+from geosync_sim_sensor.core.records import TrackletRecord
+
+from .angles_only_iod import (
+    AdmissibleRegion,
+    admissible_hypotheses,
+    admissible_region_iod,
+    gcrf_attributable,
+)
+from .association import (
+    ANGULAR_ACCELERATION_MAX,
+    ASSIGNED,
+    AssociationConfig,
+    AssociationError,
+    associate,
+    attributables,
+)
+from .batch import (
+    STATUS_OK,
+    BatchSettings,
+    EstimationError,
+    FitResult,
+    fit_batch,
+    force_cache_size,
+)
+from .iod import circular_geo_iod
+from .measurements import MeasurementModel, Observations
+
+__all__ = ["Initiated", "InitiationConfig", "TrackletPool", "observations_of"]
+
+F64 = NDArray[np.float64]
+DAY = 86_164.0905  # s, sidereal day: a night-to-night step of an Earth-fixed geometry
+
+
+@dataclass(frozen=True)
+class InitiationConfig:
+    """Track-initiation settings (module docstring); SI units.
+
+    Attributes
+    ----------
+    horizon_s : float
+        s of data time after which an unlinked tracklet is CLUTTER (2 days).
+    chain_gap_s : float
+        s, largest gap between chained tracklets of one site (3600).
+    link_probability : float
+        Two-sided probability of the chain gate's noise term (0.999).
+    max_drift : float
+        rad/s, largest longitude drift of a near-GEO object (3 deg/day).
+    max_eccentricity, max_inclination : float
+        Of the pair pre-gate (0.05, 0.35 rad = 20 deg).
+    min_tracklets : int
+        Tracklets of a promoted group (3).
+    night_s : float
+        s, tracklets this far apart count as different nights (6 h).
+    gate_probability : float
+        Chi-square quantile of the confirming fit (0.999).
+    iod_rms_max : float
+        Weighted RMS (sigmas) above which the circular IOD is not trusted (5: its two-body
+        model is wrong by a few km over two nights, ~ 2 sigmas).
+    max_position_sigma : float
+        m, largest position sigma of a promoted fit (10 km).
+    capacity : int
+        Pool size bound (10000).
+    forces : str
+        Force model of the confirming fit; ``mass``, ``area``, ``cr`` its SRP data.
+    region : AdmissibleRegion
+        Of the admissibility test and the general IOD.
+
+    """
+
+    horizon_s: float = 2.0 * 86_400.0
+    chain_gap_s: float = 3600.0
+    link_probability: float = 0.999
+    max_drift: float = math.radians(3.0) / 86_400.0
+    max_eccentricity: float = 0.05
+    max_inclination: float = math.radians(20.0)
+    min_tracklets: int = 3
+    night_s: float = 6.0 * 3600.0
+    gate_probability: float = 0.999
+    iod_rms_max: float = 5.0
+    max_position_sigma: float = 10e3
+    capacity: int = 10_000
+    forces: str = "twobody,gravity4x4,sun,moon,srp"
+    mass: float = 1000.0
+    area: float = 10.0
+    cr: float = 1.3
+    region: AdmissibleRegion = field(default_factory=AdmissibleRegion)
+
+
+@dataclass(frozen=True)
+class Initiated:
+    """A promoted object: its id, its tracklets (site_id, tracklet_id), the confirming fit."""
+
+    object_id: str
+    tracklets: list[tuple[str, str]]
+    fit: FitResult
+    chi2_per_dof: float
+
+
+@dataclass
+class _Entry:
+    record: TrackletRecord
+    mid_ns: int
+    values: F64  # attributable (4,)
+    covariance: F64  # (4, 4)
+    admissible: bool
+    longitude: float  # rad, pseudo sub-satellite point (module docstring)
+    latitude: float
+
+
+def observations_of(tracklets: Sequence[TrackletRecord],
+                    sites: Mapping[str, Site]) -> Observations:  # fmt: skip
+    """Return the observations of valid ``tracklets`` as one :class:`Observations`."""
+    obs = [o for t in tracklets for o in t.observations]
+    angles = np.array([o.angles for o in obs])
+    return Observations.build([Epoch.from_utc_posix(o.stamp_sec, o.stamp_nanosec) for o in obs],
+                              angles[:, 0], angles[:, 1], angles[:, 2], angles[:, 3],
+                              [sites[o.site_id] for o in obs], [o.angle_type for o in obs],
+                              [o.frame for o in obs], [o.effective_reduction for o in obs])
+
+
+class TrackletPool:
+    """NEW tracklets waiting to be linked into new objects (module docstring)."""
+
+    def __init__(self, config: InitiationConfig | None = None, mu: float = 3.986004415e14,
+                 eop_policy: str = "raise") -> None:  # fmt: skip
+        self.config = config or InitiationConfig()
+        self.mu = mu
+        self.eop_policy = eop_policy
+        self._entries: dict[tuple[str, str], _Entry] = {}
+        self._tried: set[frozenset[tuple[str, str]]] = set()
+        self._newest_ns = -(2**62)
+        self.counts = {"linked": 0, "initiated": 0, "clutter": 0, "iod_failures": 0,
+                       "fit_rejected": 0, "dropped": 0}  # fmt: skip
+
+    def __len__(self) -> int:
+        return len(self._entries)
+
+    def add(self, tracklets: Sequence[TrackletRecord], sites: Mapping[str, Site]
+            ) -> list[tuple[str, str]]:  # fmt: skip
+        """Add valid NEW tracklets; return the (site, id) judged CLUTTER to keep ``capacity``."""
+        if not tracklets:
+            return []
+        att = attributables(tracklets)
+        for k, t in enumerate(tracklets):
+            mid_ns = round(float(np.mean([o.stamp_ns for o in t.observations])))
+            admissible, lon, lat = self._geometry(t, sites)
+            self._entries[(t.site_id, t.tracklet_id)] = _Entry(
+                t, mid_ns, att.values[k], att.covariance[k], admissible, lon, lat)
+            self._newest_ns = max(self._newest_ns, t.observations[-1].stamp_ns)
+        excess = len(self._entries) - self.config.capacity
+        if excess <= 0:
+            return []
+        oldest = sorted(self._entries, key=lambda key: self._entries[key].mid_ns)[:excess]
+        for key in oldest:
+            del self._entries[key]
+        self.counts["dropped"] += excess
+        self.counts["clutter"] += excess
+        return oldest
+
+    def _geometry(self, t: TrackletRecord, sites: Mapping[str, Site]
+                  ) -> tuple[bool, float, float]:  # fmt: skip
+        """Admissibility and pseudo sub-satellite longitude/latitude (module docstring)."""
+        observations = observations_of([t], sites)
+        model = MeasurementModel(observations, self.eop_policy)  # type: ignore[arg-type]
+        att = gcrf_attributable(model, range(len(t.observations)))
+        admissible = admissible_hypotheses(att, self.mu, self.config.region).shape[0] > 0
+        b = float(att.site @ att.u)
+        rho = -b + math.sqrt(max(b * b - float(att.site @ att.site) + A_GEO**2, 0.0))
+        r = att.site + rho * att.u
+        g = greenwich_sidereal_angle(att.epoch, eop_policy=self.eop_policy)
+        longitude = math.remainder(math.atan2(r[1], r[0]) - g, TWO_PI)
+        return admissible, longitude, math.asin(r[2] / float(np.linalg.norm(r)))
+
+    def expire(self) -> list[tuple[str, str]]:
+        """Remove and return the tracklets older than the horizon (CLUTTER)."""
+        limit = self._newest_ns - round(self.config.horizon_s * NANOSECONDS_PER_SECOND)
+        old = [key for key, e in self._entries.items() if e.mid_ns < limit]
+        for key in old:
+            del self._entries[key]
+        self.counts["clutter"] += len(old)
+        return old
+
+    def remove(self, keys: Sequence[tuple[str, str]]) -> None:
+        """Forget tracklets decided elsewhere (e.g. assigned to a promoted object)."""
+        for key in keys:
+            self._entries.pop(key, None)
+
+    def _chains(self) -> list[list[tuple[str, str]]]:
+        """Same-site chains of admissible tracklets (module docstring), time order."""
+        k = float(norm.ppf(0.5 + 0.5 * self.config.link_probability))
+        by_site: dict[str, list[tuple[str, str]]] = {}
+        for key, e in sorted(self._entries.items(), key=lambda item: item[1].mid_ns):
+            if e.admissible:
+                by_site.setdefault(key[0], []).append(key)
+        chains = []
+        for keys in by_site.values():
+            successor: dict[tuple[str, str], tuple[float, tuple[str, str]]] = {}
+            for i, ki in enumerate(keys):
+                ei = self._entries[ki]
+                for kj in keys[i + 1:]:
+                    ej = self._entries[kj]
+                    dt = (ej.mid_ns - ei.mid_ns) / NANOSECONDS_PER_SECOND
+                    if dt > self.config.chain_gap_s:
+                        break
+                    miss = self._miss(ei, ej, dt, k)
+                    if miss <= 1.0 and miss < successor.get(ki, (math.inf,))[0]:
+                        successor[ki] = (miss, kj)
+            taken: set[tuple[str, str]] = set()
+            for ki in keys:
+                if ki in taken:
+                    continue
+                chain = [ki]
+                while chain[-1] in successor and successor[chain[-1]][1] not in taken:
+                    nxt = successor[chain[-1]][1]
+                    taken.add(nxt)
+                    chain.append(nxt)
+                taken.add(ki)
+                chains.append(chain)
+        return chains
+
+    @staticmethod
+    def _miss(ei: _Entry, ej: _Entry, dt: float, k: float) -> float:
+        """Largest per-angle miss of the chain gate, in units of the gate (<= 1 passes)."""
+        predicted = ei.values[:2] + ei.values[2:] * dt
+        diff = ej.values[:2] - predicted
+        diff[0] = math.remainder(diff[0], TWO_PI)
+        c = ei.covariance
+        var = (np.diag(ej.covariance)[:2] + np.diag(c)[:2] + 2 * dt * np.array([c[0, 2], c[1, 3]])
+               + dt * dt * np.diag(c)[2:])  # fmt: skip
+        bound = k * np.sqrt(var) + 0.5 * ANGULAR_ACCELERATION_MAX * dt * dt
+        return float(np.max(np.abs(diff) / bound))
+
+    def _compatible(self, a: list[tuple[str, str]], b: list[tuple[str, str]]) -> bool:
+        """Pseudo sub-satellite point pre-gate between two chains (module docstring)."""
+        c = self.config
+        ea, eb = self._entries[a[-1]], self._entries[b[0]]
+        dt = abs(eb.mid_ns - ea.mid_ns) / NANOSECONDS_PER_SECOND
+        lon_bound = c.max_drift * dt + 4.3 * c.max_eccentricity + 0.5 * c.max_inclination**2
+        lat_bound = 2.0 * c.max_inclination + 0.15 * c.max_eccentricity
+        return (abs(math.remainder(eb.longitude - ea.longitude, TWO_PI)) <= lon_bound
+                and abs(eb.latitude - ea.latitude) <= lat_bound)  # fmt: skip
+
+    def _spread(self, keys: Sequence[tuple[str, str]]) -> bool:
+        """At least two sites, or tracklets ``night_s`` apart."""
+        mids = [self._entries[key].mid_ns for key in keys]
+        return (len({key[0] for key in keys}) >= 2
+                or (max(mids) - min(mids)) / NANOSECONDS_PER_SECOND >= self.config.night_s)
+
+    def initiate(self, sites: Mapping[str, Site],
+                 association: AssociationConfig | None = None) -> list[Initiated]:  # fmt: skip
+        """Link, fit and promote what the pool supports now; promoted tracklets leave it.
+
+        After each promotion the pool's other tracklets are associated with the new object
+        (``core.association.associate`` with ``association``); those assigned to it join
+        its ``tracklets`` (so one object is never initiated twice from one pool).
+        """
+        chains = sorted(self._chains(), key=lambda ch: self._entries[ch[0]].mid_ns)
+        gone: set[tuple[str, str]] = set()
+        promoted = []
+
+        def free(m: int) -> bool:
+            return not gone.intersection(chains[m])
+
+        for i, a in enumerate(chains):
+            for j in range(i + 1, len(chains)):
+                if not free(i):
+                    break
+                b = chains[j]
+                if not free(j) or not self._compatible(a, b) or not self._spread(a + b):
+                    continue
+                groups = [[j]] if len(a) + len(b) >= self.config.min_tracklets else [
+                    [j, m] for m in range(len(chains)) if m not in (i, j) and free(m)
+                    and self._compatible(a, chains[m]) and self._compatible(b, chains[m])]
+                for extra in groups:
+                    keys = sorted(a + [key for m in extra for key in chains[m]],
+                                  key=lambda key: self._entries[key].mid_ns)
+                    result = self._confirm(keys, sites)
+                    if result is not None:
+                        gone.update(result.tracklets)
+                        result.tracklets.extend(self._absorb(result, gone, sites, association))
+                        gone.update(result.tracklets)
+                        promoted.append(result)
+                        break
+        self.remove(sorted(gone))
+        self.counts["initiated"] += len(promoted)
+        self.counts["linked"] += len(gone)
+        return promoted
+
+    def _absorb(self, result: Initiated, gone: set[tuple[str, str]],
+                sites: Mapping[str, Site], association: AssociationConfig | None
+                ) -> list[tuple[str, str]]:  # fmt: skip
+        """Return the other pool tracklets that ``core.association`` assigns to ``result``."""
+        rest = [key for key in self._entries if key not in gone]
+        if not rest:
+            return []
+        fit = result.fit
+        orbit = OrbitState(fit.epoch, np.asarray(fit.cartesian, float),
+                           np.asarray(fit.covariance_cartesian, float))  # fmt: skip
+        try:
+            decisions = associate([self._entries[key].record for key in rest], sites,
+                                  {result.object_id: orbit}, association)  # fmt: skip
+        except (AssociationError, ValueError):
+            return []
+        return [key for key, d in zip(rest, decisions, strict=True) if d.decision == ASSIGNED]
+
+    def _confirm(self, keys: list[tuple[str, str]], sites: Mapping[str, Site]
+                 ) -> Initiated | None:  # fmt: skip
+        """IOD and confirming fit of one group (module docstring); None if not confirmed."""
+        tried = frozenset(keys)
+        if tried in self._tried:
+            return None
+        self._tried.add(tried)
+        c = self.config
+        records = [self._entries[key].record for key in keys]
+        observations = observations_of(records, sites)
+        epoch = observations.epochs[-1]
+        try:
+            iod = circular_geo_iod(observations, epoch, self.mu, self.eop_policy)
+            if not iod.weighted_rms <= c.iod_rms_max:
+                raise EstimationError("circular IOD residuals too large", iod.weighted_rms)
+        except EstimationError:
+            try:
+                first = len(records[0].observations)
+                iod = admissible_region_iod(observations, range(first), epoch, self.mu,
+                                            c.region, self.eop_policy)  # fmt: skip
+            except EstimationError:
+                self.counts["iod_failures"] += 1
+                return None
+        span = epoch - observations.epochs[0]
+        try:
+            force = ForceModel.from_spec(observations.epochs[0], c.forces, mass=c.mass,
+                                         area=c.area, cr=c.cr, eop_policy=self.eop_policy,
+                                         cache_size=force_cache_size(span))  # fmt: skip
+            fit = fit_batch(observations, "hybrid", force, epoch, iod.cartesian,
+                            BatchSettings(k_sigma=None))  # fmt: skip
+        except (EstimationError, ValueError):
+            self.counts["iod_failures"] += 1
+            return None
+        dof = 2 * len(observations) - 6
+        chi_square = float(fit.weighted_rms**2 * 2 * len(observations))
+        sigma = math.sqrt(float(np.max(np.linalg.eigvalsh(fit.covariance_cartesian[:3, :3]))))
+        if not (fit.status == STATUS_OK and dof > 0
+                and chi_square <= chi2.ppf(c.gate_probability, dof)
+                and sigma <= c.max_position_sigma):  # fmt: skip
+            self.counts["fit_rejected"] += 1
+            return None
+        first = records[0]
+        return Initiated(f"NEW-{first.site_id}-{first.tracklet_id}", list(keys), fit,
+                         chi_square / dof)

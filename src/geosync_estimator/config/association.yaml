@@ -11,3 +11,11 @@
     idle_flush: 5.0             # s of wall time without a new tracklet after which every waiting tracklet is associated (end of night / replay), [0.01, 3600] (default 5.0)
     diagnostics_period: 1.0     # s, /diagnostics publication period, [0.01, 3600] (default 1.0)
     eop_file: ""                # IERS finals2000A file replacing the EOP table process-wide; "" = the table shipped by astropy-iers-data (default "")
+    # Track initiation from NEW tracklets (core.track_initiation):
+    initiation_horizon: 172800.0       # s of data time after which a NEW tracklet not linked into a new object is CLUTTER, [3600, 2592000] (default 172800 = 2 days)
+    chain_gap: 3600.0                  # s, largest gap between chained tracklets of one site, [60, 86400] (default 3600)
+    max_drift: 3.0                     # deg/day, largest longitude drift the pair pre-gate allows, [0, 360] (default 3.0)
+    min_tracklets: 3                   # tracklets of a promoted object (>= 2 sites or nights), [3, 1000] (default 3)
+    initiation_gate_probability: 0.999 # chi-square quantile (2N - 6 dof) of the confirming fit's residuals, [1e-6, 1 - 1e-12] (default 0.999)
+    max_position_sigma: 10000.0        # m, largest position 1-sigma of a promoted fit, [1, 1e8] (default 10000)
+    pool_capacity: 10000               # NEW tracklets kept for linking; beyond, the oldest are CLUTTER (counted initiation_dropped), [1, 1e7] (default 10000)

@@ -28,6 +28,23 @@ arrive while the catalogue is empty are counted ``no_catalogue`` and kept until 
 ``last_batch_s`` (wall s of the last association), ``failures`` and ``failed_tracklets``
 (an association that raised, e.g. an epoch outside the EOP table: its tracklets are
 counted and logged, not retried).
+
+Track initiation (``core.track_initiation``): every NEW tracklet joins a bounded pool; after
+each batch the pool is linked, and each confirmed group becomes a catalogue object
+``NEW-<site>-<tracklet id>``: an INITIATED ``Association`` for each of its tracklets
+(a second message for that tracklet; statistic = the confirming fit's chi-square per degree
+of freedom) and the fit as a converged ``OrbitEstimate`` (``initial_guess`` "track
+initiation", both state representations and covariances) on ``orbit_estimates`` (latched:
+the estimator takes it as the object's prior, the propagator serves it, and this node adds
+it to its catalogue at once, so the object's later tracklets are ASSIGNED). A NEW tracklet
+not linked ``initiation_horizon`` s (data time) after it gets a CLUTTER ``Association``.
+The linked tracklets are NOT republished on ``tracklets``: their information is in the
+published estimate, which the estimator uses as a priori; fitting them again with it would
+count them twice (and in fixed windows the older periods would be refused as
+``before_retained_history``). Diagnostics: ``pool`` (size), ``initiation_linked``,
+``initiation_initiated``, ``initiation_clutter``, ``initiation_iod_failures``,
+``initiation_fit_rejected``, ``initiation_dropped`` (pool over ``pool_capacity``: the oldest
+judged CLUTTER early), ``initiation_failures`` (a pool step that raised), ``last_initiation_s``.
 """
 
 from __future__ import annotations
@@ -37,6 +54,7 @@ import threading
 import time
 from collections import Counter
 from dataclasses import replace
+from types import SimpleNamespace
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -50,6 +68,8 @@ from geosync_estimator.core.association import (
     associate,
     tracklet_problems,
 )
+from geosync_estimator.core.track_initiation import Initiated, InitiationConfig, TrackletPool
+from geosync_estimator.estimator_node import EstimatorNode
 from geosync_msgs.msg import Association, OrbitEstimate, SensorSite, Tracklet
 from geosync_propagator.conversions import epoch_from_stamp, stamp_from_epoch
 from geosync_propagator.core.catalogue_prediction import CatalogueConfig
@@ -95,6 +115,13 @@ def _orbit(estimate: OrbitEstimate) -> OrbitState:
     return OrbitState(epoch_from_stamp(estimate.header.stamp), state, covariance)
 
 
+class _EstimateMessages:
+    """The estimator's ``OrbitEstimate`` building (its ``_base``/``_estimate`` use no state)."""
+
+    _base = EstimatorNode._base
+    _estimate = EstimatorNode._estimate
+
+
 class AssociationNode(Node):
     """Buffers tracklets, associates them in batches, publishes the decisions (module doc).
 
@@ -132,6 +159,31 @@ class AssociationNode(Node):
         self.idle_flush = declare_checked(self, "idle_flush", 5.0, "s of wall time without "
                                           "tracklets after which every waiting one is "
                                           "associated", (0.01, 3600.0))  # fmt: skip
+        catalogue = self.config.catalogue
+        self.initiation = InitiationConfig(
+            horizon_s=declare_checked(self, "initiation_horizon", 2.0 * 86_400.0,
+                                      "s of data time after which an unlinked NEW tracklet "
+                                      "is CLUTTER", (3600.0, 30.0 * 86_400.0)),
+            chain_gap_s=declare_checked(self, "chain_gap", 3600.0, "s, largest gap between "
+                                        "chained tracklets of one site", (60.0, 86_400.0)),
+            max_drift=math.radians(declare_checked(
+                self, "max_drift", 3.0, "deg/day, largest longitude drift of the pair "
+                "pre-gate", (0.0, 360.0))) / 86_400.0,
+            min_tracklets=declare_checked(self, "min_tracklets", 3, "tracklets of a "
+                                          "promoted object", (3, 1000)),
+            gate_probability=declare_checked(self, "initiation_gate_probability", 0.999,
+                                             "chi-square quantile of the confirming fit "
+                                             "(2N - 6 dof)", (1e-6, 1.0 - 1e-12)),
+            max_position_sigma=declare_checked(self, "max_position_sigma", 10e3, "m, largest "
+                                               "position sigma of a promoted fit",
+                                               (1.0, 1e8)),
+            capacity=declare_checked(self, "pool_capacity", 10_000, "NEW tracklets kept for "
+                                     "linking (beyond: the oldest are CLUTTER)", (1, 10**7)),
+            forces=catalogue.forces, mass=catalogue.mass, area=catalogue.area,
+            cr=catalogue.cr,
+        )  # fmt: skip
+        self._pool = TrackletPool(self.initiation)
+        self._pool_msgs: dict[tuple[str, str], Association] = {}  # their NEW decisions
         period = declare_checked(self, "diagnostics_period", 1.0, "s between /diagnostics",
                                  (0.01, 3600.0))  # fmt: skip
         self.counts: Counter[str] = Counter()
@@ -144,6 +196,8 @@ class AssociationNode(Node):
         self._associations = self.create_publisher(Association, ASSOCIATIONS_TOPIC,
                                                    TRACKLET_QOS)  # fmt: skip
         self._tracklets = self.create_publisher(Tracklet, TRACKLETS_TOPIC, TRACKLET_QOS)
+        self._estimates = self.create_publisher(OrbitEstimate, ORBIT_ESTIMATES_TOPIC,
+                                                LATCHED_QOS)  # fmt: skip
         self._diagnostics = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
         self.create_subscription(Tracklet, DETECTIONS_TOPIC, self._on_tracklet,
                                  OBSERVATION_KEEP_ALL_QOS)  # fmt: skip
@@ -240,14 +294,81 @@ class AssociationNode(Node):
         self.counts["batches"] += 1
         self.counts["last_batch_s"] = round(time.monotonic() - started, 3)
         gate = self.config.gate
-        for (_, msg), result in zip(ready, results, strict=True):
+        fresh = []
+        for (record, msg), result in zip(ready, results, strict=True):
             self.counts[result.decision.lower()] += 1
-            self._associations.publish(self._message(msg, result, gate))
+            decision = self._message(msg, result, gate)
+            self._associations.publish(decision)
             if result.decision == Association.ASSIGNED:
                 msg.object_id = result.object_id
                 for obs in msg.observations:
                     obs.object_id = result.object_id
                 self._tracklets.publish(msg)
+            elif result.decision == Association.NEW:
+                fresh.append(record)
+                self._pool_msgs[(record.site_id, record.tracklet_id)] = decision
+        self._initiate(fresh, sites)
+
+    def _initiate(self, fresh: list[TrackletRecord], sites: dict[str, Site]) -> None:
+        """Pool the NEW tracklets, link and promote, judge the expired CLUTTER (module doc)."""
+        started = time.monotonic()
+        try:
+            clutter = self._pool.add(fresh, sites)
+            promoted = self._pool.initiate(sites, self.config)
+        except ValueError as error:  # e.g. an epoch outside the EOP table
+            self.counts["initiation_failures"] += 1
+            self.get_logger().error(f"track initiation failed (counted initiation_failures): "
+                                    f"{describe_exception(error)}")  # fmt: skip
+            clutter, promoted = [], []
+        clutter += self._pool.expire()
+        self.counts["last_initiation_s"] = round(time.monotonic() - started, 3)
+        for key, value in self._pool.counts.items():
+            self.counts[f"initiation_{key}"] = value
+        for new in promoted:
+            self._promote(new)
+        for key in clutter:
+            first = self._pool_msgs.pop(key, None)
+            if first is not None:
+                self._associations.publish(self._later(first, Association.CLUTTER, "",
+                                                       math.nan))  # fmt: skip
+
+    def _promote(self, new: Initiated) -> None:
+        """Publish a promoted object's decisions and estimate; catalogue it here at once."""
+        fit, config = new.fit, self.initiation
+        force = SimpleNamespace(eop_policy="raise", mu=self._pool.mu)
+        start = min((epoch_from_stamp(self._pool_msgs[key].tracklet_stamp)
+                     for key in new.tracklets), key=lambda e: e - fit.epoch)  # fmt: skip
+        window = SimpleNamespace(object_id=new.object_id, start=start, end=fit.epoch)
+        estimate = _EstimateMessages()._estimate(window, fit, force)
+        estimate.status, estimate.converged = OrbitEstimate.STATUS_OK, True
+        estimate.initial_guess = "track initiation"
+        estimate.message = (f"initiated from {len(new.tracklets)} tracklets, chi2/dof "
+                            f"{new.chi2_per_dof:.3f}")
+        estimate.srp_cr_area_to_mass = config.cr * config.area / config.mass
+        self._estimates.publish(estimate)
+        with self._lock:
+            self._catalogue[new.object_id] = OrbitState(
+                fit.epoch, np.asarray(fit.cartesian, float),
+                np.asarray(fit.covariance_cartesian, float))
+        for key in new.tracklets:
+            self._associations.publish(self._later(self._pool_msgs.pop(key),
+                                                   Association.INITIATED, new.object_id,
+                                                   new.chi2_per_dof))  # fmt: skip
+        self.get_logger().info(f"new object {new.object_id} from {len(new.tracklets)} "
+                               f"tracklets, chi2/dof {new.chi2_per_dof:.3f}")
+
+    @staticmethod
+    def _later(first: Association, decision: str, object_id: str,
+               statistic: float) -> Association:
+        """Return the second ``Association`` of a NEW tracklet (INITIATED or CLUTTER)."""
+        out = Association()
+        out.header = first.header
+        out.tracklet_id, out.site_id = first.tracklet_id, first.site_id
+        out.tracklet_stamp = first.tracklet_stamp
+        out.decision, out.object_id = decision, object_id
+        out.statistic, out.dof, out.gate = statistic, 0, math.nan
+        out.runner_up_id, out.runner_up_statistic = "", math.nan
+        return out
 
     @staticmethod
     def _message(msg: Tracklet, result, gate: float) -> Association:
@@ -268,6 +389,7 @@ class AssociationNode(Node):
         with self._lock:
             values = dict(self.counts)
             values["pending"] = len(self._pending)
+            values["pool"] = len(self._pool)
             values["catalogue_objects"] = len(self._catalogue)
             values["sites"] = len(self._sites)
         failed = values.get("failures", 0) > 0

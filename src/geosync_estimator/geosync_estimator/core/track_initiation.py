@@ -56,7 +56,13 @@ from numpy.typing import NDArray
 from scipy.stats import chi2, norm
 
 from geosync_propagator.core.constants import A_GEO, NANOSECONDS_PER_SECOND, TWO_PI
-from geosync_propagator.core.forces import ForceModel
+from geosync_propagator.core.forces import (
+    DEFAULT_AREA,
+    DEFAULT_CR,
+    DEFAULT_FORCES,
+    DEFAULT_MASS,
+    ForceModel,
+)
 from geosync_propagator.core.frames import greenwich_sidereal_angle
 from geosync_propagator.core.observation import Site
 from geosync_propagator.core.prediction import OrbitState
@@ -142,10 +148,10 @@ class InitiationConfig:
     iod_rms_max: float = 5.0
     max_position_sigma: float = 10e3
     capacity: int = 10_000
-    forces: str = "twobody,gravity4x4,sun,moon,srp"
-    mass: float = 1000.0
-    area: float = 10.0
-    cr: float = 1.3
+    forces: str = DEFAULT_FORCES
+    mass: float = DEFAULT_MASS
+    area: float = DEFAULT_AREA
+    cr: float = DEFAULT_CR
     region: AdmissibleRegion = field(default_factory=AdmissibleRegion)
 
 

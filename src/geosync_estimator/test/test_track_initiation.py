@@ -1,0 +1,125 @@
+"""Track initiation on the simulator's unlabelled tracklets (two sites, two nights, stars).
+
+A near-stationary object and one drifting 2 deg/day (e = 0.01, i = 3 deg), seen from OGS and
+SAAO on a survey schedule with star clutter, are fed to a ``TrackletPool`` in batches of
+4 h of data, as the association node does: each batch is first associated with the objects
+initiated so far (``core.association``), only its NEW tracklets join the pool.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from scipy.stats import chi2
+
+from geosync_estimator.core.association import ASSIGNED, NEW, associate
+from geosync_estimator.core.track_initiation import InitiationConfig, TrackletPool
+from geosync_propagator.core.frames import greenwich_sidereal_angle
+from geosync_propagator.core.observation import Site
+from geosync_propagator.core.prediction import OrbitState
+from geosync_propagator.core.timescales import Epoch
+from geosync_sim_sensor.core.catalogue import NETWORK_SITES, semimajor_axis, survey_schedule
+from geosync_sim_sensor.core.detections import CLUTTER
+from geosync_sim_sensor.core.scenario import ObjectSpec, Scenario
+from geosync_sim_sensor.core.scenario_sections import DetectionsSpec
+from geosync_sim_sensor.core.simulator import simulate
+
+EPOCH = "2016-01-01T00:00:00Z"
+SPECS = (NETWORK_SITES[0], NETWORK_SITES[3])
+SITES = {s.id: Site.from_degrees(s.latitude_deg, s.longitude_deg, s.height_m, s.id)
+         for s in SPECS}  # fmt: skip
+GMST = math.degrees(greenwich_sidereal_angle(Epoch.from_utc_iso(EPOCH)))
+BATCH_NS = 4 * 3600 * 10**9
+DAY_NS = 86_400 * 10**9
+
+
+def _object(object_id: str, longitude: float, drift: float, e: float, inc: float) -> ObjectSpec:
+    return ObjectSpec(id=object_id, epoch=EPOCH, a_m=semimajor_axis(drift, True), e=e,
+                      i_deg=inc, raan_deg=0.0, argp_deg=0.0,
+                      mean_anomaly_deg=(longitude + GMST) % 360.0)  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def sim():
+    objects = (_object("STAT", 0.0, 0.0, 3e-4, 0.1), _object("DRIFT", 5.0, 2.0, 0.01, 3.0))
+    return simulate(Scenario(sites=SPECS, objects=objects, schedule=survey_schedule(EPOCH, 2),
+                             detections=DetectionsSpec(labelled=False, false_per_hour=3.0)))
+
+
+def _batches(tracklets):
+    start = tracklets[0].observations[0].stamp_ns
+    batches: dict[int, list] = {}
+    for t in tracklets:
+        batches.setdefault((t.observations[-1].stamp_ns - start) // BATCH_NS, []).append(t)
+    return [batches[k] for k in sorted(batches)]
+
+
+def _run(tracklets, pool):
+    """Feed the node's way; return the initiated objects, the decisions, the expired."""
+    catalogue: dict[str, OrbitState] = {}
+    promoted, decided, expired = [], {}, []
+    for batch in _batches(tracklets):
+        if catalogue:
+            results = associate(batch, SITES, catalogue)
+            decided.update({(r.site_id, r.tracklet_id): r.object_id for r in results
+                            if r.decision == ASSIGNED})  # fmt: skip
+            batch = [t for t, r in zip(batch, results, strict=True) if r.decision == NEW]
+        pool.add(batch, SITES)
+        for new in pool.initiate(SITES):
+            promoted.append((new, batch[-1].observations[-1].stamp_ns))
+            fit = new.fit
+            catalogue[new.object_id] = OrbitState(fit.epoch, fit.cartesian,
+                                                  fit.covariance_cartesian)  # fmt: skip
+            decided.update({key: new.object_id for key in new.tracklets})
+        expired += pool.expire()
+    return promoted, decided, expired
+
+
+@pytest.mark.slow
+def test_both_objects_initiated_within_two_nights_and_no_clutter(sim):
+    truth = sim.detection_truth
+    promoted, decided, _expired = _run(sim.tracklets, TrackletPool())
+    first_seen = {}
+    for t in sim.tracklets:
+        first_seen.setdefault(truth[t.tracklet_id], t.observations[0].stamp_ns)
+    owners = {}
+    for new, when in promoted:
+        objects = {truth[tracklet_id] for _site, tracklet_id in new.tracklets}
+        assert len(objects) == 1 and CLUTTER not in objects, objects  # pure, never clutter
+        (obj,) = objects
+        assert obj not in owners, "initiated twice"  # later tracklets were ASSIGNED instead
+        owners[obj] = new.object_id
+        assert when - first_seen[obj] <= 2 * DAY_NS  # catalogued within two nights
+        # The confirming fit against truth: with the truth's force model and the stated
+        # sigmas, d2 = dx^T P^-1 dx is chi-square with 6 dof; 99.9 % gate for each of 2.
+        states = sim.truth[obj]
+        sec, nanosec = new.fit.epoch.posix_utc()
+        stamp = sec * 10**9 + nanosec  # the fit's epoch: the group's last observation
+        x_true = states.states[np.searchsorted(states.stamps_ns, stamp)]
+        dx = new.fit.cartesian - x_true
+        d2 = float(dx @ np.linalg.solve(new.fit.covariance_cartesian, dx))
+        assert d2 <= chi2.ppf(0.999, 6), (obj, d2)
+    assert set(owners) == {"STAT", "DRIFT"}
+    # No real tracklet is ever decided (linked or assigned) for another object.
+    for obj, object_id in owners.items():
+        ours = [t for t in sim.tracklets if truth[t.tracklet_id] == obj]
+        missed = [t for t in ours if decided.get((t.site_id, t.tracklet_id)) != object_id
+                  and (t.site_id, t.tracklet_id) in decided]  # fmt: skip
+        assert not missed  # never decided for another object
+    clutter = {(t.site_id, t.tracklet_id) for t in sim.tracklets
+               if truth[t.tracklet_id] == CLUTTER}  # fmt: skip
+    assert clutter and not clutter & set(decided)
+
+
+def test_clutter_alone_initiates_nothing_and_expires_as_clutter(sim):
+    truth = sim.detection_truth
+    stars = [t for t in sim.tracklets if truth[t.tracklet_id] == CLUTTER]
+    pool = TrackletPool(replace(InitiationConfig(), horizon_s=6 * 3600.0))
+    promoted, decided, expired = _run(stars, pool)
+    assert stars and not promoted and not decided
+    # Every star is either expired (older than 6 h of data) or still pooled: nothing lost.
+    assert len(expired) + len(pool) == len(stars) and expired
+    assert pool.counts["clutter"] == len(expired) and pool.counts["initiated"] == 0

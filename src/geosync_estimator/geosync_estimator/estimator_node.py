@@ -54,6 +54,24 @@ was never reported as accepted (a replay sends it again). The latched ``orbit_es
 are read too: a converged estimate of this shard's object newer than the stored one
 replaces it.
 
+Maneuvers (``maneuver_detection``, :mod:`~geosync_estimator.core.maneuver_tracking`): before
+a window is fitted, its new night (the last) is tested against the object's previous
+converged estimate (``core.maneuver_detection.assess_night``: one more fit per
+object-night; windows without a usable prior with covariance are not tested and counted
+by reason). Without a detection the window is fitted exactly as without the test. On a
+detection: the window is fitted from its post-burn observations only, started from the
+night's own fit or the IOD, never with the pre-burn estimate as a priori (``initial_guess``
+"post-burn restart ..."); the object's track is cut at the night's first observation
+(``TrackingStore.cut``, durable with the estimate: a restart keeps it), so no later window
+holds a pre-burn observation; a failed post-burn fit forgets the pre-burn estimate (the
+next window starts from the IOD); the burn is estimated
+(``core.maneuver_estimation.estimate_burn``, ``maneuver_radial_free``) and published as a
+``ManeuverEvent`` on ``maneuvers`` (latched). Every converged estimate carries the object's
+characterisation (``core.characterisation``) over its history (``history_span``,
+``history_max_estimates``; durable), and C_r A/m (fitted with ``solve_cr``, else
+configured). ``/diagnostics``: ``maneuvers_detected``, ``maneuver_nights_clear``,
+``maneuver_assessment_failures``, ``maneuver_not_assessed`` (and per reason).
+
 Callbacks never raise: an unexpected exception is logged with its class, message and
 place (rate-limited), counted as ``callback_errors`` (``worker_errors`` for the fit worker)
 and the node keeps running.
@@ -84,7 +102,10 @@ Parameters (SI units):
   diagnostics_period (s, 1.0), site_grace (s, 5.0), max_observations_per_object (int,
   50000), max_observations (int, 1000000), max_pending_fits (int, 2048: windows per batch),
   max_prior_age (s,
-  2592000.0 = 30 days: an older previous estimate is not used), state_dir (str, "",
+  2592000.0 = 30 days: an older previous estimate is not used), maneuver_detection (bool,
+  true), maneuver_false_alarm_probability (1e-4 per object-night), maneuver_radial_free
+  (bool, true), history_span (s, 5184000.0 = 60 days), history_max_estimates (int, 60),
+  state_dir (str, "",
   memory only), eop_file (str, finals2000A path; "" = the table shipped by
   astropy-iers-data; a bad file refuses start-up, exit code 2).
 """
@@ -99,6 +120,7 @@ import zlib
 from collections import deque
 from collections.abc import Callable
 from concurrent.futures import Future, ThreadPoolExecutor
+from dataclasses import replace
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -109,7 +131,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from std_srvs.srv import Trigger
 
-from geosync_msgs.msg import AngularObservation, OrbitEstimate, SensorSite, Tracklet
+from geosync_msgs.msg import AngularObservation, ManeuverEvent, OrbitEstimate, SensorSite, Tracklet
 from geosync_propagator.conversions import epoch_from_stamp, stamp_from_epoch
 from geosync_propagator.core.forces import ForceModel
 from geosync_propagator.core.frames import greenwich_sidereal_angle
@@ -118,6 +140,7 @@ from geosync_propagator.core.prediction import PredictorConfig
 from geosync_propagator.core.timescales import EopTable, Epoch
 from geosync_propagator.ros_common import (
     LATCHED_QOS,
+    MANEUVERS_TOPIC,
     OBSERVATION_KEEP_ALL_QOS,
     OBSERVATIONS_TOPIC,
     ORBIT_ESTIMATES_TOPIC,
@@ -129,7 +152,20 @@ from geosync_propagator.ros_common import (
 )
 
 from .core.batch import STATUS_INTERNAL_ERROR, BatchSettings, FitResult
+from .core.characterisation import ElementRecord
 from .core.fit_workers import FitWorkers
+from .core.maneuver_detection import DetectionConfig
+from .core.maneuver_estimation import estimate_burn
+from .core.maneuver_tracking import (
+    NOT_ASSESSED,
+    NightTest,
+    ObjectHistory,
+    assess_window,
+    assessable,
+    restart_job,
+    restart_label,
+    restrict,
+)
 from .core.state_store import FILE_NAME, PendingFit, StateStore
 from .core.tracking import (
     RADEC_FRAME_IDS,
@@ -146,6 +182,7 @@ from .core.tracking import (
 )
 from .core.window_batch import WindowJob, fit_windows
 from .core.window_fit import PriorEstimate, WindowFitConfig, WindowFitOutcome
+from .maneuver_messages import fill_characterisation, fill_srp, maneuver_event
 
 METHODS = ("hybrid", "cartesian", "both")  # "both": one fit and one estimate per space
 DIAGNOSTICS_TOPIC = "/diagnostics"
@@ -310,6 +347,21 @@ class EstimatorNode(Node):
             "max_prior_age", WindowFitConfig.max_prior_age,
             "s, a previous estimate whose gap to the window exceeds this is not used (IOD)",
             (0.0, 3.2e9))
+        self._detection = self._declare(
+            "maneuver_detection", True, "test each new night of an object against its "
+            "previous converged estimate; on a burn, restart its track")
+        self._false_alarm = self._declare(
+            "maneuver_false_alarm_probability", 1e-4, "false-alarm probability per "
+            "object-night of the maneuver tests (dimensionless)", (1e-12, 0.5))
+        self._radial_free = self._declare(
+            "maneuver_radial_free", True, "burn estimate: any direction (true) or no radial "
+            "component (false: stationkeeping burns)")
+        self._history_span = self._declare(
+            "history_span", 60.0 * 86_400.0, "s, converged estimates (and burns) kept per "
+            "object for its characterisation", (86_400.0, 3.2e9))
+        self._history_max = self._declare_int(
+            "history_max_estimates", 60, "most converged estimates kept per object", 1,
+            100_000)
         state_dir = self._declare("state_dir", "", "directory of the durable state; '' = none")
         eop_file = declare_eop_file(self)
         # Refuse a bad force spec now, not at the first fit (ForceSpecError is a ValueError).
@@ -340,6 +392,11 @@ class EstimatorNode(Node):
         self._worker_errors = 0
         #: latest converged estimate per object (the fit's prior)
         self._previous: dict[str, PriorEstimate] = {}
+        #: per object: converged estimates, burns and the track's cut (maneuver_tracking)
+        self._histories: dict[str, ObjectHistory] = {}
+        self._new_cuts: list[tuple[str, Epoch]] = []  # for the executor: TrackingStore.cut
+        self._maneuvers = {"detected": 0, "clear": 0, "failed": 0,
+                           **dict.fromkeys(NOT_ASSESSED, 0)}  # fmt: skip
         self._fits_run = 0
         self._fits_converged = 0
         self._last_rms = float("nan")
@@ -359,6 +416,7 @@ class EstimatorNode(Node):
         self._estimates = self.create_publisher(OrbitEstimate, ORBIT_ESTIMATES_TOPIC,
                                                 LATCHED_QOS)  # fmt: skip
         self._diagnostics = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
+        self._events = self.create_publisher(ManeuverEvent, MANEUVERS_TOPIC, LATCHED_QOS)
         # Sites first: when a site and an observation are ready in the same wait, the
         # executor takes them in creation order, so the site is known before it is needed.
         self.create_subscription(SensorSite, SENSOR_SITES_TOPIC, self._on_site, LATCHED_QOS)
@@ -397,6 +455,13 @@ class EstimatorNode(Node):
         self._restored = self._store.restore(saved.reference, saved.marks, saved.observations,
                                              saved.closed_boundary)  # fmt: skip
         self._previous.update(saved.priors)
+        for oid in {*saved.history, *saved.cuts}:
+            history = self._history(oid)
+            history.records = saved.history.get(oid, [])
+            history.burns = saved.burns.get(oid, [])
+            history.cut = saved.cuts.get(oid)
+        for oid, cut in saved.cuts.items():  # a kill -9 may have come before the cut's commit
+            self._store.cut(oid, cut)
         self._waiting.extend(saved.pending)
         self.get_logger().info(
             f"restored from {state.path}: {self._restored} observations of "
@@ -547,6 +612,9 @@ class EstimatorNode(Node):
             current = self._previous.get(msg.object_id)
             if current is not None and not current.epoch < prior.epoch:
                 return
+            cut = self._histories.get(msg.object_id, None)
+            if cut is not None and cut.cut is not None and prior.epoch - cut.cut < 0.0:
+                return  # a pre-burn estimate: never a prior after the burn
             self._previous[msg.object_id] = prior
         if self._state is not None:
             self._state.save_prior(msg.object_id, prior)
@@ -579,6 +647,10 @@ class EstimatorNode(Node):
         now = self._now()
         if now is not None:
             self._store.advance_clock(now)  # fixed mode: periods the clock has passed
+        with self._lock:
+            cuts, self._new_cuts = self._new_cuts, []
+        for object_id, epoch in cuts:  # burns the worker detected (already durable)
+            self._store.cut(object_id, epoch)
         windows = self._store.pop_ready()
         emitted = [PendingFit(window, space) for window in windows for space in self._spaces]
         self._unsaved.append((self._store.pop_changes(), emitted))
@@ -632,7 +704,10 @@ class EstimatorNode(Node):
         """Fit one batch, space by space; publish each estimate and forget it durably.
 
         Spaces in the order of ``method`` ("both": hybrid first, so each Cartesian fit
-        starts from the hybrid estimate of its window, as the node always did).
+        starts from the hybrid estimate of its window, as the node always did). In the
+        first space each window's new night is tested for a maneuver first (one fit per
+        object-night, ``_assess``); a window with a detection is fitted restarted
+        (``maneuver_tracking.restart_job``), the others exactly as without the test.
         """
         started = time.perf_counter()
         config = WindowFitConfig(forces=self._forces, mass=self._mass, area=self._area,
@@ -640,24 +715,30 @@ class EstimatorNode(Node):
                                  apriori_scale=float(self._tracking.nights_per_window),
                                  max_prior_age=self._max_prior_age)  # fmt: skip
         for space in self._spaces:
-            part = [(fit, s) for fit, s in zip(batch, sites, strict=True) if fit.space == space]
+            part = [self._restricted(fit, s)
+                    for fit, s in zip(batch, sites, strict=True) if fit.space == space]
             if not part:
                 continue
+            tests = [self._assess(fit, s, config) if space == self._spaces[0] else None
+                     for fit, s in part]  # fmt: skip
             with self._lock:
-                jobs = [WindowJob(fit.window.observations, s,
-                                  self._previous.get(fit.window.object_id), fit.window.epoch)
-                        for fit, s in part]  # fmt: skip
+                jobs = [restart_job(fit.window, s, test) if test is not None and test.detected
+                        else WindowJob(fit.window.observations, s,
+                                       self._previous.get(fit.window.object_id),
+                                       fit.window.epoch)
+                        for (fit, s), test in zip(part, tests, strict=True)]  # fmt: skip
             try:
                 outcomes: list[WindowFitOutcome | str] = list(
                     fit_windows(jobs, space, config, self._fit_workers or 0))
             except Exception as error:  # noqa: BLE001 - never raises, but the node survives
                 outcomes = [self._report_error("worker", "fit_windows", error)] * len(part)
-            for (fit, _), outcome in zip(part, outcomes, strict=True):
-                self._publish_fit(fit, outcome)
+            for (fit, _), outcome, test in zip(part, outcomes, tests, strict=True):
+                burn = test if test is not None and test.detected else None
+                done = self._publish_fit(fit, outcome, burn)
+                if burn is not None:
+                    self._publish_event(fit, outcome, burn, config)
                 if self._state is not None:
-                    with self._lock:
-                        prior = self._previous.get(fit.window.object_id)
-                    self._state.finish_fit(fit, prior)
+                    self._state.finish_fit(fit, **done)
         seconds = time.perf_counter() - started
         with self._lock:
             self._batches += 1
@@ -665,20 +746,107 @@ class EstimatorNode(Node):
             self._last_batch_seconds = seconds
             self._last_fit_seconds = seconds / len(batch)
 
-    def _publish_fit(self, fit: PendingFit, outcome: WindowFitOutcome | str) -> None:
+    def _history(self, object_id: str) -> ObjectHistory:
+        """Return the history of ``object_id`` (new and empty at first); under the lock."""
+        return self._histories.setdefault(object_id, ObjectHistory(self._history_span,
+                                                                   self._history_max))
+
+    def _restricted(self, fit: PendingFit, sites: tuple[Site, ...]
+                    ) -> tuple[PendingFit, tuple[Site, ...]]:  # fmt: skip
+        """``fit`` without the observations before its object's latest burn (worker)."""
+        with self._lock:
+            history = self._histories.get(fit.window.object_id)
+            cut = None if history is None else history.cut
+        window, dropped = restrict(fit.window, cut)
+        return (replace(fit, window=window), sites[dropped:]) if dropped else (fit, sites)
+
+    def _assess(self, fit: PendingFit, sites: tuple[Site, ...],
+                config: WindowFitConfig) -> NightTest | None:
+        """Test the new night of ``fit``'s window for a maneuver (worker thread; counted).
+
+        None when not tested (detection off, no usable prior: ``assessable``) or when the
+        test failed (logged); then the window is fitted as without the test. A detection
+        cuts the object's windows at the night (``ObjectHistory.cut``; the track: by the
+        executor at its next flush, durably with the window's ``finish_fit``).
+        """
+        if not self._detection:
+            return None
+        oid = fit.window.object_id
+        with self._lock:
+            prior = self._previous.get(oid)
+        reason = assessable(fit.window, prior, self._max_prior_age)
+        if reason:
+            with self._lock:
+                self._maneuvers[reason] += 1
+            return None
+        try:
+            test = assess_window(fit.window, sites, prior,
+                                 DetectionConfig(self._false_alarm, config))  # fmt: skip
+        except Exception as error:  # noqa: BLE001 - a failed test leaves the fit as it was
+            with self._lock:
+                self._maneuvers["failed"] += 1
+            self.get_logger().warn(f"{oid}: window {fit.window.sequence} not tested for a "
+                                   f"maneuver: {type(error).__name__}: {error}",
+                                   throttle_duration_sec=ERROR_LOG_PERIOD_S)  # fmt: skip
+            return None
+        with self._lock:
+            self._maneuvers["detected" if test.detected else "clear"] += 1
+            if test.detected:
+                self._history(oid).add_burn(test.assessment.epoch, test.first_post)
+                self._new_cuts.append((oid, test.first_post))
+        return test
+
+    def _publish_event(self, fit: PendingFit, outcome: WindowFitOutcome | str,
+                       test: NightTest, config: WindowFitConfig) -> None:
+        """Estimate the burn ``test`` detected and publish its ManeuverEvent (worker)."""
+        oid = fit.window.object_id
+        burn, note = None, ""
+        if isinstance(outcome, WindowFitOutcome) and outcome.converged:
+            r = outcome.result
+            post = PriorEstimate(r.epoch, r.cartesian, r.covariance_cartesian, r.method)
+            try:
+                burn = estimate_burn(test.prior, post, test.last_pre, test.first_post, config,
+                                     radial_free=self._radial_free)  # fmt: skip
+            except Exception as error:  # noqa: BLE001 - the event is published without it
+                note = f"; burn not estimated: {type(error).__name__}: {error}"
+        else:
+            note = "; burn not estimated: the post-burn fit did not converge"
+        event = maneuver_event(oid, test, burn, fit.window.fit_epoch)
+        if self._closing:
+            return
+        self._events.publish(event)
+        a = test.assessment
+        self.get_logger().warn(
+            f"{oid}: maneuver detected in window {fit.window.sequence} (residual chi2 "
+            f"{a.residual_chi2:.1f} / gate {a.residual_gate:.1f}, elements "
+            f"{a.element_group or 'n/a'}); burn between {test.last_pre.utc_iso()} and "
+            f"{test.first_post.utc_iso()}, dv_ric {np.round(event.dv_ric, 4).tolist()} m/s"
+            f"{note}")  # fmt: skip
+
+    def _publish_fit(self, fit: PendingFit, outcome: WindowFitOutcome | str,
+                     restart: NightTest | None = None) -> dict:
         """Publish the estimate of one fitted window, whatever happens (worker thread).
 
         ``outcome`` is the window's ``fit_windows`` outcome, or the text of an error that
-        stopped its batch. An exception while turning it into a message is reported
-        (``worker_errors``) and published as STATUS_INTERNAL_ERROR with its class and
-        message. Only publishing itself can still raise: ``_forget`` reports that from the
-        future, which is always read.
+        stopped its batch; ``restart`` the detection the window was restarted after. An
+        exception while turning it into a message is reported (``worker_errors``) and
+        published as STATUS_INTERNAL_ERROR with its class and message. Only publishing
+        itself can still raise: ``_forget`` reports that from the future, which is always
+        read. Returns the keyword arguments of ``StateStore.finish_fit`` (what to store).
         """
         window, space = fit.window, fit.space
+        done: dict = {}
         try:
             if isinstance(outcome, str):
                 raise RuntimeError(outcome)
-            estimate, result = self._message(window, space, outcome), outcome.result
+            estimate, result = self._message(window, space, outcome, restart), outcome.result
+            if estimate.converged:
+                record = ElementRecord(result.epoch, result.hybrid, result.covariance_hybrid)
+                with self._lock:
+                    history = self._history(window.object_id)
+                    done = {"record": record, "keep_from": history.add(record)}
+                    verdict, count = history.characterise(), len(history.records)
+                fill_characterisation(estimate, verdict, count)
         except Exception as error:  # noqa: BLE001 - the worker must survive any failure
             text = self._report_error("worker", "_message", error)
             estimate, result = self._failure(window, space, STATUS_INTERNAL_ERROR,
@@ -693,16 +861,27 @@ class EstimatorNode(Node):
                 self._previous[window.object_id] = PriorEstimate(
                     result.epoch, result.cartesian, result.covariance_cartesian,
                     result.method)  # fmt: skip
-        if self._closing:
-            return
-        self._estimates.publish(estimate)
-        log = self.get_logger().info if estimate.converged else self.get_logger().warn
-        log(f"{window.object_id}: window {window.sequence} ({len(window.observations)} obs, "
-            f"from {estimate.initial_guess or 'no start'}, gap {estimate.gap_since_previous:.0f}"
-            f" s): {estimate.message}")
+            elif restart is not None:  # never start a later window from the pre-burn prior
+                self._previous.pop(window.object_id, None)
+            done["prior"] = self._previous.get(window.object_id)
+        if restart is not None:
+            done.update(drop_prior=not estimate.converged, cut=restart.first_post,
+                        burn=restart.assessment.epoch)
+        if not self._closing:
+            self._estimates.publish(estimate)
+            log = self.get_logger().info if estimate.converged else self.get_logger().warn
+            log(f"{window.object_id}: window {window.sequence} ({len(window.observations)} "
+                f"obs, from {estimate.initial_guess or 'no start'}, gap "
+                f"{estimate.gap_since_previous:.0f} s): {estimate.message}")
+        return done
 
-    def _message(self, window: Window, space: str, outcome: WindowFitOutcome) -> OrbitEstimate:
-        """Return the estimate message of ``outcome`` (the fit of ``window`` in ``space``)."""
+    def _message(self, window: Window, space: str, outcome: WindowFitOutcome,
+                 restart: NightTest | None = None) -> OrbitEstimate:
+        """Return the estimate message of ``outcome`` (the fit of ``window`` in ``space``).
+
+        ``restart``: the detection the window was restarted after (its start, and the gap
+        from the pre-burn estimate).
+        """
         if outcome.result is None or outcome.force is None:
             msg = self._failure(window, space, outcome.status, outcome.message)
         else:
@@ -712,6 +891,9 @@ class EstimatorNode(Node):
         msg.initial_guess = outcome.initial_guess
         msg.apriori_weighted = outcome.apriori_weighted
         msg.gap_since_previous = float(outcome.gap)
+        if restart is not None:
+            msg.initial_guess = restart_label(outcome.initial_guess)
+            msg.gap_since_previous = float(restart.first_post - restart.prior.epoch)
         return msg
 
     # --- messages ------------------------------------------------------------------------
@@ -755,6 +937,7 @@ class EstimatorNode(Node):
         msg.iterations = int(result.iterations)
         msg.residual_rms = float(result.rms_rad)
         msg.condition_number = float(result.condition_number)
+        fill_srp(msg, result, force, self._cr, self._area, self._mass)
         return msg
 
     @_guarded()
@@ -790,6 +973,11 @@ class EstimatorNode(Node):
                 "worker_errors": self._worker_errors,
                 "last_rms_rad": self._last_rms,
                 "last_fit_seconds": self._last_fit_seconds,
+                "maneuvers_detected": self._maneuvers["detected"],
+                "maneuver_nights_clear": self._maneuvers["clear"],
+                "maneuver_assessment_failures": self._maneuvers["failed"],
+                "maneuver_not_assessed": sum(self._maneuvers[r] for r in NOT_ASSESSED),
+                **{f"maneuver_not_assessed.{r}": self._maneuvers[r] for r in NOT_ASSESSED},
             }
             message = self._last_message
             failed = self._fits_run > self._fits_converged

@@ -275,7 +275,7 @@ def test_a_version_1_file_is_migrated_to_azel_observations(tmp_path):
     state.commit(tracking.reference, tracking.pop_changes())
     state.close()
     with sqlite3.connect(tmp_path / FILE_NAME) as db:
-        assert db.execute("PRAGMA user_version").fetchone()[0] == SCHEMA_VERSION == 3
+        assert db.execute("PRAGMA user_version").fetchone()[0] == SCHEMA_VERSION == 4
     assert [o for _, o in StateStore(tmp_path).load().observations] == [*old, _radec(1800.0)]
 
 

@@ -10,6 +10,11 @@ The model is rosbag2's own sqlite3 storage: WAL journal, one transaction per bat
 - ``pending``: windows emitted but not yet fitted (one row per window and state space),
   with their observations (they may already be pruned from ``observations``);
 - ``priors``: the latest converged estimate per object (:class:`~.window_fit.PriorEstimate`);
+- ``cuts``: per object, the first post-burn observation of its latest detected maneuver
+  (the track is cut there, :meth:`~.tracking.TrackingStore.cut`; no earlier observation
+  enters a window again); ``burns``: the detection epochs of its maneuvers; ``history``: its
+  converged estimates (epoch, hybrid elements, covariance) for the characterisation,
+  bounded by the node (:mod:`~.maneuver_tracking`);
 - ``meta``: the tracking store's reference epoch and, in fixed-window mode, the index of
   its latest closed boundary (``closed_boundary``; :mod:`~.tracking`).
 
@@ -24,7 +29,9 @@ RA/Dec pair beside az/el. A version-1 file (az/el only) is migrated in place whe
 one transaction: its observations become AZEL, "geometric" (what version 1 meant); its pending
 windows keep their 7-value rows, read the same way. Version 3 stores a pending window's
 estimate epoch (fixed windows: the closing boundary; NULL: its last observation, what
-versions 1 and 2 meant); older files gain the two columns when opened.
+versions 1 and 2 meant); older files gain the two columns when opened. Version 4 adds
+``tracks.restarted`` (0 in older files: no track was cut) and the tables ``cuts``, ``burns``
+and ``history`` (empty in older files: no maneuver detected, no history yet).
 
 Epochs are stored exactly as their TT two-part Julian date (two REAL columns); times within
 the tracking store as its float seconds since the reference, so a restored store compares
@@ -40,7 +47,7 @@ import sqlite3
 import threading
 from collections.abc import Iterable, Iterator, Mapping
 from contextlib import contextmanager
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -48,11 +55,12 @@ import numpy as np
 from geosync_propagator.core.observation import Site
 from geosync_propagator.core.timescales import Epoch
 
+from .characterisation import ElementRecord
 from .tracking import Changes, TrackedObservation, TrackMarks, Window
 from .window_fit import PriorEstimate
 
 #: Version of the layout below (``PRAGMA user_version``); a file with a higher one is refused.
-SCHEMA_VERSION = 3
+SCHEMA_VERSION = 4
 FILE_NAME = "estimator_state.db3"
 #: s, longest a commit waits for a writer outside this store (e.g. an inspection tool holding
 #: the file) before it fails; the node then retries the batch at its next flush.
@@ -73,7 +81,7 @@ CREATE TABLE IF NOT EXISTS observations (
 CREATE INDEX IF NOT EXISTS observations_by_object ON observations (object_id, t);
 CREATE TABLE IF NOT EXISTS tracks (
     object_id TEXT PRIMARY KEY, closed_through REAL, emitted_nights INTEGER NOT NULL,
-    windows INTEGER NOT NULL, horizon REAL);
+    windows INTEGER NOT NULL, horizon REAL, restarted INTEGER NOT NULL DEFAULT 0);
 CREATE TABLE IF NOT EXISTS pending (
     object_id TEXT NOT NULL, sequence INTEGER NOT NULL, space TEXT NOT NULL,
     night_sizes TEXT NOT NULL, observations TEXT NOT NULL, tt1 REAL, tt2 REAL,
@@ -81,6 +89,13 @@ CREATE TABLE IF NOT EXISTS pending (
 CREATE TABLE IF NOT EXISTS priors (
     object_id TEXT PRIMARY KEY, tt1 REAL NOT NULL, tt2 REAL NOT NULL, cartesian TEXT NOT NULL,
     covariance TEXT, method TEXT NOT NULL);
+CREATE TABLE IF NOT EXISTS cuts (object_id TEXT PRIMARY KEY, tt1 REAL NOT NULL, tt2 REAL NOT NULL);
+CREATE TABLE IF NOT EXISTS burns (
+    object_id TEXT NOT NULL, tt1 REAL NOT NULL, tt2 REAL NOT NULL,
+    PRIMARY KEY (object_id, tt1, tt2));
+CREATE TABLE IF NOT EXISTS history (
+    object_id TEXT NOT NULL, tt1 REAL NOT NULL, tt2 REAL NOT NULL, hybrid TEXT NOT NULL,
+    covariance TEXT NOT NULL, PRIMARY KEY (object_id, tt1, tt2));
 """
 #: Version 1 -> 2: the columns version 2 added (their defaults are what version 1 meant).
 _MIGRATE_1_TO_2 = """
@@ -96,6 +111,10 @@ ALTER TABLE observations ADD COLUMN sigma_declination REAL NOT NULL DEFAULT 0;
 _MIGRATE_2_TO_3 = """
 ALTER TABLE pending ADD COLUMN tt1 REAL;
 ALTER TABLE pending ADD COLUMN tt2 REAL;
+"""
+#: Version 3 -> 4: whether a track was cut at a maneuver (the new tables are in ``_SCHEMA``).
+_MIGRATE_3_TO_4 = """
+ALTER TABLE tracks ADD COLUMN restarted INTEGER NOT NULL DEFAULT 0;
 """
 _OBSERVATION_COLUMNS = ("object_id, t, site_id, tt1, tt2, azimuth, elevation, sigma_azimuth, "
                         "sigma_elevation, angle_type, reduction, frame, right_ascension, "
@@ -129,6 +148,9 @@ class SavedState:
     pending: list[PendingFit]
     priors: dict[str, PriorEstimate]
     closed_boundary: int | None = None
+    cuts: dict[str, Epoch] = field(default_factory=dict)
+    burns: dict[str, list[Epoch]] = field(default_factory=dict)
+    history: dict[str, list[ElementRecord]] = field(default_factory=dict)
 
 
 def _finite_or_none(value: float) -> float | None:
@@ -217,7 +239,8 @@ class StateStore:
                 raise StateStoreError(f"cannot use WAL journal mode (got {mode!r})", self.path)
             self._db.execute("PRAGMA synchronous=NORMAL")
             migration = ((_MIGRATE_1_TO_2 if version == 1 else "")
-                         + (_MIGRATE_2_TO_3 if version in (1, 2) else ""))  # fmt: skip
+                         + (_MIGRATE_2_TO_3 if version in (1, 2) else "")
+                         + (_MIGRATE_3_TO_4 if version in (1, 2, 3) else ""))  # fmt: skip
             self._db.executescript(f"BEGIN IMMEDIATE; {migration} {_SCHEMA} "
                                    f"PRAGMA user_version = {SCHEMA_VERSION}; COMMIT;")
             self._keep_settings(dict(settings or {}))
@@ -275,9 +298,10 @@ class StateStore:
                 if math.isfinite(mark.horizon):
                     db.execute("DELETE FROM observations WHERE object_id = ? AND t < ?",
                                (oid, mark.horizon))  # fmt: skip
-                db.execute("INSERT OR REPLACE INTO tracks VALUES (?, ?, ?, ?, ?)",
+                db.execute("INSERT OR REPLACE INTO tracks VALUES (?, ?, ?, ?, ?, ?)",
                            (oid, _finite_or_none(mark.closed_through), mark.emitted_nights,
-                            mark.windows, _finite_or_none(mark.horizon)))  # fmt: skip
+                            mark.windows, _finite_or_none(mark.horizon),
+                            int(mark.restarted)))  # fmt: skip
             db.executemany(
                 "INSERT OR REPLACE INTO pending VALUES (?, ?, ?, ?, ?, ?, ?)",
                 ((p.window.object_id, p.window.sequence, p.space,
@@ -292,14 +316,55 @@ class StateStore:
             self._db.execute("INSERT OR REPLACE INTO sites VALUES (?, ?, ?, ?)",
                              (site_id, site.lat, site.lon, site.h))  # fmt: skip
 
-    def finish_fit(self, done: PendingFit, prior: PriorEstimate | None) -> None:
-        """Forget a fitted window and, if given, store ``prior`` (one transaction)."""
-        window = done.window
-        with self._lock, _transaction(self._db):
-            self._db.execute("DELETE FROM pending WHERE object_id = ? AND sequence = ? AND "
-                             "space = ?", (window.object_id, window.sequence, done.space))
+    def finish_fit(self, done: PendingFit, prior: PriorEstimate | None, *,
+                   drop_prior: bool = False, record: ElementRecord | None = None,
+                   keep_from: Epoch | None = None, cut: Epoch | None = None,
+                   burn: Epoch | None = None) -> None:
+        """Forget a fitted window and write what the fit changed, in one transaction.
+
+        Parameters
+        ----------
+        done : PendingFit
+            The fitted window (deleted from ``pending``).
+        prior : PriorEstimate or None
+            Stored as the object's latest converged estimate, if given.
+        drop_prior : bool
+            Delete the object's stored estimate (a post-burn restart that did not converge:
+            the pre-burn estimate must never start a later window).
+        record : ElementRecord or None
+            Added to the object's history (replacing one at the same epoch).
+        keep_from : Epoch or None
+            History records and burns of the object before it are deleted (the bound).
+        cut, burn : Epoch or None
+            A detected maneuver: the track's cut (first post-burn observation) and the
+            detection epoch.
+
+        """
+        oid = done.window.object_id
+        db = self._db
+        with self._lock, _transaction(db):
+            db.execute("DELETE FROM pending WHERE object_id = ? AND sequence = ? AND "
+                       "space = ?", (oid, done.window.sequence, done.space))
+            if drop_prior:
+                db.execute("DELETE FROM priors WHERE object_id = ?", (oid,))
             if prior is not None:
-                self._write_prior(window.object_id, prior)
+                self._write_prior(oid, prior)
+            if cut is not None:
+                db.execute("INSERT OR REPLACE INTO cuts VALUES (?, ?, ?)", (oid, *cut.tt_jd()))
+            if burn is not None:
+                db.execute("INSERT OR REPLACE INTO burns VALUES (?, ?, ?)",
+                           (oid, *burn.tt_jd()))  # fmt: skip
+            if record is not None:
+                db.execute("INSERT OR REPLACE INTO history VALUES (?, ?, ?, ?, ?)",
+                           (oid, *record.epoch.tt_jd(),
+                            json.dumps(np.asarray(record.hybrid, float).tolist()),
+                            json.dumps(np.asarray(record.covariance, float).ravel().tolist())))
+            if keep_from is not None:
+                # the same IEEE sum as the kept record's own: that record is not deleted
+                oldest = sum(keep_from.tt_jd())
+                for table in ("history", "burns"):
+                    db.execute(f"DELETE FROM {table} WHERE object_id = ? AND tt1 + tt2 < ?",
+                               (oid, oldest))  # fmt: skip
 
     def save_prior(self, object_id: str, prior: PriorEstimate) -> None:
         """Write (or replace) the latest converged estimate of ``object_id``."""
@@ -325,8 +390,8 @@ class StateStore:
             sites = {sid: Site(lat, lon, h, sid)
                      for sid, lat, lon, h in db.execute("SELECT * FROM sites")}
             marks = {oid: TrackMarks(_or_minus_inf(closed), emitted, windows,
-                                     _or_minus_inf(horizon))
-                     for oid, closed, emitted, windows, horizon
+                                     _or_minus_inf(horizon), bool(restarted))
+                     for oid, closed, emitted, windows, horizon, restarted
                      in db.execute("SELECT * FROM tracks")}  # fmt: skip
             observations = [(t, _observation(oid, row)) for oid, t, *row in db.execute(
                 f"SELECT {_OBSERVATION_COLUMNS} FROM observations ORDER BY id")]
@@ -342,9 +407,20 @@ class StateStore:
                                    None if cov is None
                                    else np.reshape(json.loads(cov), (6, 6)), method)
                 for oid, tt1, tt2, state, cov, method in db.execute("SELECT * FROM priors")}
+            cuts = {oid: Epoch.from_tt_jd(tt1, tt2)
+                    for oid, tt1, tt2 in db.execute("SELECT * FROM cuts")}
+            burns: dict[str, list[Epoch]] = {}
+            for oid, tt1, tt2 in db.execute("SELECT * FROM burns ORDER BY tt1 + tt2"):
+                burns.setdefault(oid, []).append(Epoch.from_tt_jd(tt1, tt2))
+            history: dict[str, list[ElementRecord]] = {}
+            for oid, tt1, tt2, hybrid, cov in db.execute(
+                    "SELECT * FROM history ORDER BY tt1 + tt2"):  # fmt: skip
+                history.setdefault(oid, []).append(ElementRecord(
+                    Epoch.from_tt_jd(tt1, tt2), np.array(json.loads(hybrid)),
+                    np.reshape(json.loads(cov), (6, 6))))  # fmt: skip
         boundary = meta.get("closed_boundary")
         return SavedState(reference, sites, marks, observations, pending, priors,
-                          None if boundary is None else int(boundary))
+                          None if boundary is None else int(boundary), cuts, burns, history)
 
     def close(self) -> None:
         """Close the connection and release the file (everything committed is durable)."""

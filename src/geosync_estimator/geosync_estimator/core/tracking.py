@@ -414,6 +414,31 @@ class TrackingStore:
         self.retained += count
         return count
 
+    def cut(self, object_id: str, epoch: Epoch) -> int:
+        """Forget the observations of ``object_id`` before ``epoch`` for good (a maneuver).
+
+        The estimator cuts an object's track at the first observation after a detected
+        burn, so that no later window mixes pre- and post-burn observations. Later arrivals
+        before ``epoch`` are refused as ``before_retained_history``; the nights dropped no
+        longer count as emitted. Silence mode: windows after the cut may hold fewer than
+        ``nights_per_window`` nights (the post-burn ones, ``TrackMarks.restarted``); fixed
+        mode: the next boundaries' windows simply hold no earlier observation. Idempotent
+        (a restart applies the saved cut again). Returns the observations dropped.
+        """
+        track = self._tracks.get(object_id)
+        if track is None or self.reference is None:
+            return 0
+        t = epoch - self.reference
+        index = bisect.bisect_left(track.times, t)
+        nights = track.night_count()
+        track.drop_before(index)
+        self.retained -= index
+        emitted = max(track.marks.emitted_nights - (nights - track.night_count()), 0)
+        if index or track.marks.horizon < t or not track.marks.restarted:
+            self._mark(object_id, track, emitted_nights=emitted,
+                       horizon=max(track.marks.horizon, t), restarted=True)
+        return index
+
     # --- output --------------------------------------------------------------------------
     def pop_ready(self) -> list[Window]:
         """Return the windows that became ready since the last call (oldest first)."""
@@ -462,9 +487,9 @@ class TrackingStore:
         while emitted < closed:
             last = emitted  # index of the night that just closed
             emitted += 1
-            if last + 1 < n:
+            if last + 1 < n and not track.marks.restarted:
                 continue
-            bounds = [track.night_bounds(k) for k in range(last + 1 - n, last + 1)]
+            bounds = [track.night_bounds(k) for k in range(max(last + 1 - n, 0), last + 1)]
             windows += 1
             self._ready.append(Window(
                 object_id, tuple(track.items[bounds[0][0]:bounds[-1][1]]),

@@ -121,6 +121,9 @@ class TrackMarks:
     horizon : float
         s since the reference; observations before it were pruned and later arrivals
         there are refused as ``before_retained_history`` (-inf: nothing pruned).
+    restarted : bool
+        The track was cut at a detected maneuver (``TrackingStore.cut``): silence mode, a
+        window may then hold fewer than ``nights_per_window`` nights (the post-burn ones).
 
     """
 
@@ -128,6 +131,7 @@ class TrackMarks:
     emitted_nights: int = 0
     windows: int = 0
     horizon: float = -math.inf
+    restarted: bool = False
 
 
 @dataclass(frozen=True)

@@ -80,6 +80,17 @@ def fit_window(observations: Sequence[TrackedObservation], sites: Sequence[Site]
     return fit_windows([WindowJob(tuple(observations), tuple(sites), prior)], space, config)[0]
 
 
+def observations_of(observations: Sequence[TrackedObservation],
+                    sites: Sequence[Site]) -> Observations:
+    """Return the fit's ``Observations`` of tracked ones (non-empty) seen from ``sites``."""
+    angle_1, angle_2, sigma_1, sigma_2 = zip(*(o.angles for o in observations), strict=True)
+    return Observations.build(
+        [o.epoch for o in observations], angle_1, angle_2, sigma_1, sigma_2, list(sites),
+        angle_types=[o.angle_type for o in observations],
+        frames=[o.frame for o in observations],
+        reductions=[o.reduction for o in observations])  # fmt: skip
+
+
 @dataclass(frozen=True)
 class WindowJob:
     """One window to fit (:func:`fit_windows`).
@@ -228,13 +239,7 @@ class _Attempt:
         self.epoch = _estimate_epoch(self.job)
         if self.job.prior is not None:
             self.gap = prior_gap(self.job.prior, observations)
-        angle_1, angle_2, sigma_1, sigma_2 = zip(*(o.angles for o in observations),
-                                                 strict=True)
-        self.observations = Observations.build(
-            [o.epoch for o in observations], angle_1, angle_2, sigma_1, sigma_2,
-            list(self.job.sites), angle_types=[o.angle_type for o in observations],
-            frames=[o.frame for o in observations],
-            reductions=[o.reduction for o in observations])  # fmt: skip
+        self.observations = observations_of(observations, self.job.sites)
 
     def cache_sizes(self, config: WindowFitConfig) -> tuple[int, int]:
         """Force-model stage times of the window (at the fit's step) and of the gap."""

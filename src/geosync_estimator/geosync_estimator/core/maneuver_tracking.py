@@ -1,0 +1,224 @@
+"""Maneuvers in the estimator's window stream: which nights are tested, the restart, history.
+
+The decision logic the estimator node runs around :mod:`~.maneuver_detection` (pure, no ROS):
+
+* **Which windows are tested** (:func:`assessable`). A window's new night (its last one) is
+  tested against the object's previous converged estimate (the prior) when there is one,
+  with a covariance, older than the night's first observation and no older than
+  ``max_prior_age``; else the window is not assessed (the reason is counted) and fitted as
+  always.
+* **The test** (:func:`assess_window`): ``assess_night`` of the new night alone.
+* **The restart** after a detection (:func:`restrict`, :func:`restart_job`). The window is
+  cut at the new night's first observation (``first_post``): the window fitted holds the
+  post-burn observations only, started from the night's own fit (``ManeuverAssessment.
+  post_fit``, which used no a priori) as a start without covariance, or from the circular
+  GEO IOD when that fit did not converge; never with the pre-burn prior as a priori. The
+  node cuts the object's track there too (``TrackingStore.cut``, durable), so every later
+  window holds post-burn observations only. The burn lies between ``last_pre`` (the last
+  observation before the new night: the window's previous night, else the prior's epoch)
+  and ``first_post``.
+* **History** (:class:`ObjectHistory`): each object's converged estimates (hybrid elements
+  and covariance, :class:`~.characterisation.ElementRecord`) and detected burns over the
+  last ``span`` seconds (at most ``max_records`` estimates), the input of
+  ``characterisation.characterise``.
+
+Time: epochs are :class:`Epoch`; durations SI seconds; states GCRF (m, m/s).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field, replace
+
+from geosync_propagator.core.observation import Site
+from geosync_propagator.core.timescales import Epoch
+
+from .batch import STATUS_OK
+from .characterisation import Characterisation, ElementRecord, characterise
+from .maneuver_detection import DetectionConfig, ManeuverAssessment, assess_night
+from .tracking_records import Window
+from .window_batch import WindowJob, observations_of
+from .window_fit import START_IOD, PriorEstimate
+
+__all__ = [
+    "NOT_ASSESSED",
+    "START_POST_BURN",
+    "NightTest",
+    "ObjectHistory",
+    "assessable",
+    "restart_job",
+    "restart_label",
+    "restrict",
+    "assess_window",
+]
+
+#: Why a window is not assessed (``assessable``), the keys of the node's counters.
+NO_PRIOR = "no_prior"
+NO_COVARIANCE = "prior_without_covariance"
+NOT_OLDER = "prior_not_older_than_night"
+TOO_OLD = "prior_too_old"
+EMPTY_NIGHT = "empty_night"
+NOT_ASSESSED = (NO_PRIOR, NO_COVARIANCE, NOT_OLDER, TOO_OLD, EMPTY_NIGHT)
+#: ``OrbitEstimate.initial_guess`` of a window restarted after a detected burn.
+START_POST_BURN = "post-burn restart"
+#: s, history records closer than this share an epoch (the two spaces of one window).
+SAME_EPOCH_S = 1e-6
+
+
+def _night_start(window: Window) -> int:
+    """Index of the first observation of the window's last night."""
+    return len(window.observations) - window.night_sizes[-1]
+
+
+def assessable(window: Window, prior: PriorEstimate | None, max_prior_age: float) -> str:
+    """Return why ``window``'s new night is not tested against ``prior`` ("" if it is).
+
+    ``max_prior_age`` [s]: the window fit's bound on the gap (``WindowFitConfig``).
+    """
+    if prior is None:
+        return NO_PRIOR
+    if prior.covariance is None:
+        return NO_COVARIANCE
+    if not window.night_sizes[-1]:
+        return EMPTY_NIGHT
+    gap = window.observations[_night_start(window)].epoch - prior.epoch
+    if not gap > 0.0:
+        return NOT_OLDER
+    if gap > max_prior_age:
+        return TOO_OLD
+    return ""
+
+
+@dataclass(frozen=True)
+class NightTest:
+    """One window's new night tested against the prior (:func:`assess_window`).
+
+    Attributes
+    ----------
+    assessment : ManeuverAssessment
+        What ``assess_night`` found.
+    prior : PriorEstimate
+        The pre-burn estimate tested against.
+    last_pre, first_post : Epoch
+        The last observation before the night (the prior's epoch if the window has none)
+        and the night's first: a burn lies between them.
+
+    """
+
+    assessment: ManeuverAssessment
+    prior: PriorEstimate
+    last_pre: Epoch
+    first_post: Epoch
+
+    @property
+    def detected(self) -> bool:
+        """A gate was exceeded."""
+        return self.assessment.detected
+
+
+def assess_window(window: Window, sites: Sequence[Site], prior: PriorEstimate,
+               config: DetectionConfig) -> NightTest:
+    """Test the new night of ``window`` (``assessable`` said yes) against ``prior``.
+
+    ``sites`` are the sites of ``window.observations``, in order. Raises what
+    ``assess_night`` raises (a prior that is not a bound orbit, a night too short).
+    """
+    k = _night_start(window)
+    night = window.observations[k:]
+    assessment = assess_night(prior, observations_of(night, sites[k:]), config)
+    last_pre = window.observations[k - 1].epoch if k else prior.epoch
+    return NightTest(assessment, prior, last_pre, night[0].epoch)
+
+
+def restrict(window: Window, cut: Epoch | None) -> tuple[Window, int]:
+    """Return ``window`` without its observations before ``cut`` and how many were dropped.
+
+    ``night_sizes`` lose their leading nights (or part of the first kept one); the window
+    keeps its sequence and epoch. None, or nothing before ``cut``: ``window`` itself.
+    """
+    if cut is None:
+        return window, 0
+    drop = sum(1 for o in window.observations if o.epoch - cut < 0.0)
+    if not drop:
+        return window, 0
+    sizes, left = [], drop
+    for size in window.night_sizes:
+        taken = min(size, left)
+        left -= taken
+        if size - taken or sizes:
+            sizes.append(size - taken)
+    return replace(window, observations=window.observations[drop:],
+                   night_sizes=tuple(sizes)), drop  # fmt: skip
+
+
+def restart_job(window: Window, sites: Sequence[Site], test: NightTest) -> WindowJob:
+    """Return the fit of ``window`` after a detection: post-burn observations, no a priori.
+
+    ``window`` and ``sites`` are already restricted to the post-burn observations
+    (:func:`restrict` at ``test.first_post``). Start: the night's own converged fit as a
+    state without covariance (so never an a priori), else none (the circular GEO IOD).
+    """
+    post = test.assessment.post_fit
+    start = (PriorEstimate(post.epoch, post.cartesian, None, post.method)
+             if post is not None and post.status == STATUS_OK else None)  # fmt: skip
+    return WindowJob(window.observations, tuple(sites), start, window.epoch)
+
+
+def restart_label(initial_guess: str) -> str:
+    """``OrbitEstimate.initial_guess`` of a restarted window fitted from ``initial_guess``."""
+    source = "the circular GEO IOD" if initial_guess == START_IOD else "the night's own fit"
+    return f"{START_POST_BURN} from {source}" if initial_guess else ""
+
+
+@dataclass
+class ObjectHistory:
+    """One object's converged estimates and detected burns, bounded (module docstring).
+
+    Attributes
+    ----------
+    span : float
+        [s] Records and burns older than the newest record by more are forgotten.
+    max_records : int
+        Most records kept (the newest).
+    records : list of ElementRecord
+        Time-ordered, distinct epochs.
+    burns : list of Epoch
+        Detection epochs, time-ordered.
+    cut : Epoch or None
+        First post-burn observation of the latest burn (the track's cut).
+
+    """
+
+    span: float
+    max_records: int
+    records: list[ElementRecord] = field(default_factory=list)
+    burns: list[Epoch] = field(default_factory=list)
+    cut: Epoch | None = None
+
+    def __post_init__(self) -> None:
+        if not self.span > 0.0:
+            raise ValueError(f"span must be > 0 s: {self.span!r}")
+        if self.max_records < 1:
+            raise ValueError(f"max_records must be >= 1: {self.max_records!r}")
+
+    def add_burn(self, detected: Epoch, cut: Epoch) -> None:
+        """Record a burn detected at ``detected`` and the track's cut at ``cut``."""
+        self.burns = sorted([*self.burns, detected], key=lambda e: e - detected)
+        self.cut = cut
+
+    def add(self, record: ElementRecord) -> Epoch:
+        """Add a converged estimate (replacing one at its epoch); return the oldest kept.
+
+        Records and burns before the returned epoch are forgotten (the bound).
+        """
+        kept = [r for r in self.records if abs(r.epoch - record.epoch) >= SAME_EPOCH_S]
+        kept = sorted([*kept, record], key=lambda r: r.epoch - record.epoch)
+        newest = kept[-1].epoch
+        kept = [r for r in kept if newest - r.epoch <= self.span][-self.max_records:]
+        self.records = kept
+        self.burns = [b for b in self.burns if not b - kept[0].epoch < 0.0]
+        return kept[0].epoch
+
+    def characterise(self) -> Characterisation:
+        """``characterisation.characterise`` of the records and the burns (not empty)."""
+        return characterise(self.records, len(self.burns))

@@ -52,3 +52,9 @@ float64 runner_up_statistic
 
 # Catalogue objects that passed the angular pre-gate and had d2 evaluated.
 uint32 candidates
+
+# True when the tracklet was ASSIGNED only by the re-acquisition pass: against catalogued
+# objects that no tracklet of the batch matched, with the predicted covariance widened by a
+# maneuver hypothesis (an impulsive delta-v since the estimate's epoch); statistic and gate
+# are then those of the widened covariance. The estimator tests such a night for a burn.
+bool maneuver_hypothesis

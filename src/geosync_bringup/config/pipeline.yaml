@@ -1,5 +1,6 @@
 # Parameters of the whole geosync pipeline, one section per node:
-#   source (sim_sensor_node OR bag_player_node) -> estimator_node -> propagator_node
+#   source (sim_sensor_node OR bag_player_node) -> [association_node] -> estimator_node
+#   -> propagator_node
 # Used by `geosync pipeline [--params THIS.yaml]`, `geosync demo` and
 # `ros2 launch geosync_sim_sensor pipeline.launch.py params_file:=THIS.yaml`; every node is
 # given the whole file and takes its own section. Sections are keyed "/**/<node name>" so
@@ -94,6 +95,23 @@
     max_pending_fits: 2048      # most windows in flight: the largest batch fitted in lock-step; more ready windows wait (windows_waiting, fit_queue_full in /diagnostics) (default 2048)
     max_prior_age: 2592000.0    # s, an older previous estimate is not used as start or a priori; the IOD is (default 2592000.0 = 30 days)
     state_dir: ""               # directory of the durable state (SQLite, WAL), restored at start-up; "" = memory only (default "")
+    eop_file: ""                # IERS finals2000A file replacing the shipped EOP table; "" = astropy-iers-data's (default "")
+
+# ---- data association (`geosync pipeline --associate`, or an unlabelled scenario) --------
+# Identifies the source's unlabelled tracklets (remapped onto `detections`) against the
+# catalogue (latched orbit_estimates: a --catalogue and the estimators' own fits) and
+# forwards the assigned ones, relabelled, on `tracklets` to the estimator(s). The same
+# parameters as geosync_estimator's config/association.yaml.
+/**/association:
+  ros__parameters:
+    gate_probability: 0.999     # chi-square gate quantile on d2 (4 dof: two angles, two rates); 0.999 -> d2 <= 18.47, [1e-6, 1 - 1e-12] (default 0.999)
+    ambiguity_margin: 9.2103    # d2 units: an assignment whose best alternative costs less than this more is AMBIGUOUS; 2 ln 100, [0, 1e6] (default 9.2103)
+    prediction_step: 600.0      # s, catalogue prediction grid step (cubic Hermite between nodes), [1, 3600] (default 600.0)
+    propagation_step: 1200.0    # s, RK5 step of the catalogue propagation (with STMs), [1, 3600] (default 1200.0)
+    forces: "twobody,gravity4x4,sun,moon,srp"  # catalogue prediction force model (default as shown)
+    scan_latency: 600.0         # s of data time: a tracklet is associated once its site's newest observation is this far past its last one, [0, 86400] (default 600.0)
+    idle_flush: 5.0             # s of wall time without a new tracklet after which every waiting tracklet is associated (end of night / replay), [0.01, 3600] (default 5.0)
+    diagnostics_period: 0.5     # s, /diagnostics period, [0.01, 3600] (default 1.0; 0.5 here so the end of a run is seen sooner)
     eop_file: ""                # IERS finals2000A file replacing the shipped EOP table; "" = astropy-iers-data's (default "")
 
 # ---- ephemeris service -----------------------------------------------------------------

@@ -1,20 +1,39 @@
-"""``geosync pipeline``: sensor (or bag) -> estimator -> propagator as child processes.
+"""``geosync pipeline``: sensor (or bag) -> [association] -> estimator -> propagator.
 
 ``geosync pipeline [--params FILE.yaml] [--bag DIR | --scenario FILE.yaml] [--rate R]
-[--out DIR] [--shards N] [--keep-running]`` starts the source (``sim_sensor_node``, or
-``bag_player_node`` with ``--bag``), ``estimator_node`` (``--shards`` of them) and
-``propagator_node``, each with the same parameters file (default ``config/pipeline.yaml``:
-one section per node), and supervises them from a small rclpy node in this process
-(:class:`Supervisor`). When the source has published everything and exited, and the
-estimators' ``/diagnostics`` counters have settled, it calls every estimator's
-``close_nights`` so the last night is fitted too, waits for the fits, prints them and, with
-``--out``, writes ``DIR/estimates.csv`` and the nodes' logs ``DIR/logs/<node>.log``. With
-``--keep-running`` the estimator(s) and the propagator then stay up (``predict_ephemeris``
-served) until Ctrl-C.
+[--out DIR] [--shards N] [--associate] [--catalogue FILE] [--keep-running]`` starts the
+source (``sim_sensor_node``, or ``bag_player_node`` with ``--bag``), ``estimator_node``
+(``--shards`` of them), ``propagator_node`` and, with association, ``association_node``,
+each with the same parameters file (default ``config/pipeline.yaml``: one section per node),
+and supervises them from a small rclpy node in this process (:class:`Supervisor`). When the
+source has published everything and exited, and the ``/diagnostics`` counters have settled,
+it calls every estimator's ``close_nights`` so the last night is fitted too, waits for the
+fits, prints them and, with ``--out``, writes ``DIR/estimates.csv``, ``DIR/maneuvers.csv``
+(every ``ManeuverEvent`` heard on ``maneuvers``), ``DIR/associations.csv`` (each tracklet's
+last ``Association`` decision; header only without association) and the nodes' logs
+``DIR/logs/<node>.log`` (formats: :mod:`.pipeline_outputs`). With ``--keep-running`` the
+estimator(s) and the propagator then stay up (``predict_ephemeris`` served) until Ctrl-C.
 
 Several estimator shards run in namespaces ``/shard<k>`` with their topics remapped back to
 the shared ones, so each has its own ``close_nights`` service and diagnostics name while the
 ``/**/estimator`` section of the parameters file still applies.
+
+Association (``--associate``; automatic for a scenario whose ``detections.labelled`` is
+false; a bag is not opened to find out, so a bag of unlabelled tracklets needs the flag —
+without it the estimators count its observations ``unidentified`` and the command hints at
+the flag): the source's ``tracklets`` are remapped onto ``detections``, which one
+``association_node`` (serving every shard) reads; the tracklets it assigns reach the
+estimators on ``tracklets`` with their object ids. It correlates against the latched
+``orbit_estimates``: the estimators' own fits and a ``--catalogue``.
+
+Catalogue (``--catalogue FILE``, an ``estimates.csv`` of an earlier ``--out``): each object's
+newest converged estimate in it is published by the supervisor, latched, on
+``orbit_estimates`` before anything starts; the association node correlates with it and the
+estimators take it as the previous estimate (start and a priori of the object's next
+window, within their ``max_prior_age``). The source starts only once every estimator
+reports and, with association, the association node holds the whole catalogue and the
+estimators' ``tracklets`` subscriptions are discovered. (An estimator's ``state_dir``
+restores its priors but publishes no estimate, so it could not serve the association node.)
 
 Counting end to end: the source reports on ``/diagnostics`` how many observations it had to
 publish and published (``observations_total``, ``observations_published`` of
@@ -23,14 +42,20 @@ observations inside ``Tracklet`` messages alike, so a bag of singles, of trackle
 is counted exactly), every estimator how many it received (alone or in tracklets); after the
 source has exited the supervisor waits until every shard received every observation (each
 shard sees all of them and skips the other shards' objects), or until the counts stop moving
-for ``STALL_S``. Exit codes of the command:
+for ``STALL_S``. With association "every observation" means: every tracklet received and
+decided by the association node (assigned, new, ambiguous, rejected, failed, or pending
+without any catalogue), every assigned tracklet received by every estimator, and every
+estimator's observations = the source's single observations + those of the assigned
+tracklets; the rest are the held or rejected tracklets' (:mod:`.pipeline_accounting`).
+Exit codes of the command:
 
-* 0 — every observation received by every estimator, and every object fitted has a
-  converged latest estimate;
+* 0 — every observation received by every estimator (or accounted for by the association
+  node), and every object fitted has a converged latest estimate;
 * 2 — the graph could not run (bad arguments, a node refused its parameters, died or timed
   out);
 * :data:`EXIT_LOST` (3) — observations lost: a shard received fewer (or more) than the source
-  had to publish, or the source's readers did not acknowledge everything;
+  had to publish, or the source's readers did not acknowledge everything; with association,
+  any of the equations above failed;
 * :data:`EXIT_NO_ESTIMATE` (4) — nothing lost, but no estimate at all, or an object whose
   latest estimate did not converge;
 * 128 + signal number — stopped by SIGINT (130), SIGTERM (143) or SIGHUP (129): the nodes
@@ -47,7 +72,6 @@ the same graph in a full ROS 2 install (without the supervision).
 from __future__ import annotations
 
 import argparse
-import csv
 import json
 import math
 import os
@@ -55,16 +79,32 @@ import signal
 import subprocess
 import sys
 import time
-from collections.abc import Callable, Iterator, Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any
 
+from geosync_bringup.pipeline_accounting import Account, AssociationAccount
+from geosync_bringup.pipeline_outputs import (
+    ARCSEC,
+    decision_counts,
+    describe,
+    describe_maneuver,
+    read_catalogue,
+    write_associations,
+    write_estimates,
+    write_maneuvers,
+)
+from geosync_bringup.pipeline_supervisor import FitRecord, PipelineError, Supervisor
 from geosync_propagator.graph import NodeProcess, node_command
 
+__all__ = ["ARCSEC", "EXIT_ERROR", "EXIT_LOST", "EXIT_NO_ESTIMATE", "Account",
+           "GraphSpec", "Pipeline", "PipelineError", "Stopped", "Supervisor", "config_file",
+           "describe", "graph_commands", "ros_context", "run_pipeline", "shutdown",
+           "stop_signals", "write_estimates"]
+
 PACKAGE = "geosync_bringup"
-ESTIMATOR_STATUS_SUFFIX = ": orbit estimation"
 EXIT_ERROR = 2
 EXIT_LOST = 3
 EXIT_NO_ESTIMATE = 4
@@ -73,14 +113,6 @@ STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 #: s (wall), the estimators' received counts may stay unchanged this long, short of the
 #: source's total, before the missing observations are declared lost.
 STALL_S = 30.0
-#: Estimator diagnostics whose sum is the observations received, where the estimator does
-#: not report ``received`` itself (every observation lands in exactly one of them).
-RECEIVED_PARTS = ("accepted", "rejected", "skipped_other_shard", "held_for_unknown_site",
-                  "unidentified")
-
-
-class PipelineError(ValueError):
-    """The graph could not run (a node refused its parameters, died, or timed out)."""
 
 
 class Stopped(Exception):  # noqa: N818 - it is not an error: a stop request
@@ -146,8 +178,12 @@ class GraphSpec:
     scenario: Path | None = None
     rate: float | None = None
     shards: int = 1
-    #: extra ``-p`` parameters per role ("source", "estimator", "propagator")
+    #: extra ``-p`` parameters per role ("source", "estimator", "propagator", "association")
     overrides: dict[str, dict[str, object]] = field(default_factory=dict)
+    #: start association_node between the source's tracklets and the estimators
+    associate: bool = False
+    #: an earlier run's estimates.csv, published latched as the catalogue
+    catalogue: Path | None = None
 
 
 def estimator_namespaces(shards: int) -> list[str]:
@@ -186,41 +222,24 @@ def graph_commands(spec: GraphSpec) -> dict[str, list[str]]:
         if not (math.isfinite(spec.rate) and spec.rate >= 0.0):
             raise ValueError(f"--rate must be >= 0 (0 = as fast as possible), got {spec.rate}")
         source["rate"] = float(spec.rate)
-    if spec.shards > 1:
+    remaps = []
+    if spec.associate:
+        from geosync_estimator.association_node import DETECTIONS_TOPIC
+        from geosync_propagator.ros_common import TRACKLETS_TOPIC
+
+        commands["association"] = node_command(
+            "association_node", spec.overrides.get("association"), spec.params_file)
+        # The source's tracklets are detections to identify; its only reader of them is the
+        # association node (the estimators are known to be up: Pipeline.start_source).
+        remaps = [f"{TRACKLETS_TOPIC}:={DETECTIONS_TOPIC}"]
+        source["wait_for_subscribers"] = 1
+    elif spec.shards > 1:
         # Every shard subscribes to every observation: the source must wait for all of them,
         # or a shard that matches late misses the start of a volatile stream.
         source["wait_for_subscribers"] = spec.shards
     source.update(spec.overrides.get("source", {}))
-    commands["source"] = node_command(executable, source, spec.params_file)
+    commands["source"] = node_command(executable, source, spec.params_file, remaps)
     return commands
-
-
-@dataclass
-class Account:
-    """End-to-end count of one run's observations (``Pipeline.account``)."""
-
-    total: int  #: observations the source had to publish (the bag's, the scenario's)
-    published: int  #: observations it published
-    acknowledged: bool  #: every reader acknowledged every published message
-    received: dict[str, int]  #: observations each estimator received, by name
-
-    @property
-    def lost(self) -> bool:
-        """True if any estimator did not receive exactly ``total`` observations."""
-        return not self.acknowledged or any(n != self.total for n in self.received.values())
-
-    def describe(self) -> str:
-        """One line: the counts, and LOST with the shortfall if observations were lost."""
-        received = ", ".join(f"{name or '/estimator'} {n}"
-                             for name, n in sorted(self.received.items()))
-        line = (f"observations: {self.total} to publish, {self.published} published, "
-                f"received by {received}")
-        if not self.lost:
-            return line + "; none lost"
-        missing = max((self.total - n for n in self.received.values()), default=self.total)
-        return line + (f"; LOST {missing}" if missing else "; MISMATCH") + (
-            "" if self.acknowledged else " (the source's readers did not acknowledge "
-                                         "everything)")
 
 
 def unconverged_objects(records: list[FitRecord]) -> list[str]:
@@ -231,115 +250,6 @@ def unconverged_objects(records: list[FitRecord]) -> list[str]:
     return sorted({key[0] for key, msg in latest.items() if not msg.converged})
 
 
-@dataclass
-class FitRecord:
-    """One ``OrbitEstimate`` as received, with the wall time it arrived."""
-
-    message: Any
-    received: float
-
-
-class Supervisor:
-    """An rclpy node in this process that watches the graph and talks to its services.
-
-    Subscribes to ``orbit_estimates`` (latched) and ``/diagnostics``; clients of every
-    estimator's ``close_nights`` and of ``predict_ephemeris``. ``context`` is an initialised
-    rclpy context.
-    """
-
-    def __init__(self, context: Any, namespaces: list[str]) -> None:
-        import rclpy
-        from diagnostic_msgs.msg import DiagnosticArray
-        from rclpy.executors import SingleThreadedExecutor
-        from std_srvs.srv import Trigger
-
-        from geosync_msgs.msg import OrbitEstimate
-        from geosync_msgs.srv import PredictEphemeris
-        from geosync_propagator.propagator_node import PREDICT_SERVICE
-        from geosync_propagator.ros_common import LATCHED_QOS, ORBIT_ESTIMATES_TOPIC
-        from geosync_sim_sensor.timed_playback import PLAYBACK_STATUS_SUFFIX
-
-        self.node = rclpy.create_node("geosync_supervisor", context=context)
-        self.executor = SingleThreadedExecutor(context=context)
-        self.executor.add_node(self.node)
-        self.estimates: list[FitRecord] = []
-        #: latest estimator diagnostics by estimator name: (wall time, {key: value})
-        self.diagnostics: dict[str, tuple[float, dict[str, str]]] = {}
-        #: latest playback report by source node name: (wall time, {key: value})
-        self.playback: dict[str, tuple[float, dict[str, str]]] = {}
-        self._playback_suffix = PLAYBACK_STATUS_SUFFIX
-        self.node.create_subscription(OrbitEstimate, ORBIT_ESTIMATES_TOPIC, self._on_estimate,
-                                      LATCHED_QOS)
-        self.node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diagnostics,
-                                      10)
-        self.close_clients = {ns: self.node.create_client(Trigger, f"{ns}/close_nights"
-                                                          if ns else "close_nights")
-                              for ns in namespaces}
-        self.predict_client = self.node.create_client(PredictEphemeris, PREDICT_SERVICE)
-        self._trigger = Trigger
-        self._predict_type = PredictEphemeris
-
-    def _on_estimate(self, msg: Any) -> None:
-        self.estimates.append(FitRecord(msg, time.monotonic()))
-
-    def _on_diagnostics(self, msg: Any) -> None:
-        for status in msg.status:
-            for suffix, reports in ((ESTIMATOR_STATUS_SUFFIX, self.diagnostics),
-                                    (self._playback_suffix, self.playback)):
-                if status.name.endswith(suffix):
-                    reports[status.name[:-len(suffix)]] = (
-                        time.monotonic(), {kv.key: kv.value for kv in status.values})
-
-    def spin_until(self, done: Callable[[], bool], timeout_s: float,
-                   check: Callable[[], None] = lambda: None) -> bool:
-        """Spin until ``done()`` or the deadline; ``check()`` may raise to abort."""
-        deadline = time.monotonic() + timeout_s
-        while not done():
-            if time.monotonic() > deadline:
-                return False
-            check()
-            self.executor.spin_once(timeout_sec=0.05)
-        return True
-
-    def received(self) -> dict[str, int]:
-        """Observations each estimator received (its ``received``, else ``RECEIVED_PARTS``)."""
-        return {name: int(values["received"]) if "received" in values
-                else sum(int(values.get(k, 0)) for k in RECEIVED_PARTS)
-                for name, (_, values) in self.diagnostics.items()}
-
-    def call(self, client: Any, request: Any, timeout_s: float) -> tuple[Any, float]:
-        """Call a service; return (response, latency in s) or raise PipelineError."""
-        if not client.wait_for_service(timeout_sec=timeout_s):
-            raise PipelineError(f"service {client.srv_name} is not available")
-        started = time.perf_counter()
-        future = client.call_async(request)
-        if not self.spin_until(future.done, timeout_s):
-            raise PipelineError(f"service {client.srv_name} did not answer in {timeout_s} s")
-        return future.result(), time.perf_counter() - started
-
-    def close_nights(self, timeout_s: float = 30.0) -> list[str]:
-        """Call ``close_nights`` on every estimator; return their messages."""
-        messages = []
-        for client in self.close_clients.values():
-            response, _ = self.call(client, self._trigger.Request(), timeout_s)
-            if not response.success:
-                raise PipelineError(f"{client.srv_name}: {response.message}")
-            messages.append(response.message)
-        return messages
-
-    def predict(self, object_id: str, start: Any, stop: Any, step_s: float,
-                site_id: str = "", timeout_s: float = 120.0) -> tuple[Any, float]:
-        """Call ``predict_ephemeris``; return (response, latency in s)."""
-        request = self._predict_type.Request(object_id=object_id, site_id=site_id,
-                                             start=start, stop=stop, step=float(step_s))
-        return self.call(self.predict_client, request, timeout_s)
-
-    def close(self) -> None:
-        """Destroy the node and its executor."""
-        self.executor.shutdown()
-        self.node.destroy_node()
-
-
 class Pipeline:
     """The running graph: one child process per node plus a :class:`Supervisor`.
 
@@ -348,6 +258,9 @@ class Pipeline:
     ``prefixes`` places nodes elsewhere: node name -> argv prefix put before its command
     (e.g. ``["ip", "netns", "exec", "hostB"]``); the prefix must execute the node in place
     (same pid) so that stopping and ``PR_SET_PDEATHSIG`` still reach it.
+
+    With association or a catalogue the source is started later, by :meth:`start_source`
+    (called by :meth:`wait_for_source`), once the rest of the graph is ready for it.
     """
 
     def __init__(self, spec: GraphSpec, context: Any, log_dir: Path | None = None,
@@ -363,21 +276,62 @@ class Pipeline:
         self.commands = {name: [*prefixes.get(name, ()), *argv]
                          for name, argv in commands.items()}  # fmt: skip
         self.namespaces = estimator_namespaces(spec.shards)
-        self.supervisor = Supervisor(context, self.namespaces)
+        catalogue = read_catalogue(spec.catalogue) if spec.catalogue is not None else []
+        self.supervisor = Supervisor(context, self.namespaces, spec.associate, catalogue)
         self.processes: dict[str, NodeProcess] = {}
         self._logs: dict[str, IO[str]] = {}
+        self._env = env
         self.log_dir = log_dir
         if log_dir is not None:
             log_dir.mkdir(parents=True, exist_ok=True)
+        self._deferred = spec.associate or spec.catalogue is not None
         try:
-            for name, argv in self.commands.items():
-                self._logs[name] = (open(log_dir / f"{name}.log", "w+", encoding="utf-8")  # noqa: SIM115
-                                    if log_dir is not None else _temporary_log())
-                self.processes[name] = NodeProcess(argv, env, stdout=self._logs[name],
-                                                   stderr=subprocess.STDOUT)
+            for name in self.commands:
+                if not (self._deferred and name == "source"):
+                    self._start(name)
         except BaseException:  # a failed start (or a stop signal) leaves no child behind
             self.stop()
             raise
+
+    def _start(self, name: str) -> None:
+        log_dir = self.log_dir
+        self._logs[name] = (open(log_dir / f"{name}.log", "w+", encoding="utf-8")  # noqa: SIM115
+                            if log_dir is not None else _temporary_log())
+        self.processes[name] = NodeProcess(self.commands[name], self._env,
+                                           stdout=self._logs[name], stderr=subprocess.STDOUT)
+
+    def ready(self) -> bool:
+        """Return whether the source may start.
+
+        True once every estimator reports on ``/diagnostics`` and, with association, every
+        reader of the association node's ``tracklets`` (estimators and supervisor) is
+        discovered and the association node holds the whole catalogue (or rejected the rest
+        of it).
+        """
+        sup = self.supervisor
+        if len(sup.diagnostics) < len(self.namespaces):
+            return False
+        if not self.spec.associate:
+            return True
+        from geosync_propagator.ros_common import TRACKLETS_TOPIC
+
+        if not sup.association or sup.node.count_subscribers(
+                f"/{TRACKLETS_TOPIC}") < len(self.namespaces) + 1:
+            return False
+        (_, values), = sup.association.values()
+        held = int(values.get("catalogue_objects", 0)) + int(values.get("estimates_rejected",
+                                                                            0))
+        return held >= len(sup.catalogue)
+
+    def start_source(self, timeout_s: float) -> None:
+        """Start the source once :meth:`ready` (at once if it was not deferred)."""
+        if "source" in self.processes:
+            return
+        if not self.supervisor.spin_until(self.ready, timeout_s, self.check_alive):
+            raise PipelineError(f"the graph was not ready for the source within {timeout_s} s"
+                                f" (diagnostics from {sorted(self.supervisor.diagnostics)}, "
+                                f"association {self.supervisor.association})")
+        self._start("source")
 
     # ---- supervision --------------------------------------------------------------------
     def log_tail(self, name: str, lines: int = 15) -> str:
@@ -404,6 +358,7 @@ class Pipeline:
         """
         from geosync_sim_sensor.timed_playback import EXIT_UNDELIVERED
 
+        self.start_source(timeout_s)
         source = self.processes["source"].process
         if not self.supervisor.spin_until(lambda: source.poll() is not None, timeout_s,
                                           self.check_alive):
@@ -426,9 +381,10 @@ class Pipeline:
     def wait_until_settled(self, timeout_s: float, stall_s: float = STALL_S) -> int:
         """Wait until every estimator received every observation the source published.
 
-        Gives up early once the received counts (all estimators reporting) have not changed
-        for ``stall_s``: what is missing then is lost (:meth:`account`). Returns the fewest
-        observations an estimator received.
+        With association: until :meth:`account` finds nothing lost (every tracklet decided,
+        the assigned ones forwarded and received). Gives up early once the counts (all
+        estimators reporting) have not changed for ``stall_s``: what is missing then is lost
+        (:meth:`account`). Returns the fewest observations an estimator received.
         """
         sup = self.supervisor
         total = self.source_totals()[1]
@@ -437,22 +393,44 @@ class Pipeline:
         def settled() -> bool:
             if len(sup.diagnostics) < len(self.namespaces):
                 return False
-            counts = sup.received()
-            if all(n == total for n in counts.values()):
-                return True
+            if self.spec.associate:
+                if not self.account().lost:
+                    return True
+                counts = (sup.received(), sup.tracklets_received(), tuple(sup.forwarded),
+                          len(sup.associations),
+                          {k: v for _, values in sup.association.values()
+                           for k, v in values.items() if k != "last_batch_s"})
+            else:
+                counts = sup.received()
+                if all(n == total for n in counts.values()):
+                    return True
             if counts != marks["counts"]:
                 marks.update(counts=counts, since=time.monotonic())
             return time.monotonic() - marks["since"] > stall_s
 
         if not sup.spin_until(settled, timeout_s, self.check_alive):
             raise PipelineError(f"the estimator(s) did not receive the observations within "
-                                f"{timeout_s} s: {sup.received()} of {total} published")
+                                f"{timeout_s} s: {sup.received()} of {total} published"
+                                + (f"; {self.account().describe()}" if self.spec.associate
+                                   else ""))
         return min(sup.received().values())
 
     def account(self) -> Account:
-        """Observations to publish, published and received per estimator (source exited)."""
+        """Return the run's count (:mod:`.pipeline_accounting`; the source has exited)."""
         total, published, acknowledged = self.source_totals()
-        return Account(total, published, acknowledged, self.supervisor.received())
+        sup = self.supervisor
+        association = None
+        if self.spec.associate:
+            from geosync_estimator.association_node import DETECTIONS_TOPIC
+            from geosync_propagator.ros_common import OBSERVATIONS_TOPIC
+
+            (_, playback), = sup.playback.values()
+            (_, values), = sup.association.values() or [(0.0, {})]
+            association = AssociationAccount.of(
+                int(playback.get(f"published./{DETECTIONS_TOPIC}", 0)),
+                int(playback.get(f"published./{OBSERVATIONS_TOPIC}", 0)), values,
+                sup.forwarded, sup.associations, sup.tracklets_received())
+        return Account(total, published, acknowledged, sup.received(), association)
 
     def finish_fits(self, timeout_s: float) -> list[FitRecord]:
         """Close every open night, wait for every fit (queued or waiting); return the estimates."""
@@ -473,6 +451,22 @@ class Pipeline:
         if not sup.spin_until(idle, timeout_s, self.check_alive):
             raise PipelineError(f"the fits did not finish within {timeout_s} s")
         return sup.estimates
+
+    def collect_maneuvers(self, records: list[FitRecord], timeout_s: float = 10.0) -> int:
+        """Wait (at most ``timeout_s``) for the maneuvers the estimates count.
+
+        Returns that count: each object's largest ``maneuvers_detected`` (it may include
+        burns detected before this run, from a restored state).
+        """
+        detected: dict[str, int] = {}
+        for record in records:
+            msg = record.message
+            detected[msg.object_id] = max(detected.get(msg.object_id, 0),
+                                          msg.maneuvers_detected)
+        expected = sum(detected.values())
+        self.supervisor.spin_until(lambda: len(self.supervisor.maneuvers) >= expected,
+                                   timeout_s, self.check_alive)
+        return expected
 
     def run(self, timeout_s: float) -> list[FitRecord]:
         """Source to the end, settle, close the nights, fit: return the estimates."""
@@ -501,50 +495,6 @@ def _temporary_log() -> IO[str]:
     import tempfile
 
     return tempfile.TemporaryFile("w+", encoding="utf-8")  # noqa: SIM115
-
-
-# ---- output --------------------------------------------------------------------------------
-ESTIMATE_COLUMNS = ["object_id", "epoch_utc", "window_start_utc", "converged", "status",
-                    "observations_used", "observations_rejected", "iterations",
-                    "residual_rms_arcsec", "x", "y", "z", "vx", "vy", "vz",
-                    "sigma_x", "sigma_y", "sigma_z", "message"]
-ARCSEC = math.pi / (180.0 * 3600.0)
-
-
-def estimate_row(msg: Any) -> list[object]:
-    """One ``estimates.csv`` row (SI units, GCRF; sigmas from the covariance diagonal)."""
-    from geosync_propagator.conversions import epoch_from_stamp
-
-    c = msg.cartesian
-    cov = list(msg.covariance_cartesian)
-    sigmas = ([math.sqrt(cov[7 * k]) if cov[7 * k] >= 0.0 else float("nan") for k in range(3)]
-              if len(cov) == 36 else [float("nan")] * 3)
-    return [msg.object_id, epoch_from_stamp(msg.header.stamp).utc_iso(3),
-            epoch_from_stamp(msg.window_start).utc_iso(3), msg.converged, msg.status,
-            msg.observations_used, msg.observations_rejected, msg.iterations,
-            msg.residual_rms / ARCSEC, c.position.x, c.position.y, c.position.z,
-            c.velocity.x, c.velocity.y, c.velocity.z, *sigmas, msg.message]
-
-
-def write_estimates(path: Path, records: list[FitRecord]) -> Path:
-    """Write every estimate received to ``path`` (CSV, ``ESTIMATE_COLUMNS``)."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with path.open("w", newline="", encoding="utf-8") as handle:
-        writer = csv.writer(handle)
-        writer.writerow(ESTIMATE_COLUMNS)
-        for record in records:
-            writer.writerow(estimate_row(record.message))
-    return path
-
-
-def describe(msg: Any) -> str:
-    """One line about an estimate."""
-    from geosync_propagator.conversions import epoch_from_stamp
-
-    state = "converged" if msg.converged else f"NOT converged (status {msg.status})"
-    return (f"{msg.object_id}: {state}, epoch {epoch_from_stamp(msg.header.stamp).utc_iso(0)}, "
-            f"{msg.observations_used} obs used, {msg.observations_rejected} rejected, "
-            f"{msg.iterations} iterations, rms {msg.residual_rms / ARCSEC:.3f} arcsec")
 
 
 # ---- rclpy set-up shared with `geosync demo` -----------------------------------------------
@@ -588,7 +538,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         help="source speed: 1 = real time, 0 = as fast as possible "
                              "(default: the params file's)")
     parser.add_argument("--out", type=Path, default=None,
-                        help="write DIR/estimates.csv and DIR/logs/<node>.log")
+                        help="write DIR/estimates.csv, DIR/maneuvers.csv, "
+                             "DIR/associations.csv and DIR/logs/<node>.log")
+    parser.add_argument("--associate", action="store_true",
+                        help="identify the source's tracklets with association_node before "
+                             "the estimators (automatic for an unlabelled scenario; needed "
+                             "for a bag of unlabelled tracklets)")
+    parser.add_argument("--catalogue", type=Path, default=None,
+                        help="estimates.csv of an earlier --out: each object's newest "
+                             "converged estimate is published as the catalogue (and prior)")
     parser.add_argument("--shards", type=int, default=1, help="estimator shards (default 1)")
     parser.add_argument("--timeout", type=float, default=1800.0,
                         help="s, give up after this (default 1800)")
@@ -599,11 +557,25 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def _spec(args: argparse.Namespace) -> GraphSpec:
     params = args.params if args.params is not None else config_file("pipeline.yaml")
-    for name, path in (("--params", params), ("--bag", args.bag), ("--scenario", args.scenario)):
+    for name, path in (("--params", params), ("--bag", args.bag), ("--scenario", args.scenario),
+                       ("--catalogue", args.catalogue)):
         if path is not None and not path.exists():
             raise FileNotFoundError(f"{name} {path} does not exist")
+    if args.catalogue is not None and not read_catalogue(args.catalogue):
+        raise ValueError(f"--catalogue {args.catalogue} holds no converged estimate")
     return GraphSpec(params.resolve(), args.bag.resolve() if args.bag else None,
-                     args.scenario.resolve() if args.scenario else None, args.rate, args.shards)
+                     args.scenario.resolve() if args.scenario else None, args.rate, args.shards,
+                     associate=args.associate or _unlabelled(args.scenario),
+                     catalogue=args.catalogue.resolve() if args.catalogue else None)
+
+
+def _unlabelled(scenario: Path | None) -> bool:
+    """Return whether the scenario file issues unlabelled detections (``detections``)."""
+    if scenario is None:
+        return False
+    from geosync_sim_sensor.core.scenario import load_scenario
+
+    return not load_scenario(scenario).detections.labelled
 
 
 def run_pipeline(args: argparse.Namespace) -> int:
@@ -640,13 +612,29 @@ def _run_graph(spec: GraphSpec, context: Any, args: argparse.Namespace) -> int:
             print(f"geosync pipeline: error: {error}", file=sys.stderr)
             return EXIT_ERROR
         account = pipeline.account()
+        sup = pipeline.supervisor
         for record in records:
             print(f"  {describe(record.message)}")
         print(f"geosync pipeline: {len(records)} estimate(s) in "
               f"{time.monotonic() - started:.1f} s; {account.describe()}", flush=True)
+        if spec.associate:
+            counts = decision_counts(sup.associations)
+            print(f"geosync pipeline: associations: {sum(counts.values())} tracklets: "
+                  + ", ".join(f"{n} {decision}" for decision, n in counts.items()))
+        reported = pipeline.collect_maneuvers(records)
+        print(f"geosync pipeline: {len(sup.maneuvers)} maneuver(s)" + (
+            "" if reported <= len(sup.maneuvers) else
+            f" (WARNING: the estimates count {reported} detected)"))
+        for event in sup.maneuvers:
+            print(f"  {describe_maneuver(event)}")
         if args.out:
-            print(f"  wrote {write_estimates(args.out / 'estimates.csv', records)}")
-        code = _verdict(account, records)
+            for path in (write_estimates(args.out / "estimates.csv", records),
+                         write_maneuvers(args.out / "maneuvers.csv", sup.maneuvers),
+                         write_associations(args.out / "associations.csv", sup.associations)):
+                print(f"  wrote {path}")
+        unidentified = sum(int(values.get("unidentified", 0))
+                           for _, values in sup.diagnostics.values())
+        code = _verdict(account, records, unidentified)
         if args.keep_running and code == 0:
             print("geosync pipeline: serving predict_ephemeris; Ctrl-C stops", flush=True)
             try:
@@ -660,15 +648,20 @@ def _run_graph(spec: GraphSpec, context: Any, args: argparse.Namespace) -> int:
     return code
 
 
-def _verdict(account: Account, records: list[FitRecord]) -> int:
-    """Exit code of a finished run, the reason printed (module docstring)."""
+def _verdict(account: Account, records: list[FitRecord], unidentified: int = 0) -> int:
+    """Exit code of a finished run, the reason printed (module docstring).
+
+    ``unidentified``: observations without object id the estimators received (a hint).
+    """
     if account.lost:
         print(f"geosync pipeline: error: observations were lost ({account.describe()})",
               file=sys.stderr)
         return EXIT_LOST
     if not records:
         print("geosync pipeline: error: no estimate (no object was observed on enough "
-              "nights for a window?)", file=sys.stderr)
+              "nights for a window?" + ("; the estimators received unidentified "
+                                        "observations: --associate?" if unidentified else "")
+              + ")", file=sys.stderr)
         return EXIT_NO_ESTIMATE
     failed = unconverged_objects(records)
     if failed:

@@ -1,0 +1,159 @@
+"""End-to-end observation accounting of ``geosync pipeline`` (see its module docstring).
+
+Without association every estimator must receive exactly the observations the source had to
+publish (:class:`Account`). With association (:class:`AssociationAccount`) the source's
+tracklets go to the association node, which forwards the assigned ones, relabelled, to the
+estimators, so:
+
+* tracklets: the association node received every tracklet the source published on
+  ``detections``, and its decisions partition them — ``received = assigned + new +
+  ambiguous + rejected (all reasons) + failed_tracklets + pending``; ``pending`` left at the
+  end only while it has no catalogue at all (held, waiting for one);
+* forwarding: every estimator received exactly the ``assigned`` tracklets
+  (``tracklets_received``), and the supervisor heard the same number on ``tracklets``;
+* observations: every estimator received the source's single observations plus the
+  observations inside the forwarded tracklets (counted by the supervisor on ``tracklets``);
+  the rest of the source's observations are the held (new, ambiguous, pending) and
+  rejected tracklets';
+* decisions: the supervisor heard one ``Association`` per decided tracklet (``assigned +
+  new + ambiguous``), so ``associations.csv`` is complete.
+
+Any failed equation is a loss (exit 3).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass
+from typing import Any
+
+#: Association-node decisions (diagnostics keys) that partition its received tracklets,
+#: besides ``rejected_<reason>`` (all reasons summed).
+DECISION_PARTS = ("assigned", "new", "ambiguous", "failed_tracklets", "pending")
+#: Association.decision values of a tracklet's first decision (one per decided tracklet).
+FIRST_DECISIONS = ("ASSIGNED", "NEW", "AMBIGUOUS")
+
+
+def _integers(values: Mapping[str, str]) -> dict[str, int]:
+    """Return the integer-valued diagnostics entries (others, e.g. ``last_batch_s``, dropped)."""
+    out = {}
+    for key, value in values.items():
+        try:
+            out[key] = int(value)
+        except ValueError:
+            continue
+    return out
+
+
+@dataclass
+class AssociationAccount:
+    """The association node's part of a run's count (module docstring)."""
+
+    detections: int  #: tracklets the source published on ``detections``
+    singles: int  #: observations the source published alone (on ``observations``)
+    counts: dict[str, int]  #: the association node's integer diagnostics
+    forwarded: int  #: relabelled tracklets the supervisor heard on ``tracklets``
+    forwarded_observations: int  #: the observations inside them
+    decisions_heard: int  #: first decisions (ASSIGNED/NEW/AMBIGUOUS) the supervisor heard
+    tracklets_received: dict[str, int]  #: tracklets each estimator received, by name
+
+    @classmethod
+    def of(cls, detections: int, singles: int, association: Mapping[str, str],
+           forwarded: Iterable[int], decisions: Iterable[Any],
+           tracklets_received: dict[str, int]) -> AssociationAccount:
+        """Build from the association node's diagnostics and what the supervisor heard.
+
+        ``forwarded`` = (tracklets, observations) heard on ``tracklets``; ``decisions`` the
+        ``Association`` messages heard.
+        """
+        first = sum(msg.decision in FIRST_DECISIONS for msg in decisions)
+        return cls(detections, singles, _integers(association), *forwarded, first,
+                   tracklets_received)
+
+    @property
+    def rejected(self) -> int:
+        """Tracklets the association node rejected (every reason)."""
+        return sum(n for key, n in self.counts.items() if key.startswith("rejected_"))
+
+    def problems(self, received: Mapping[str, int]) -> list[str]:
+        """Return the failed equations (module docstring); ``received``: by estimator."""
+        c = self.counts
+        decided = sum(c.get(k, 0) for k in DECISION_PARTS) + self.rejected
+        found = []
+        if c.get("received", 0) != self.detections:
+            found.append(f"the association node received {c.get('received', 0)} of "
+                         f"{self.detections} tracklets")
+        if decided != c.get("received", 0):
+            found.append(f"its decisions ({decided}) do not add up to the tracklets it "
+                         f"received ({c.get('received', 0)})")
+        if c.get("pending", 0) and c.get("catalogue_objects", 0):
+            found.append(f"{c['pending']} tracklets still pending with a catalogue")
+        assigned = c.get("assigned", 0)
+        if self.forwarded != assigned:
+            found.append(f"{self.forwarded} forwarded tracklets heard, {assigned} assigned")
+        found += [f"{name or '/estimator'} received {n} of {assigned} forwarded tracklets"
+                  for name, n in sorted(self.tracklets_received.items()) if n != assigned]
+        expected = self.singles + self.forwarded_observations
+        found += [f"{name or '/estimator'} received {n} of {expected} observations"
+                  for name, n in sorted(received.items()) if n != expected]
+        first = sum(c.get(k, 0) for k in ("assigned", "new", "ambiguous"))
+        if self.decisions_heard != first:
+            found.append(f"{self.decisions_heard} of {first} decisions heard")
+        return found
+
+    def describe(self, published: int) -> str:
+        """Return the association's counts, in tracklets and observations."""
+        c = self.counts
+        held = published - self.singles - self.forwarded_observations
+        return (f"association: {c.get('received', 0)} of {self.detections} tracklets "
+                f"received, {c.get('assigned', 0)} assigned ({self.forwarded_observations} "
+                f"observations forwarded), {c.get('new', 0)} new, {c.get('ambiguous', 0)} "
+                f"ambiguous, {self.rejected} rejected, {c.get('failed_tracklets', 0)} failed, "
+                f"{c.get('pending', 0)} pending; {held} observations held or rejected")
+
+
+@dataclass
+class Account:
+    """End-to-end count of one run's observations (``Pipeline.account``)."""
+
+    total: int  #: observations the source had to publish (the bag's, the scenario's)
+    published: int  #: observations it published
+    acknowledged: bool  #: every reader acknowledged every published message
+    received: dict[str, int]  #: observations each estimator received, by name
+    association: AssociationAccount | None = None  #: with the association node in the graph
+
+    def problems(self) -> list[str]:
+        """Why observations count as lost (empty: none lost)."""
+        found = [] if self.acknowledged else ["the source's readers did not acknowledge "
+                                              "everything"]
+        if self.association is None:
+            found += [f"{name or '/estimator'} received {n} of {self.total}"
+                      for name, n in sorted(self.received.items()) if n != self.total]
+        else:
+            if self.published != self.total:
+                found.append(f"the source published {self.published} of {self.total}")
+            found += self.association.problems(self.received)
+        return found
+
+    @property
+    def lost(self) -> bool:
+        """True if anything was lost or does not add up (:meth:`problems`)."""
+        return bool(self.problems())
+
+    def describe(self) -> str:
+        """One line (two with association): the counts, then "none lost" or what was lost."""
+        received = ", ".join(f"{name or '/estimator'} {n}"
+                             for name, n in sorted(self.received.items()))
+        line = (f"observations: {self.total} to publish, {self.published} published, "
+                f"received by {received}")
+        if self.association is not None:
+            line += "; " + self.association.describe(self.published)
+        problems = self.problems()
+        if not problems:
+            return line + "; none lost"
+        if self.association is not None:
+            return line + "; LOST: " + "; ".join(problems)
+        missing = max((self.total - n for n in self.received.values()), default=self.total)
+        return line + (f"; LOST {missing}" if missing else "; MISMATCH") + (
+            "" if self.acknowledged else " (the source's readers did not acknowledge "
+                                         "everything)")

@@ -721,6 +721,8 @@ class EstimatorNode(Node):
                 continue
             tests = [self._assess(fit, s, config) if space == self._spaces[0] else None
                      for fit, s in part]  # fmt: skip
+            part = [self._restricted(fit, s) if test is not None and test.detected
+                    else (fit, s) for (fit, s), test in zip(part, tests, strict=True)]
             with self._lock:
                 jobs = [restart_job(fit.window, s, test) if test is not None and test.detected
                         else WindowJob(fit.window.observations, s,

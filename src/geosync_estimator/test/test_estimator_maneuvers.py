@@ -1,0 +1,220 @@
+"""estimator_node over real DDS: a burn is detected, the track restarts, the burn is published.
+
+Two GEO objects (TDRS 8's orbit, one shifted 3 deg east; two-body truth, 2 arcsec noise,
+300 s cadence, AMOS) are simulated by the sim_sensor core for four nights; BURNER makes a
+5 cm/s in-track burn between nights 2 and 3 (at 2005-07-04T00:00 UTC), CLEAN none. The
+observations go to a real in-process ``EstimatorNode`` (windows of two nights: (1, 2), (2,
+3), (3, 4)) from a peer node, which also receives the estimates and the ManeuverEvents.
+
+False alarms: each tested object-night is gated at a false-alarm probability of 1e-4
+(``maneuver_false_alarm_probability``, shared Bonferroni-style by the four tests, so the
+union's is at most 1e-4). This test makes three burn-free tests (CLEAN nights 3 and 4,
+BURNER night 4 against its post-burn estimate), so a spurious event fails it with
+probability <= 3e-4 (union bound), given the chi-square calibration that
+bench/bench_maneuvers.py measures; the seeds are fixed, so a pass is reproducible.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+import pytest
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.parameter import Parameter
+from scipy.stats import chi2, norm
+from std_srvs.srv import Trigger
+
+from geosync_estimator.core.maneuver_tracking import START_POST_BURN
+from geosync_estimator.core.window_fit import START_PREVIOUS
+from geosync_estimator.estimator_node import CLOSE_NIGHTS_SERVICE, DIAGNOSTICS_TOPIC, EstimatorNode
+from geosync_msgs.msg import AngularObservation, ManeuverEvent, OrbitEstimate, SensorSite
+from geosync_propagator.conversions import epoch_from_stamp
+from geosync_propagator.core.constants import A_GEO, GM_DEFAULT
+from geosync_propagator.core.forces import DEFAULT_AREA, DEFAULT_CR, DEFAULT_MASS
+from geosync_propagator.core.timescales import Epoch
+from geosync_propagator.ros_common import (
+    LATCHED_QOS,
+    MANEUVERS_TOPIC,
+    OBSERVATION_QOS,
+    OBSERVATIONS_TOPIC,
+    ORBIT_ESTIMATES_TOPIC,
+    SENSOR_SITES_TOPIC,
+)
+from geosync_sim_sensor.conversions import observation_to_msg
+from geosync_sim_sensor.core.scenario import scenario_from_dict
+from geosync_sim_sensor.core.simulator import simulate
+
+BURN_UTC = "2005-07-04T00:00:00Z"
+BURN = Epoch.from_utc_iso(BURN_UTC)
+DV_RIC = np.array([0.0, 0.05, 0.0])  # m/s, in-track
+PARAMETERS = {"forces": "twobody", "diagnostics_period": 0.2}
+#: s (wall): each batch is a few two-body fits and one test per night; generous when loaded.
+FIT_TIMEOUT_S = 300.0
+#: The event's in-track/cross-track dv is within its own covariance of the truth: d2 ~
+#: chi-square(2); its 99.9 % quantile (13.8) fails a correct estimate once in 1,000 seeds.
+DV_D2_GATE = float(chi2.ppf(0.999, 2))
+#: Two-sided 99.9 % normal quantile (3.29) for the radial noise.
+DV_Z = float(norm.isf(0.0005))
+#: rad/s, the mean motion of a geosynchronous orbit.
+N_GEO = math.sqrt(GM_DEFAULT / A_GEO**3)
+
+
+def scenario(nights: int, burn_utc: str) -> dict:
+    """BURNER (burn at ``burn_utc``) and CLEAN over ``nights`` nights from 2005-07-02."""
+    return {
+        "objects": [
+            {"id": "BURNER", "forces": "twobody",
+             "maneuvers": [{"utc": burn_utc, "dv_ric_mps": DV_RIC.tolist()}]},
+            {"id": "CLEAN", "forces": "twobody", "mean_anomaly_deg": 15.5343}],
+        "noise": {"seed": 3},
+        "schedule": {"nights": nights, "cadence_s": 300.0, "truth_step_s": 300.0},
+    }  # fmt: skip
+
+
+class Peer:
+    """A peer node publishing sites and observations, receiving estimates and events."""
+
+    def __init__(self, context, sim, executor: SingleThreadedExecutor) -> None:
+        self.node = rclpy.create_node("maneuver_peer", context=context)
+        self.executor = executor
+        executor.add_node(self.node)
+        self.observations = self.node.create_publisher(AngularObservation, OBSERVATIONS_TOPIC,
+                                                       OBSERVATION_QOS)  # fmt: skip
+        self.estimates: list[OrbitEstimate] = []
+        self.events: list[ManeuverEvent] = []
+        self.diagnostics: list[DiagnosticArray] = []
+        self.node.create_subscription(OrbitEstimate, ORBIT_ESTIMATES_TOPIC,
+                                      self.estimates.append, LATCHED_QOS)  # fmt: skip
+        self.node.create_subscription(ManeuverEvent, MANEUVERS_TOPIC, self.events.append,
+                                      LATCHED_QOS)  # fmt: skip
+        self.node.create_subscription(DiagnosticArray, DIAGNOSTICS_TOPIC,
+                                      self.diagnostics.append, 10)  # fmt: skip
+        self.sites = self.node.create_publisher(SensorSite, SENSOR_SITES_TOPIC, LATCHED_QOS)
+        for s in sim.sites:
+            self.sites.publish(SensorSite(site_id=s.site_id, latitude=s.latitude,
+                                          longitude=s.longitude, height=s.height))
+        self.closer = self.node.create_client(Trigger, CLOSE_NIGHTS_SERVICE)
+
+    def spin_until(self, done, timeout_s: float = 60.0) -> None:
+        deadline = time.monotonic() + timeout_s
+        while not done() and time.monotonic() < deadline:
+            self.executor.spin_once(timeout_sec=0.05)
+        assert done(), self.values()
+
+    def values(self) -> dict[str, str]:
+        if not self.diagnostics:
+            return {}
+        return {kv.key: kv.value for kv in self.diagnostics[-1].status[0].values}
+
+    def publish(self, observations) -> None:
+        for o in observations:
+            self.observations.publish(observation_to_msg(o))
+
+    def close_nights(self) -> None:
+        self.spin_until(self.closer.service_is_ready)
+        future = self.closer.call_async(Trigger.Request())
+        self.spin_until(future.done)
+
+    def wait_values(self, done) -> dict[str, str]:
+        """Wait for a /diagnostics report (a fresh one) that satisfies ``done``."""
+        self.diagnostics.clear()
+        self.spin_until(lambda: bool(self.values()) and done(self.values()), FIT_TIMEOUT_S)
+        return self.values()
+
+
+def night_of(o) -> int:
+    """Night index (0-based, the UTC day after 2005-07-02) of a simulator record."""
+    return int((Epoch.from_utc_posix(o.stamp_sec, o.stamp_nanosec)
+                - Epoch.from_utc_iso("2005-07-02T00:00:00Z")) // 86_400.0)  # fmt: skip
+
+
+def stamp(t) -> Epoch:
+    return epoch_from_stamp(t)
+
+
+def check_event(event: ManeuverEvent, first_post: Epoch) -> None:
+    """The event's burn window holds the truth and its dv is within its covariance."""
+    assert event.object_id == "BURNER"
+    assert stamp(event.last_pre_burn_stamp) - BURN < 0.0
+    assert stamp(event.first_post_burn_stamp) - BURN > 0.0
+    assert abs(stamp(event.first_post_burn_stamp) - first_post) < 1e-6  # s, stamp round-off
+    assert stamp(event.burn_epoch_min) - BURN <= 0.0 <= stamp(event.burn_epoch_max) - BURN
+    # In-track and cross-track: the estimate is Gaussian about the truth with the event's
+    # covariance (linearised; they follow from the change of the drift rate and of the
+    # inclination vector, not from the epoch), so d2 ~ chi-square(2).
+    error = np.asarray(event.dv_ric) - DV_RIC
+    cov = np.reshape(event.dv_covariance, (3, 3))
+    d2 = float(error[1:] @ np.linalg.solve(cov[1:, 1:], error[1:]))
+    assert d2 <= DV_D2_GATE, (event.dv_ric, np.sqrt(np.diag(cov)), d2)
+    # Radial: the covariance is at the estimated epoch, whose error turns the in-track jump
+    # radial by 2 dv_I sin(n dt_b) (maneuver_estimation, Limits); the truth is in the 99 %
+    # window, so |dt_b| is at most the farther edge's distance, plus the radial noise.
+    epoch = stamp(event.burn_epoch)
+    dt_max = max(epoch - stamp(event.burn_epoch_min), stamp(event.burn_epoch_max) - epoch)
+    bound = (2.0 * DV_RIC[1] * abs(math.sin(min(N_GEO * dt_max, math.pi / 2)))
+             + DV_Z * math.sqrt(cov[0, 0]))  # fmt: skip
+    assert abs(error[0]) <= bound, (event.dv_ric, bound, dt_max)
+    assert (event.residual_chi2 > event.residual_gate
+            or max(event.element_chi2) > event.element_gate)  # fmt: skip
+    assert event.false_alarm_probability == pytest.approx(1e-4)
+
+
+@pytest.fixture(scope="module")
+def four_nights():
+    return simulate(scenario_from_dict(scenario(4, BURN_UTC)))
+
+
+@pytest.mark.slow
+def test_a_burn_is_detected_once_and_the_track_restarts_after_it(ros_context, four_nights):
+    sim = four_nights
+    overrides = [Parameter(k, value=v) for k, v in PARAMETERS.items()]
+    node = EstimatorNode(context=ros_context, parameter_overrides=overrides)
+    executor = SingleThreadedExecutor(context=ros_context)
+    executor.add_node(node)
+    peer = Peer(ros_context, sim, executor)
+    try:
+        peer.spin_until(lambda: len(node._store.sites) == len(sim.sites)
+                        and peer.observations.get_subscription_count() > 0)  # fmt: skip
+        peer.publish(sim.observations)
+        peer.spin_until(lambda: node._received == len(sim.observations))
+        peer.close_nights()
+        peer.spin_until(lambda: len(peer.estimates) == 6, FIT_TIMEOUT_S)
+        values = peer.wait_values(lambda v: v["fits_run"] == "6")
+        peer.spin_until(lambda: len(peer.events) >= 1, 10.0)
+        executor.spin_once(timeout_sec=1.0)  # a second event would have arrived with it
+    finally:
+        node.destroy_node()
+        peer.node.destroy_node()
+    first_post = min(Epoch.from_utc_posix(o.stamp_sec, o.stamp_nanosec)
+                     for o in sim.observations if o.object_id == "BURNER" and night_of(o) == 2)
+    assert len(peer.events) == 1, [(e.object_id, e.header.stamp) for e in peer.events]
+    check_event(peer.events[0], first_post)
+    assert values["maneuvers_detected"] == "1" and values["maneuver_nights_clear"] == "3"
+    assert values["maneuver_not_assessed.no_prior"] == "2", values  # the first windows
+    assert values["maneuver_assessment_failures"] == "0"
+    assert values["fits_converged"] == "6", [e.message for e in peer.estimates]
+    estimates = {o: sorted((e for e in peer.estimates if e.object_id == o),
+                           key=lambda e: stamp(e.header.stamp) - BURN)
+                 for o in ("BURNER", "CLEAN")}  # fmt: skip
+    before, restart, after = estimates["BURNER"]
+    # the window of the detection holds the post-burn night only, fitted without a priori
+    assert abs(stamp(restart.window_start) - first_post) < 1e-6  # s, stamp round-off
+    assert restart.initial_guess.startswith(START_POST_BURN) and not restart.apriori_weighted
+    # ... and so does every later window, which starts from the post-burn estimate
+    assert stamp(after.window_start) - first_post >= -1e-6
+    assert after.initial_guess == START_PREVIOUS and after.apriori_weighted
+    assert before.characterisation in ("ACTIVE", "DRIFTING", "LIBRATING")
+    assert before.maneuvers_detected == 0
+    for e in (restart, after):
+        assert (e.characterisation, e.maneuvers_detected) == ("ACTIVE", 1), e.characterisation
+    assert [e.characterisation_estimates for e in estimates["BURNER"]] == [1, 2, 3]
+    assert all(e.maneuvers_detected == 0 and e.characterisation for e in estimates["CLEAN"])
+    assert all(e.initial_guess == START_PREVIOUS for e in estimates["CLEAN"][1:])
+    for e in peer.estimates:  # no solve_cr: the configured C_r A/m (the same arithmetic)
+        assert e.srp_cr_area_to_mass == DEFAULT_CR * DEFAULT_AREA / DEFAULT_MASS
+        assert e.srp_cr_area_to_mass_sigma == 0.0
+        assert np.isfinite(e.drift_rate) and e.drift_rate_sigma > 0.0

@@ -1,0 +1,423 @@
+"""Weeks of unlabelled nights through the cores alone (no ROS): association, fits, maneuvers.
+
+The loop a catalogue operator runs, period by period (``PERIOD_S`` = 24 h from the
+scenario's start, 00:00 UTC, the estimator's fixed windows):
+
+1. **Association.** The period's tracklets (unlabelled, with clutter) are associated with
+   the catalogue (``core.association.associate``): each catalogued object's latest
+   converged estimate (GCRF state and covariance at its epoch).
+2. **Maneuver test.** Each catalogued object with assigned tracklets is tested against its
+   latest estimate (``core.maneuver_detection.assess_night``, the night alone).
+3. **Update.** Without a detection the object's window (its last ``NIGHTS_PER_WINDOW``
+   periods since its last detected burn) is refitted from the estimate
+   (``core.window_batch.fit_window``, what ``estimator_node`` runs; ``apriori_scale`` =
+   the window's periods). With a detection the track restarts from the night's own fit
+   (``ManeuverAssessment.post_fit``), and the burn is estimated
+   (``core.maneuver_estimation.estimate_burn``, direction free) once the next observed
+   period has been fitted with it (the post-burn estimate of two nights), or from the night
+   alone at the end of the data or when another burn is detected first.
+4. **Re-acquisition** (a step the cores do not have; ``reacquire`` m/s, 0 = off): a burn
+   moves an object out of its association gate within hours (5 cm/s in-track: 3 dv t =
+   6.5 km in 12 h, about 37 arcsec against ~1 arcsec of prediction sigma), so the tracklets
+   left NEW are associated a second time with the catalogued objects that got none, each
+   estimate's covariance widened by ``widened`` (the burn hypothesis); a tracklet so
+   assigned closes the object's open night, so pre- and post-burn data never share a test.
+5. **New objects.** The tracklets still NEW go to a ``core.track_initiation.TrackletPool``
+   (what ``association_node`` runs); a promoted object joins the catalogue at once, its
+   tracklets' rows become ``new`` with its id (INITIATED), expired ones ``clutter``.
+
+Nights: an object's night runs from local mean noon at its estimated longitude to the next
+(``CoreRun._night_end``), so a site's night is never cut; tracklets are associated in chunks
+of ``CHUNK_S``.
+
+The initial catalogue (assumption, stated): ``bench_association.perturbed_catalogue`` --
+each object's true state at the scenario epoch plus a draw from its stated RIC covariance
+(50/200/50 m, 15/4/4 mm/s) -- for every object except the ``withheld`` ones (new objects,
+whose tracklets must stay NEW). Every fit uses the object's true mass, area and C_r (a
+catalogue that estimated them) and the truth's force model.
+
+Outputs in ``out`` (the formats of ``geosync pipeline --out``, so one scorer reads both):
+``associations.csv``, ``maneuvers.csv``, ``estimates.csv``, and ``assessments.csv`` (one
+row per object-night tested: the statistics and gates of both tests).
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import time
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+from bench_association import perturbed_catalogue
+from geosync_bringup.pipeline_outputs import (
+    ASSOCIATION_COLUMNS,
+    DECISIONS,
+    ESTIMATE_COLUMNS,
+    MANEUVER_COLUMNS,
+)
+
+from geosync_estimator.cli_fit import records_observations
+from geosync_estimator.core.association import ASSIGNED, DOF, NEW, AssociationConfig, associate
+from geosync_estimator.core.batch import BatchSettings, EstimationError
+from geosync_estimator.core.fit_result import FitResult
+from geosync_estimator.core.maneuver_detection import (
+    DetectionConfig,
+    ManeuverAssessment,
+    assess_night,
+)
+from geosync_estimator.core.maneuver_estimation import estimate_burn
+from geosync_estimator.core.track_initiation import Initiated, TrackletPool
+from geosync_estimator.core.tracking_records import TrackedObservation
+from geosync_estimator.core.window_batch import fit_window
+from geosync_estimator.core.window_fit import PriorEstimate, WindowFitConfig
+from geosync_propagator.core.constants import TWO_PI
+from geosync_propagator.core.elements import ElementError
+from geosync_propagator.core.frames import greenwich_sidereal_angle, ric_matrix
+from geosync_propagator.core.observation import Site
+from geosync_propagator.core.prediction import OrbitState
+from geosync_propagator.core.timescales import Epoch
+from geosync_sim_sensor.core.bag_io.reader import read_bag
+from geosync_sim_sensor.core.catalogue import CatalogueObject
+from geosync_sim_sensor.core.records import ObservationRecord, TrackletRecord
+
+PERIOD_S = 86_400.0  # s, one night: from an object's local noon to the next
+CHUNK_S = 3 * 3600.0  # s, tracklets associated together (scans never span 3 h)
+NIGHTS_PER_WINDOW = 2  # periods per fitted window (estimator_node's nights_per_window)
+FIT_STEP = 600.0  # s, integration step of the fits (the catalogue benchmarks' setting)
+POST_BURN_MESSAGE = "the detecting night alone (post-burn restart)"
+REACQUIRE_SIGMA_DV = 1.0  # m/s per RIC axis, the burn hypothesis of the second pass
+ASSESSMENT_COLUMNS = ["object_id", "period", "epoch_utc", "detected", "residual_chi2",
+                      "residual_dof", "residual_gate", "chi2_east_west", "chi2_north_south",
+                      "chi2_eccentricity", "element_gate", "message"]
+
+
+@dataclass
+class _Pending:
+    """A detected burn waiting for its post-burn estimate."""
+
+    pre: PriorEstimate
+    last_pre: Epoch
+    first_post: Epoch
+    assessment: ManeuverAssessment
+
+
+@dataclass
+class _Track:
+    """One catalogued object: its latest estimate and its observations since its last burn."""
+
+    prior: PriorEstimate
+    config: WindowFitConfig
+    last_epoch: Epoch | None = None  # its latest observation used
+    segment: list[list[TrackedObservation]] = field(default_factory=list)  # per period
+    pending: _Pending | None = None
+
+
+@dataclass(frozen=True)
+class CoreSummary:
+    """Counts and costs of a core run (s: wall and CPU seconds of each stage)."""
+
+    periods: int
+    tracklets: int
+    assessments: int
+    fits: int
+    failures: int
+    reacquired: int
+    initiated: int
+    seconds: dict[str, tuple[float, float]]
+
+
+def _tracked(record: ObservationRecord, object_id: str) -> TrackedObservation:
+    return TrackedObservation(object_id, record.site_id,
+                              Epoch.from_utc_posix(record.stamp_sec, record.stamp_nanosec),
+                              record.azimuth, record.elevation, record.sigma_azimuth,
+                              record.sigma_elevation, record.angle_type, record.reduction,
+                              record.frame, record.right_ascension, record.declination,
+                              record.sigma_right_ascension, record.sigma_declination)
+
+
+def widened(state: OrbitState, sigma_dv: float) -> OrbitState:
+    """``state`` with a burn hypothesis: + N(0, sigma_dv^2 I) in RIC velocity (m/s) at epoch."""
+    rot = ric_matrix(state.state[:3], state.state[3:])
+    extra = np.zeros((6, 6))
+    extra[3:, 3:] = sigma_dv**2 * rot.T @ rot
+    return OrbitState(state.epoch, state.state, state.covariance + extra)
+
+
+def _prior(fit: FitResult) -> PriorEstimate:
+    return PriorEstimate(fit.epoch, fit.cartesian, fit.covariance_cartesian)
+
+
+def estimate_row(object_id: str, epoch: Epoch, state: np.ndarray, covariance: np.ndarray,
+                 **extra: object) -> dict[str, object]:
+    """An ``estimates.csv`` row (``pipeline_outputs.ESTIMATE_COLUMNS``; also a catalogue entry).
+
+    ``state`` GCRF (m, m/s) and ``covariance`` (6, 6) at ``epoch``; ``extra`` other columns.
+    """
+    sec, nanosec = epoch.posix_utc()
+    sigmas = np.sqrt(np.diag(covariance)[:3])
+    return {"object_id": object_id, "epoch_utc": epoch.utc_iso(3), "converged": True,
+            "status": 0, "method": "hybrid", "epoch_ns": sec * 1_000_000_000 + nanosec,
+            **dict(zip(("x", "y", "z", "vx", "vy", "vz"), state, strict=True)),
+            **dict(zip(("sigma_x", "sigma_y", "sigma_z"), sigmas, strict=True)),
+            "covariance_cartesian": " ".join(f"{v:.17g}" for v in covariance.reshape(-1)),
+            **extra}
+
+
+def _fit_row(object_id: str, fit: FitResult, start: Epoch, used: int) -> dict[str, object]:
+    return estimate_row(object_id, fit.epoch, fit.cartesian, fit.covariance_cartesian,
+                        window_start_utc=start.utc_iso(3), observations_used=used,
+                        observations_rejected=int(np.count_nonzero(fit.flags)),
+                        iterations=fit.iterations,
+                        residual_rms_arcsec=fit.rms_rad * 180.0 * 3600.0 / math.pi,
+                        message=fit.message)
+
+
+class _Writer:
+    """The run's CSV files, written row by row."""
+
+    def __init__(self, out: Path) -> None:
+        out.mkdir(parents=True, exist_ok=True)
+        self._files = {}
+        self.writers = {}
+        for name, columns in (("associations", ASSOCIATION_COLUMNS),
+                              ("maneuvers", MANEUVER_COLUMNS),
+                              ("estimates", ESTIMATE_COLUMNS),
+                              ("assessments", ASSESSMENT_COLUMNS)):
+            handle = (out / f"{name}.csv").open("w", newline="", encoding="utf-8")
+            self._files[name] = handle
+            self.writers[name] = csv.DictWriter(handle, columns)
+            self.writers[name].writeheader()
+
+    def row(self, name: str, values: list[object] | dict[str, object]) -> None:
+        """One row: values in the file's column order, or by column name."""
+        if not isinstance(values, dict):
+            values = dict(zip(self.writers[name].fieldnames, values, strict=True))
+        self.writers[name].writerow(values)
+
+    def close(self) -> None:
+        for handle in self._files.values():
+            handle.close()
+
+
+class CoreRun:
+    """The loop of the module docstring over one simulated bag."""
+
+    def __init__(self, bag: Path, population: list[CatalogueObject], forces: str,
+                 withheld: set[str], out: Path, seed: int = 1,
+                 reacquire: float = REACQUIRE_SIGMA_DV) -> None:
+        contents = read_bag(bag)
+        contents.raise_if_damaged()
+        self.tracklets: list[TrackletRecord] = sorted(contents.tracklets,
+                                                      key=lambda t: t.stamp_ns)
+        self.sites = {s.site_id: Site(s.latitude, s.longitude, s.height, s.site_id)
+                      for s in contents.sites}  # fmt: skip
+        self.srp = {o.spec.id: (o.spec.mass_kg, o.spec.area_m2, o.spec.cr) for o in population}
+        catalogue = perturbed_catalogue([o for o in population if o.spec.id not in withheld],
+                                        np.random.default_rng([seed, 12]))
+        settings = BatchSettings(step=FIT_STEP)
+        self.tracks = {
+            k: _Track(PriorEstimate(s.epoch, s.state, s.covariance),
+                      WindowFitConfig(forces=forces, mass=self.srp[k][0], area=self.srp[k][1],
+                                      cr=self.srp[k][2], settings=settings,
+                                      apriori_scale=float(NIGHTS_PER_WINDOW)))
+            for k, s in catalogue.items()}  # fmt: skip
+        self.config = AssociationConfig()
+        self.reacquire = reacquire
+        self.session: dict[str, list[ObservationRecord]] = {}  # per object, its open night
+        self.pool = TrackletPool()
+        self.forces = forces
+        self.rows: dict[tuple[str, str], list[object]] = {}  # associations.csv, last decision
+        self.writer = _Writer(out)
+        self.counts = {"assessments": 0, "fits": 0, "failures": 0, "reacquired": 0,
+                       "initiated": 0}
+        self.seconds = {k: [0.0, 0.0] for k in ("association", "initiation", "assessment", "fit",
+                                                  "burn")}
+
+    def _timed(self, stage: str, func, *args, **kwargs):
+        wall, cpu = time.perf_counter(), time.process_time()
+        try:
+            return func(*args, **kwargs)
+        finally:
+            self.seconds[stage][0] += time.perf_counter() - wall
+            self.seconds[stage][1] += time.process_time() - cpu
+
+    def run(self) -> CoreSummary:
+        """Every chunk in time order; writes the CSVs; returns the counts and costs."""
+        start = self.tracklets[0].stamp_ns
+        chunk_ns = int(CHUNK_S * 1e9)
+        chunks: dict[int, list[TrackletRecord]] = {}
+        for t in self.tracklets:
+            chunks.setdefault((t.stamp_ns - start) // chunk_ns, []).append(t)
+        try:
+            for k in sorted(chunks):
+                self._chunk(chunks[k], start + (k + 1) * chunk_ns)
+            for object_id in sorted(self.session):
+                self._close(object_id)
+            for object_id, track in self.tracks.items():
+                if track.pending is not None:
+                    self._burn(object_id, track, None)
+            for row in self.rows.values():
+                self.writer.row("associations", row)
+        finally:
+            self.writer.close()
+        return CoreSummary(len(chunks), len(self.tracklets), self.counts["assessments"],
+                           self.counts["fits"], self.counts["failures"],
+                           self.counts["reacquired"], self.counts["initiated"],
+                           {k: (v[0], v[1]) for k, v in self.seconds.items()})
+
+    def _night_end(self, object_id: str, stamp_ns: int) -> int:
+        """UTC POSIX ns of the end of the object's night holding ``stamp_ns``: local noon.
+
+        Local noon at the object's sub-satellite longitude of its latest estimate (the
+        sites that see a GEO object sit near its longitude, so their nights fall between two
+        of its noons).
+        """
+        prior = self.tracks[object_id].prior
+        g = greenwich_sidereal_angle(prior.epoch)
+        longitude = math.atan2(prior.cartesian[1], prior.cartesian[0]) - g  # rad east
+        # mean solar noon at longitude L is 12:00 UTC - L / (2 pi) days
+        offset = int(((0.5 - longitude / TWO_PI) % 1.0) * PERIOD_S * 1e9)
+        day = int(PERIOD_S * 1e9)
+        return ((stamp_ns - offset) // day + 1) * day + offset
+
+    def _chunk(self, batch: list[TrackletRecord], end_ns: int) -> None:
+        """Associate one chunk's tracklets; close the nights that ended by ``end_ns``."""
+        catalogue = {k: OrbitState(t.prior.epoch, t.prior.cartesian, t.prior.covariance)
+                     for k, t in self.tracks.items()}  # fmt: skip
+        results = self._timed("association", associate, batch, self.sites, catalogue,
+                              self.config, self.srp)
+        gate = self.config.gate
+        missing = set(catalogue) - {r.object_id for r in results if r.decision == ASSIGNED}
+        left = [j for j, r in enumerate(results) if r.decision == NEW]
+        reacquired: set[str] = set()
+        if self.reacquire > 0.0 and missing and left:
+            second = self._timed("association", associate, [batch[j] for j in left],
+                                 self.sites, {k: widened(catalogue[k], self.reacquire)
+                                              for k in missing}, self.config, self.srp)
+            for j, r in zip(left, second, strict=True):
+                if r.decision == ASSIGNED:
+                    results[j] = r
+                    reacquired.add(r.object_id)
+                    self.counts["reacquired"] += 1
+        for object_id in sorted(reacquired & set(self.session)):
+            self._close(object_id)  # a burn hypothesis starts a new night: never mix them
+        for tracklet, r in zip(batch, results, strict=True):
+            self.rows[(r.site_id, r.tracklet_id)] = [
+                r.tracklet_id, r.site_id, r.epoch.utc_iso(3), DECISIONS[r.decision], r.object_id,
+                r.statistic, DOF, gate, r.runner_up_id, r.runner_up_statistic]
+            if r.decision == ASSIGNED:
+                self.session.setdefault(r.object_id, []).extend(tracklet.observations)
+        self._initiate([t for t, r in zip(batch, results, strict=True) if r.decision == NEW])
+        for object_id in sorted(self.session):
+            first = min(o.stamp_ns for o in self.session[object_id])
+            if self._night_end(object_id, first) <= end_ns:
+                self._close(object_id)
+
+    def _initiate(self, fresh: list[TrackletRecord]) -> None:
+        """Pool the NEW tracklets; catalogue what ``TrackletPool.initiate`` promotes."""
+        clutter = self.pool.add(fresh, self.sites)
+        promoted = self._timed("initiation", self.pool.initiate, self.sites, self.config)
+        for key in clutter + self.pool.expire():
+            self.rows[key][3] = "clutter"
+        for new in promoted:
+            self._promote(new)
+
+    def _promote(self, new: Initiated) -> None:
+        """A new catalogue object from its confirming fit (the pool's default SRP data)."""
+        fit = new.fit
+        config = self.pool.config
+        self.tracks[new.object_id] = _Track(
+            _prior(fit), WindowFitConfig(forces=self.forces, mass=config.mass, area=config.area,
+                                         cr=config.cr, settings=BatchSettings(step=FIT_STEP)),
+            last_epoch=fit.epoch)
+        self.counts["initiated"] += 1
+        for key in new.tracklets:
+            row = self.rows[key]
+            row[3], row[4], row[5] = "new", new.object_id, new.chi2_per_dof
+        self._estimate(new.object_id, fit, fit.epoch, len(new.tracklets))
+
+    def _close(self, object_id: str) -> None:
+        records = sorted(self.session.pop(object_id), key=lambda o: o.stamp_ns)
+        self._object_night(object_id, records)
+
+    def _object_night(self, object_id: str, records: list[ObservationRecord]) -> None:
+        track = self.tracks[object_id]
+        period = int((records[0].stamp_ns - self.tracklets[0].stamp_ns) // int(PERIOD_S * 1e9))
+        night = [_tracked(o, object_id) for o in records]
+        if track.last_epoch is None:  # the initial catalogue entry: nothing to test against
+            self._update(object_id, track, night)
+            return
+        try:
+            a = self._timed("assessment", assess_night, track.prior,
+                            records_observations(records, self.sites),
+                            DetectionConfig(window=track.config))
+        except (ValueError, ElementError, EstimationError) as err:
+            self.counts["failures"] += 1
+            self.writer.row("assessments", [object_id, period, night[-1].epoch.utc_iso(3),
+                                            False, *[math.nan] * 7, f"not tested: {err}"])
+            return
+        self.counts["assessments"] += 1
+        self.writer.row("assessments", [object_id, period, a.epoch.utc_iso(3), a.detected,
+                                        a.residual_chi2, a.residual_dof, a.residual_gate,
+                                        *a.element_chi2, a.element_gate, a.message])
+        if a.detected:
+            if track.pending is not None:
+                self._burn(object_id, track, None)
+            track.pending = _Pending(track.prior, track.last_epoch or track.prior.epoch,
+                                     night[0].epoch, a)
+            track.segment = [night]
+            track.last_epoch = night[-1].epoch
+            if a.post_fit is not None and a.post_fit.status == 0:
+                track.prior = _prior(a.post_fit)
+                self._estimate(object_id, a.post_fit, night[0].epoch, len(night),
+                               POST_BURN_MESSAGE)
+            return
+        self._update(object_id, track, night)
+
+    def _update(self, object_id: str, track: _Track, night: list[TrackedObservation]) -> None:
+        """Refit the object's window with ``night`` from its latest estimate."""
+        track.segment = (track.segment + [night])[-NIGHTS_PER_WINDOW:]
+        window = [o for n in track.segment for o in n]
+        outcome = self._timed("fit", fit_window, window, [self.sites[o.site_id] for o in window],
+                              "hybrid", track.prior,
+                              replace(track.config,
+                                      apriori_scale=float(len(track.segment))))  # fmt: skip
+        self.counts["fits"] += 1
+        track.last_epoch = night[-1].epoch
+        if not outcome.converged:
+            self.counts["failures"] += 1
+            return
+        track.prior = _prior(outcome.result)
+        self._estimate(object_id, outcome.result, window[0].epoch, len(window))
+        if track.pending is not None:
+            self._burn(object_id, track, track.prior)
+
+    def _estimate(self, object_id: str, fit: FitResult, start: Epoch, used: int,
+                  message: str = "") -> None:
+        row = _fit_row(object_id, fit, start, used)
+        row["message"] = message or row["message"]
+        self.writer.row("estimates", row)
+
+    def _burn(self, object_id: str, track: _Track, post: PriorEstimate | None) -> None:
+        """Estimate the pending burn from ``post`` (None: the detecting night's own fit)."""
+        p, track.pending = track.pending, None
+        a = p.assessment
+        if post is None:
+            if a.post_fit is None or a.post_fit.status != 0:
+                return
+            post = _prior(a.post_fit)
+        try:
+            est = self._timed("burn", estimate_burn, p.pre, post, p.last_pre, p.first_post,
+                              track.config)
+        except (ValueError, ElementError) as err:
+            self.counts["failures"] += 1
+            print(f"{object_id}: burn not estimated: {err}")
+            return
+        sigma = np.sqrt(np.diag(est.dv_covariance))
+        self.writer.row("maneuvers", [
+            object_id, p.last_pre.utc_iso(3), p.first_post.utc_iso(3), est.epoch.utc_iso(3),
+            est.sigma, est.window[0].utc_iso(3), est.window[1].utc_iso(3), *est.dv_ric, *sigma,
+            a.residual_chi2, a.residual_gate, a.element_group, a.epoch.utc_iso(3)])
+

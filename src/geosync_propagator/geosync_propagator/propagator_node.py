@@ -8,7 +8,10 @@ answers ``predict_ephemeris`` with states, propagated covariances and, when a si
 light-time-corrected azimuth/elevation with their mapped 1-sigmas, and when a
 ``radec_frame`` ("gcrf" or "eme2000") is named too, the topocentric right ascension /
 declination in that frame with the request's ``reduction`` ("" = astrometric) and their
-mapped 1-sigmas (``core.prediction``); the response states the
+mapped 1-sigmas (``core.prediction``), with the SRP ``C_r A / m`` of the estimate itself
+(``srp_cr_area_to_mass``, e.g. fitted with the estimator's ``solve_cr``; 0, from an older
+estimator, falls back to the configured ``cr * area / mass``;
+``conversions.orbit_state_from_estimate``); the response states the
 served estimate's epoch and age, and ``stale`` (+ the failure's message) when a newer
 estimate of the object did not converge. Every bad request gets ``success = false`` and a
 reason; the node never dies on one.
@@ -53,7 +56,11 @@ from geosync_msgs.msg import EphemerisPoint, OrbitEstimate, SensorSite
 from geosync_msgs.srv import PredictCatalogue, PredictEphemeris
 from geosync_propagator.catalogue_service import catalogue_job, fill_response
 from geosync_propagator.cli_propagation import eop_lines
-from geosync_propagator.conversions import epoch_from_stamp, stamp_from_epoch
+from geosync_propagator.conversions import (
+    epoch_from_stamp,
+    orbit_state_from_estimate,
+    stamp_from_epoch,
+)
 from geosync_propagator.core.catalogue_prediction import CatalogueConfig, predict_catalogue
 from geosync_propagator.core.dynamics import MODEL_NAMES
 from geosync_propagator.core.integrators import FIXED_STEP_METHODS
@@ -65,7 +72,6 @@ from geosync_propagator.core.prediction import (
     Prediction,
     Predictor,
     PredictorConfig,
-    checked_covariance,
     point_count,
     propagation_span,
 )
@@ -88,12 +94,6 @@ DEFAULT_MAX_SPAN_S = 30 * 86_400.0  # s, 30 days: ~14 s of full-force work on an
 
 _STATUS_NAMES = {getattr(OrbitEstimate, name): name for name in dir(OrbitEstimate)
                  if name.startswith("STATUS_")}  # fmt: skip
-
-
-def _state_of(estimate: OrbitEstimate) -> np.ndarray:
-    c = estimate.cartesian
-    return np.array([c.position.x, c.position.y, c.position.z,
-                     c.velocity.x, c.velocity.y, c.velocity.z])  # fmt: skip
 
 
 class PropagatorNode(Node):
@@ -190,10 +190,7 @@ class PropagatorNode(Node):
             if not (estimate.converged and estimate.status == OrbitEstimate.STATUS_OK):
                 self._note_failure(name, epoch, estimate)
                 return
-            state = _state_of(estimate)
-            if not np.all(np.isfinite(state)):
-                raise ValueError("non-finite state")
-            covariance = checked_covariance(estimate.covariance_cartesian)
+            orbit = orbit_state_from_estimate(estimate)
         except ValueError as error:
             self.counts["estimates_rejected"] += 1
             self.get_logger().error(f"rejected estimate of {name!r}: {error}",
@@ -203,7 +200,7 @@ class PropagatorNode(Node):
             served = self._orbits.get(name)
             newer = served is None or served.epoch <= epoch
             if newer:
-                self._orbits[name] = OrbitState(epoch, state, covariance)
+                self._orbits[name] = orbit
         if newer:
             self.counts["estimates_accepted"] += 1
         else:

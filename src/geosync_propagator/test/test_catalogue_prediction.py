@@ -4,6 +4,7 @@ one-object prediction.Predictor and the observation model."""
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import erfa
 import numpy as np
@@ -13,12 +14,14 @@ from geosync_propagator.core.angle_rates import angle_rates
 from geosync_propagator.core.catalogue_prediction import (
     CatalogueConfig,
     CataloguePredictionError,
+    SiteGrid,
     predict_catalogue,
+    predict_catalogue_sites,
 )
 from geosync_propagator.core.constants import A_GEO, AU, GM_DEFAULT
 from geosync_propagator.core.dynamics import SiderealClock, make_model
 from geosync_propagator.core.ephemeris import HermiteTrajectory
-from geosync_propagator.core.forces import ForceModel
+from geosync_propagator.core.forces import DEFAULT_AREA, DEFAULT_CR, DEFAULT_MASS, ForceModel
 from geosync_propagator.core.frames import greenwich_sidereal_angle
 from geosync_propagator.core.observation import ObservationGeometry, Site, radec_rates
 from geosync_propagator.core.prediction import (
@@ -205,3 +208,74 @@ def test_without_covariance_and_bad_input() -> None:
             predict_catalogue([orbit], SITE, START, **options)
     with pytest.raises(CataloguePredictionError):
         predict_catalogue([], SITE, START, 600.0, 3)
+
+
+OGS = Site.from_degrees(28.3, -16.51, 2390.0, "ogs")
+
+
+def _grids() -> list[SiteGrid]:
+    """Haleakala from START, OGS (RA/Dec) from 1500 s later (the shared run starts at START)."""
+    return [SiteGrid(SITE, START, 7), SiteGrid(OGS, START + 1500.0, 5, "RADEC", "EME2000")]
+
+
+def test_sites_share_one_propagation_with_each_grids_numbers() -> None:
+    orbits = _orbits()
+    first, second = predict_catalogue_sites(orbits, _grids(), 600.0, config=RK5_CONFIG)
+    # the earliest grid is the shared run's own start: the same trajectory, the same
+    # operations as predict_catalogue on it alone, the same bits
+    alone = predict_catalogue(orbits, SITE, START, 600.0, 7, config=RK5_CONFIG)
+    for name in ("angles", "rates", "covariance", "range", "elevation", "ages"):
+        assert np.array_equal(getattr(first, name), getattr(alone, name)), name
+    # the later grid: its own run starts 1500 s later, so its RK5 steps lie elsewhere; each
+    # run errs by RK5's truncation at 600 s, < 0.33 m over 2 days (CatalogueConfig), so
+    # they differ by < 0.66 m, seen from >= RHO_MIN; the STMs ride on the same stages, so
+    # their relative error is the state's relative to the orbit, 0.66 m / A_GEO
+    own = predict_catalogue(orbits, OGS, START + 1500.0, 600.0, 5, angle_type="RADEC",
+                            frame="EME2000", config=RK5_CONFIG)  # fmt: skip
+    assert second.epochs == own.epochs and np.array_equal(second.ages, own.ages)
+    assert np.max(np.abs(second.angles - own.angles)) <= 0.66 / RHO_MIN + ANGLE_TOL
+    variances = np.diagonal(second.covariance, axis1=2, axis2=3)
+    own_variances = np.diagonal(own.covariance, axis1=2, axis2=3)
+    assert np.max(np.abs(variances / own_variances - 1.0)) <= 2 * 0.66 / A_GEO + SIGMA_RELATIVE
+    assert np.max(np.abs(second.angles - first.angles[:, :5])) > 1e-3  # another site
+
+
+def test_sites_refuse_no_grids_and_bad_grids() -> None:
+    orbits = _orbits()
+    with pytest.raises(CataloguePredictionError, match="no site grids"):
+        predict_catalogue_sites(orbits, [], 600.0)
+    with pytest.raises(CataloguePredictionError, match="count"):
+        predict_catalogue_sites(orbits, [SiteGrid(SITE, START, 3), SiteGrid(OGS, START, 0)],
+                                600.0)  # fmt: skip
+    with pytest.raises(CataloguePredictionError, match="frame"):
+        predict_catalogue_sites(orbits, [SiteGrid(SITE, START, 3, "AZEL", "EME2000")], 600.0)
+
+
+def test_an_orbits_own_srp_product_replaces_the_configured_one() -> None:
+    product = 3.0 * DEFAULT_CR * DEFAULT_AREA / DEFAULT_MASS  # m^2/kg, three times TDRS 8's
+    orbits = _orbits()
+    own = [OrbitState(o.epoch, o.state, o.covariance, product) for o in orbits]
+    cp = predict_catalogue(own, SITE, START, 1800.0, 5, config=RK5_CONFIG)
+    # the same C_r A / m as a per-object C_r: the products differ by <= 2 ulp (x m / a * a /
+    # m), an SRP acceleration of 2.3e-7 m/s^2 by 1e-22 m/s^2: 1e-14 m in a day
+    cr = product * DEFAULT_MASS / DEFAULT_AREA
+    given = predict_catalogue(orbits, SITE, START, 1800.0, 5, config=RK5_CONFIG, cr=cr)
+    assert np.max(np.abs(cp.angles - given.angles)) <= 1e-14 / RHO_MIN + 4 * math.pi * U
+    # and not the configured product: 2 x 4.6e-6 N/m^2 x 0.052 m^2/kg more SRP, 0.5 a t^2
+    # >= 0.5 x 4.8e-7 x 7200^2 = 12 m along track for the object 2 h old: far above round-off
+    default = predict_catalogue(orbits, SITE, START, 1800.0, 5, config=RK5_CONFIG)
+    assert np.max(np.abs(cp.angles - default.angles)) > 1e-7
+    # the one-object predictor: the same C_r as a configured one, the same bits
+    config = PredictorConfig(model="cartesian", step=STEP)
+    expected = Predictor(replace(config, cr=cr)).predict(orbits[0], cp.epochs, SITE)
+    served = Predictor(config).predict(own[0], cp.epochs, SITE)
+    assert np.array_equal(served.states, expected.states)
+    assert np.array_equal(served.angles.azimuth, expected.angles.azimuth)
+    assert np.array_equal(served.angle_sigmas, expected.angle_sigmas)
+
+
+def test_an_invalid_srp_product_is_refused() -> None:
+    orbit = _orbits()[0]
+    for bad in (0.0, -0.01, math.nan):
+        with pytest.raises(ValueError, match="cr_area_to_mass"):
+            OrbitState(orbit.epoch, orbit.state, orbit.covariance, bad)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -188,6 +189,35 @@ def test_radec_is_predicted_with_its_frame_reduction_and_sigmas(
                 == expected.radec_sigmas[k].tolist())  # fmt: skip
         assert point.sigma_right_ascension > 0.0 and point.sigma_declination > 0.0
     assert not any(p.has_radec for p in graph.call().points)  # "" radec_frame: none
+
+
+@pytest.mark.parametrize("product", [0.0, 0.15])  # m^2/kg: 0 (older estimator) and ~3x TDRS 8
+def test_the_estimates_own_srp_product_is_used(make_graph, product):
+    forces = FAST["forces"] + ",srp"
+    graph = make_graph(forces=forces)
+    estimate = estimate_msg()
+    estimate.srp_cr_area_to_mass = product
+    graph.publish_inputs()  # the site and an estimate without the product
+    graph.publish_estimate(estimate)  # the same epoch: replaces it
+    response = graph.call()
+    assert response.success, response.message
+    orbit_epoch, epochs = _served_epochs()
+    config = PredictorConfig(forces=forces, step=FAST["step"])
+    # the product as the configured C_r (cr A / m = product), or the configured one for 0
+    cr = product * config.mass / config.area if product > 0.0 else config.cr
+    expected = Predictor(replace(config, cr=cr)).predict(
+        OrbitState(orbit_epoch, table1_cartesian(), COVARIANCE), epochs, AMOS)
+    default = Predictor(config).predict(
+        OrbitState(orbit_epoch, table1_cartesian(), COVARIANCE), epochs, AMOS)
+    for k, point in enumerate(response.points):
+        # the same computation on the same inputs (_served_epochs): the same bits
+        p = point.state.position
+        assert [p.x, p.y, p.z] == expected.states[k][:3].tolist()
+        assert point.azimuth == expected.angles.azimuth[k]
+    # 0.15 m^2/kg is 0.098 more than the configured 0.052: 4.5e-7 m/s^2 more SRP, 0.5 a t^2
+    # = 2.9 m after the first hour (far above the round-off of the bit-equal comparison)
+    moved = np.abs(expected.states[:, :3] - default.states[:, :3]).max()
+    assert (moved > 1.0) == (product > 0.0)
 
 
 def test_invalid_parameters_are_rejected_at_start_up(make_graph):

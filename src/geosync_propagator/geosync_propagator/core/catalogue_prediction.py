@@ -31,7 +31,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from .angle_rates import angle_rates
 from .batch_epochs import propagate_to_epoch
-from .batch_propagation import BatchTrajectory
+from .batch_propagation import BatchTrajectory, srp_parameters
 from .forces import DEFAULT_AREA, DEFAULT_CR, DEFAULT_FORCES, DEFAULT_MASS, ForceModel
 from .frames import earth_rotation
 from .observation import ANGLE_TYPES, FRAMES, ObservationGeometry, Site
@@ -44,7 +44,9 @@ __all__ = [
     "CatalogueConfig",
     "CataloguePrediction",
     "CataloguePredictionError",
+    "SiteGrid",
     "predict_catalogue",
+    "predict_catalogue_sites",
 ]
 
 F64 = NDArray[np.float64]
@@ -143,6 +145,35 @@ def _sun_elevation(force: ForceModel, geometry: ObservationGeometry, t: F64) -> 
     return np.arctan2(enu[:, 2], np.hypot(enu[:, 0], enu[:, 1]))
 
 
+@dataclass(frozen=True)
+class SiteGrid:
+    """One site's output grid of :func:`predict_catalogue_sites`: ``start + k step``, k < count.
+
+    Attributes
+    ----------
+    site : Site
+        The observer.
+    start : Epoch
+        First output time.
+    count : int
+        Number of outputs K >= 1.
+    angle_type : {"AZEL", "RADEC"}
+        Which angle pair (``observation.ANGLE_TYPES``).
+    frame : {"GCRF", "EME2000"}
+        RA/Dec frame (must be "GCRF" for AZEL).
+    reduction : {"geometric", "astrometric", "apparent"}, optional
+        Default ``prediction.DEFAULT_REDUCTIONS[angle_type]``.
+
+    """
+
+    site: Site
+    start: Epoch
+    count: int
+    angle_type: str = "AZEL"
+    frame: str = "GCRF"
+    reduction: Reduction | None = None
+
+
 def predict_catalogue(
     orbits: Sequence[OrbitState],
     site: Site,
@@ -162,24 +193,74 @@ def predict_catalogue(
 ) -> CataloguePrediction:
     """Predict N orbits at ``start + k step`` (k < ``count``) for ``site`` (module docstring).
 
+    One :class:`SiteGrid` of :func:`predict_catalogue_sites` (see there for the parameters).
+    """
+    grid = SiteGrid(site, start, count, angle_type, frame, reduction)
+    return predict_catalogue_sites(orbits, [grid], step, min_elevation=min_elevation,
+                                   max_sun_elevation=max_sun_elevation, config=config,
+                                   mass=mass, area=area, cr=cr)[0]  # fmt: skip
+
+
+def _check_grid(grid: SiteGrid) -> Reduction:
+    """Refuse a bad angle type or frame; return the grid's reduction."""
+    if grid.angle_type not in ANGLE_TYPES:
+        raise CataloguePredictionError(f"angle_type must be one of {ANGLE_TYPES}",
+                                       grid.angle_type)  # fmt: skip
+    if grid.frame not in FRAMES or (grid.angle_type == "AZEL" and grid.frame != "GCRF"):
+        raise CataloguePredictionError("frame must be GCRF or EME2000 (RADEC only)", grid.frame)
+    return check_reduction(grid.reduction or DEFAULT_REDUCTIONS[grid.angle_type])
+
+
+def _srp_product(orbits: Sequence[OrbitState], force: ForceModel, cfg: CatalogueConfig,
+                 mass: ArrayLike | None, area: ArrayLike | None,
+                 cr: ArrayLike | None) -> dict[str, object]:  # fmt: skip
+    """Return the SRP keywords of the batch propagators: per object ``C_r A / m`` (m^2/kg).
+
+    From ``mass``, ``area``, ``cr`` (default the config's; ``srp_parameters`` checks them),
+    replaced by an orbit's own ``cr_area_to_mass``; passed as ``cr`` with unit mass and area
+    (cannonball SRP depends on the product alone; ``x * 1.0 / 1.0`` is ``x`` exactly). None
+    without SRP in the force model.
+    """
+    product = srp_parameters(force, cfg.mass if mass is None else mass,
+                             cfg.area if area is None else area,
+                             cfg.cr if cr is None else cr, len(orbits))  # fmt: skip
+    if product is None:
+        return {}
+    own = [o.cr_area_to_mass for o in orbits]
+    product = np.array([x if c is None else c for x, c in zip(product.tolist(), own,
+                                                              strict=True)])  # fmt: skip
+    return {"mass": 1.0, "area": 1.0, "cr": product}
+
+
+def predict_catalogue_sites(
+    orbits: Sequence[OrbitState],
+    grids: Sequence[SiteGrid],
+    step: float,
+    *,
+    min_elevation: float = 0.0,
+    max_sun_elevation: float | None = None,
+    config: CatalogueConfig | None = None,
+    mass: ArrayLike | None = None,
+    area: ArrayLike | None = None,
+    cr: ArrayLike | None = None,
+) -> list[CataloguePrediction]:
+    """Predict N orbits on several sites' grids from ONE propagation (module docstring).
+
+    The estimates are brought to the earliest grid start and propagated together once over
+    the union of the grids (the Cowell run with STMs is most of the cost); each grid's
+    angles, rates and covariance are then evaluated from that trajectory. A single grid
+    gives exactly :func:`predict_catalogue`'s numbers; several give each grid's up to the
+    Cowell truncation of a grid shifted by its start offset.
+
     Parameters
     ----------
     orbits : sequence of N OrbitState
-        GCRF states (m, m/s), optional 6x6 covariances, each at its epoch.
-    site : Site
-        The observer.
-    start : Epoch
-        First output time.
+        GCRF states (m, m/s), optional 6x6 covariances, each at its epoch; an orbit's own
+        ``cr_area_to_mass`` replaces its SRP product.
+    grids : sequence of SiteGrid
+        The sites, output grids and angle kinds (>= 1).
     step : float
-        s between outputs (> 0).
-    count : int
-        Number of outputs K >= 1.
-    angle_type : {"AZEL", "RADEC"}
-        Which angle pair (``observation.ANGLE_TYPES``).
-    frame : {"GCRF", "EME2000"}
-        RA/Dec frame (must be "GCRF" for AZEL).
-    reduction : {"geometric", "astrometric", "apparent"}, optional
-        Default ``prediction.DEFAULT_REDUCTIONS[angle_type]``.
+        s between outputs (> 0), every grid.
     min_elevation : float
         rad, visibility threshold.
     max_sun_elevation : float, optional
@@ -189,30 +270,35 @@ def predict_catalogue(
     mass, area, cr : array_like (N,) or scalar, optional
         Per-object SRP parameters (default the config's).
 
+    Returns
+    -------
+    list of CataloguePrediction
+        One per grid, in order.
+
     Raises
     ------
     CataloguePredictionError
-        For no orbits, a bad step/count/angle type/frame/elevation; ``ReductionError``
-        for an unknown reduction.
+        For no orbits or grids, a bad step/count/angle type/frame/elevation;
+        ``ReductionError`` for an unknown reduction.
 
     """
     cfg = config or CatalogueConfig()
     n = len(orbits)
     if n == 0:
         raise CataloguePredictionError("no orbits to predict", n)
-    if not (math.isfinite(step) and step > 0.0) or count < 1:
-        raise CataloguePredictionError("need step > 0 and count >= 1", (step, count))
-    if angle_type not in ANGLE_TYPES:
-        raise CataloguePredictionError(f"angle_type must be one of {ANGLE_TYPES}", angle_type)
-    if frame not in FRAMES or (angle_type == "AZEL" and frame != "GCRF"):
-        raise CataloguePredictionError("frame must be GCRF or EME2000 (RADEC only)", frame)
+    if not grids:
+        raise CataloguePredictionError("no site grids to predict", grids)
+    if not (math.isfinite(step) and step > 0.0) or any(g.count < 1 for g in grids):
+        raise CataloguePredictionError("need step > 0 and count >= 1",
+                                       (step, [g.count for g in grids]))  # fmt: skip
     if not (math.isfinite(min_elevation) and abs(min_elevation) <= 0.5 * math.pi):
         raise CataloguePredictionError("min_elevation must be in [-pi/2, pi/2] rad",
                                        min_elevation)  # fmt: skip
-    chosen = check_reduction(reduction or DEFAULT_REDUCTIONS[angle_type])
+    reductions = [_check_grid(g) for g in grids]
+    start = min((g.start for g in grids), key=lambda e: e - grids[0].start)
+    offsets = [g.start - start for g in grids]  # s, >= 0
     force = ForceModel.from_spec(start, cfg.forces, mass=cfg.mass, area=cfg.area, cr=cfg.cr)
-    srp = {"mass": cfg.mass if mass is None else mass, "area": cfg.area if area is None else
-           area, "cr": cfg.cr if cr is None else cr}  # fmt: skip
+    srp = _srp_product(orbits, force, cfg, mass, area, cr)
     ages = np.array([start - o.epoch for o in orbits])
     x0, phi0 = propagate_to_epoch(force, np.array([o.state for o in orbits]), -ages, 0.0,
                                   cfg.step, method=cfg.method, **srp)  # fmt: skip
@@ -221,10 +307,26 @@ def predict_catalogue(
     for i, o in enumerate(orbits):
         if o.covariance is not None:
             p0[i] = phi0[i] @ o.covariance @ phi0[i].T
-    t = np.arange(count) * float(step)
-    n_steps = max(1, math.ceil(t[-1] / cfg.step - 1e-12))
+    last = max(off + (g.count - 1) * float(step) for off, g in zip(offsets, grids, strict=True))
+    n_steps = max(1, math.ceil(last / cfg.step - 1e-12))
     trajectory = BatchTrajectory(force, x0, cfg.step, n_steps, stm=True, method=cfg.method, **srp)
-    epochs = [start + x for x in t.tolist()]
+    return [_evaluate(trajectory, force, g, chosen, off, float(step), p0, has_cov, ages + off,
+                      min_elevation, max_sun_elevation)
+            for g, chosen, off in zip(grids, reductions, offsets, strict=True)]  # fmt: skip
+
+
+def _evaluate(trajectory: BatchTrajectory, force: ForceModel, grid: SiteGrid,
+              reduction: Reduction, offset: float, step: float, p0: F64,
+              has_cov: NDArray[np.bool_], ages: F64, min_elevation: float,
+              max_sun_elevation: float | None) -> CataloguePrediction:  # fmt: skip
+    """One grid's angles, rates and covariance from the shared trajectory (module docstring).
+
+    ``offset`` (s) is the grid's start after the trajectory's; ``p0`` (N, 6, 6) the
+    covariances at the trajectory's start.
+    """
+    n, count, site, angle_type = p0.shape[0], grid.count, grid.site, grid.angle_type
+    t = np.arange(count) * step
+    epochs = [grid.start + x for x in t.tolist()]
     shape = (n, count)
     angles, rates = np.empty((*shape, 2)), np.empty((*shape, 2))
     cov, rng, elev = np.zeros((*shape, 4, 4)), np.empty(shape), np.empty(shape)
@@ -235,15 +337,16 @@ def predict_catalogue(
         kc = k1 - k0
         base = ObservationGeometry(site, epochs[k0:k1])
         if max_sun_elevation is not None:
-            dark[k0:k1] = _sun_elevation(force, base, t[k0:k1]) <= max_sun_elevation
+            dark[k0:k1] = _sun_elevation(force, base, offset + t[k0:k1]) <= max_sun_elevation
         rotation = None
         if angle_type == "AZEL":
             rot = earth_rotation(base.epoch_array)
             axis = np.asarray(rot.omega)[:, None] * rot.c2tirs[:, 2, :]
             rotation = np.repeat(axis, n, axis=0)
-        states, phi = trajectory(t[k0:k1])  # (kc, N, 6), (kc, N, 6, 6): time-major points
+        states, phi = trajectory(offset + t[k0:k1])  # (kc, N, 6), (kc, N, 6, 6): time-major
         result = angle_rates(base.repeated(n), _taylor_provider(states.reshape(-1, 6),
-                             force.mu), angle_type, chosen, frame, rotation)  # fmt: skip
+                             force.mu), angle_type, reduction, grid.frame,
+                             rotation)  # fmt: skip
         angles[:, k0:k1] = np.swapaxes(result.angles.reshape(kc, n, 2), 0, 1)
         rates[:, k0:k1] = np.swapaxes(result.rates.reshape(kc, n, 2), 0, 1)
         rng[:, k0:k1] = result.range.reshape(kc, n).T

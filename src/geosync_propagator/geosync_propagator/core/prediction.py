@@ -152,11 +152,30 @@ def point_count(span_s: float, step_s: float) -> int:
 
 @dataclass(frozen=True)
 class OrbitState:
-    """An orbit at an epoch: GCRF state (m, m/s) and optional 6x6 covariance (m^2 ...)."""
+    """An orbit at an epoch: GCRF state (m, m/s) and optional 6x6 covariance (m^2 ...).
+
+    ``cr_area_to_mass`` (m^2/kg, > 0) is the object's own SRP ``C_r A / m`` (e.g. fitted by
+    the estimator); None: the predictor's configured ``cr * area / mass``. Cannonball SRP
+    depends on the product alone, so a prediction uses ``cr = cr_area_to_mass * mass /
+    area`` with the configured mass and area.
+    """
 
     epoch: Epoch
     state: NDArray[np.float64]
     covariance: NDArray[np.float64] | None = None
+    cr_area_to_mass: float | None = None
+
+    def __post_init__(self) -> None:
+        value = self.cr_area_to_mass
+        if value is not None and not (math.isfinite(value) and value > 0.0):
+            raise ValueError(f"cr_area_to_mass must be finite and > 0 m^2/kg: {value!r}")
+
+    def cr_for(self, mass: float, area: float, cr: float) -> float:
+        """Return the C_r that gives this orbit's ``C_r A / m`` with ``mass`` (kg), ``area`` (m^2).
+
+        ``cr`` (the configured one) when the orbit carries none.
+        """
+        return cr if self.cr_area_to_mass is None else self.cr_area_to_mass * mass / area
 
 
 @dataclass(frozen=True)
@@ -267,7 +286,11 @@ def _mapped_sigmas(h: NDArray[np.float64], covariances: NDArray[np.float64]
 
 
 class Predictor:
-    """Predicts ephemerides; each thread keeps one force model per reference epoch."""
+    """Predicts ephemerides; each thread keeps its latest force model (reference epoch, C_r).
+
+    An orbit's own ``cr_area_to_mass`` replaces the configured SRP product
+    (:meth:`OrbitState.cr_for`).
+    """
 
     def __init__(self, config: PredictorConfig) -> None:
         self.config = config
@@ -278,14 +301,16 @@ class Predictor:
         force.acceleration(0.0, np.array([4.2164e7, 0.0, 0.0]), np.array([0.0, 3074.7, 0.0]))
         self._local = threading.local()
 
-    def _setup(self, epoch0: Epoch):
-        key = epoch0.tt_jd()
-        memo: dict[tuple[float, float], ForceModel] = getattr(self._local, "forces", {})
+    def _setup(self, epoch0: Epoch, cr: float | None = None):
+        """Return the model and this thread's force model at ``epoch0`` with C_r ``cr``."""
+        cfg = self.config
+        cr = cfg.cr if cr is None else cr
+        key = (*epoch0.tt_jd(), cr)
+        memo: dict[tuple[float, float, float], ForceModel] = getattr(self._local, "forces", {})
         force = memo.get(key)
         if force is None:
-            cfg = self.config
             force = ForceModel.from_spec(epoch0, cfg.forces, mass=cfg.mass, area=cfg.area,
-                                         cr=cfg.cr, cache_size=500_000)  # fmt: skip
+                                         cr=cr, cache_size=500_000)  # fmt: skip
             self._local.forces = {key: force}  # this thread's latest reference epoch only
         clock = SiderealClock(greenwich_sidereal_angle(epoch0, eop_policy="raise"))
         return make_model(self.config.model, clock, force.mu), force
@@ -302,7 +327,8 @@ class Predictor:
         if radec is not None and site is None:
             raise ValueError("RA/Dec predictions need a site")
         epochs = list(epochs)
-        model, force = self._setup(orbit.epoch)
+        cfg = self.config
+        model, force = self._setup(orbit.epoch, orbit.cr_for(cfg.mass, cfg.area, cfg.cr))
         step = self.config.step
         t = np.array([e - orbit.epoch for e in epochs])
         covariances = None

@@ -99,8 +99,8 @@ def test_unlabelled_nights_are_identified_against_the_previous_run(tmp_path, ros
     assert len(decided) == len(rows) and set(decided) == set(truth)  # each once, none missed
     for tracklet, obj in truth.items():
         row = decided[tracklet]
-        if obj == CLUTTER:
-            assert row["decision"] in ("new", "clutter"), row
+        if obj == CLUTTER:  # left new, or judged clutter: never an object
+            assert row["decision"] in ("new", "clutter") and row["object_id"] == "", row
         else:
             assert (row["decision"], row["object_id"]) == ("assigned", obj), row
             assert float(row["statistic"]) <= float(row["gate"]), row

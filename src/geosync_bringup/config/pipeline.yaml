@@ -93,6 +93,11 @@
     max_observations_per_object: 50000  # most retained observations of one object; beyond: rejected as object_full (default 50000)
     max_observations: 1000000   # most retained observations in all (~312 bytes each); beyond: rejected as store_full (default 1000000)
     max_pending_fits: 2048      # most windows in flight: the largest batch fitted in lock-step; more ready windows wait (windows_waiting, fit_queue_full in /diagnostics) (default 2048)
+    maneuver_detection: true    # test each new night of an object against its previous converged estimate; on a detection fit the post-burn observations only, cut the track and publish a ManeuverEvent on maneuvers (default true)
+    maneuver_false_alarm_probability: 0.0001  # false-alarm probability per object-night of the maneuver tests together (Bonferroni), [1e-12, 0.5] (default 0.0001)
+    maneuver_radial_free: true  # burn estimate: any direction (true), or no radial component (false: the stationkeeping hypothesis) (default true)
+    history_span: 5184000.0     # s, converged estimates and detected burns kept per object for its characterisation, [86400, 3.2e9] (default 5184000.0 = 60 days)
+    history_max_estimates: 60   # most converged estimates kept per object (the newest), [1, 100000] (default 60)
     max_prior_age: 2592000.0    # s, an older previous estimate is not used as start or a priori; the IOD is (default 2592000.0 = 30 days)
     state_dir: ""               # directory of the durable state (SQLite, WAL), restored at start-up; "" = memory only (default "")
     eop_file: ""                # IERS finals2000A file replacing the shipped EOP table; "" = astropy-iers-data's (default "")
@@ -107,12 +112,20 @@
     gate_probability: 0.999     # chi-square gate quantile on d2 (4 dof: two angles, two rates); 0.999 -> d2 <= 18.47, [1e-6, 1 - 1e-12] (default 0.999)
     ambiguity_margin: 9.2103    # d2 units: an assignment whose best alternative costs less than this more is AMBIGUOUS; 2 ln 100, [0, 1e6] (default 9.2103)
     prediction_step: 600.0      # s, catalogue prediction grid step (cubic Hermite between nodes), [1, 3600] (default 600.0)
-    propagation_step: 1200.0    # s, RK5 step of the catalogue propagation (with STMs), [1, 3600] (default 1200.0)
+    # propagation_step (s, step of the catalogue propagation) is left at the node's default
     forces: "twobody,gravity4x4,sun,moon,srp"  # catalogue prediction force model (default as shown)
     scan_latency: 600.0         # s of data time: a tracklet is associated once its site's newest observation is this far past its last one, [0, 86400] (default 600.0)
     idle_flush: 5.0             # s of wall time without a new tracklet after which every waiting tracklet is associated (end of night / replay), [0.01, 3600] (default 5.0)
     diagnostics_period: 0.5     # s, /diagnostics period, [0.01, 3600] (default 1.0; 0.5 here so the end of a run is seen sooner)
     eop_file: ""                # IERS finals2000A file replacing the shipped EOP table; "" = astropy-iers-data's (default "")
+    # Track initiation from NEW tracklets (core.track_initiation):
+    initiation_horizon: 172800.0       # s of data time after which a NEW tracklet not linked into a new object is CLUTTER, [3600, 2592000] (default 172800 = 2 days)
+    chain_gap: 3600.0                  # s, largest gap between chained tracklets of one site, [60, 86400] (default 3600)
+    max_drift: 3.0                     # deg/day, largest longitude drift the pair pre-gate allows, [0, 360] (default 3.0)
+    min_tracklets: 3                   # tracklets of a promoted object (>= 2 sites or nights), [3, 1000] (default 3)
+    initiation_gate_probability: 0.999 # chi-square quantile (2N - 6 dof) of the confirming fit's residuals, [1e-6, 1 - 1e-12] (default 0.999)
+    max_position_sigma: 10000.0        # m, largest position 1-sigma of a promoted fit, [1, 1e8] (default 10000)
+    pool_capacity: 10000               # NEW tracklets kept for linking; beyond, the oldest are CLUTTER (counted initiation_dropped), [1, 1e7] (default 10000)
 
 # ---- ephemeris service -----------------------------------------------------------------
 /**/propagator:

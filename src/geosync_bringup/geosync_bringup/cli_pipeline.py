@@ -452,20 +452,16 @@ class Pipeline:
             raise PipelineError(f"the fits did not finish within {timeout_s} s")
         return sup.estimates
 
-    def collect_maneuvers(self, records: list[FitRecord], timeout_s: float = 10.0) -> int:
-        """Wait (at most ``timeout_s``) for the maneuvers the estimates count.
+    def collect_maneuvers(self, timeout_s: float = 10.0) -> int:
+        """Wait (at most ``timeout_s``) for as many maneuvers as the estimators detected.
 
-        Returns that count: each object's largest ``maneuvers_detected`` (it may include
-        burns detected before this run, from a restored state).
+        Returns that count (the estimators' ``maneuvers_detected`` diagnostics, summed; call
+        after :meth:`finish_fits`, whose diagnostics are fresh).
         """
-        detected: dict[str, int] = {}
-        for record in records:
-            msg = record.message
-            detected[msg.object_id] = max(detected.get(msg.object_id, 0),
-                                          msg.maneuvers_detected)
-        expected = sum(detected.values())
-        self.supervisor.spin_until(lambda: len(self.supervisor.maneuvers) >= expected,
-                                   timeout_s, self.check_alive)
+        sup = self.supervisor
+        expected = sum(int(values.get("maneuvers_detected", 0))
+                       for _, values in sup.diagnostics.values())
+        sup.spin_until(lambda: len(sup.maneuvers) >= expected, timeout_s, self.check_alive)
         return expected
 
     def run(self, timeout_s: float) -> list[FitRecord]:
@@ -621,10 +617,10 @@ def _run_graph(spec: GraphSpec, context: Any, args: argparse.Namespace) -> int:
             counts = decision_counts(sup.associations)
             print(f"geosync pipeline: associations: {sum(counts.values())} tracklets: "
                   + ", ".join(f"{n} {decision}" for decision, n in counts.items()))
-        reported = pipeline.collect_maneuvers(records)
+        detected = pipeline.collect_maneuvers()
         print(f"geosync pipeline: {len(sup.maneuvers)} maneuver(s)" + (
-            "" if reported <= len(sup.maneuvers) else
-            f" (WARNING: the estimates count {reported} detected)"))
+            "" if detected == len(sup.maneuvers) else
+            f" (WARNING: the estimators detected {detected})"))
         for event in sup.maneuvers:
             print(f"  {describe_maneuver(event)}")
         if args.out:

@@ -116,10 +116,16 @@ def _orbit(estimate: OrbitEstimate) -> OrbitState:
 
 
 class _EstimateMessages:
-    """The estimator's ``OrbitEstimate`` building (its ``_base``/``_estimate`` use no state)."""
+    """The estimator's ``OrbitEstimate`` building (``_base``/``_estimate``), not copied.
+
+    They read no node state but the configured SRP data (``_cr``, ``_area``, ``_mass``).
+    """
 
     _base = EstimatorNode._base
     _estimate = EstimatorNode._estimate
+
+    def __init__(self, cr: float, area: float, mass: float) -> None:
+        self._cr, self._area, self._mass = cr, area, mass
 
 
 class AssociationNode(Node):
@@ -335,16 +341,17 @@ class AssociationNode(Node):
     def _promote(self, new: Initiated) -> None:
         """Publish a promoted object's decisions and estimate; catalogue it here at once."""
         fit, config = new.fit, self.initiation
-        force = SimpleNamespace(eop_policy="raise", mu=self._pool.mu)
+        force = SimpleNamespace(eop_policy="raise", mu=self._pool.mu, area=config.area,
+                                mass=config.mass)  # what the message building reads
         start = min((epoch_from_stamp(self._pool_msgs[key].tracklet_stamp)
                      for key in new.tracklets), key=lambda e: e - fit.epoch)  # fmt: skip
         window = SimpleNamespace(object_id=new.object_id, start=start, end=fit.epoch)
-        estimate = _EstimateMessages()._estimate(window, fit, force)
+        estimate = _EstimateMessages(config.cr, config.area, config.mass)._estimate(
+            window, fit, force)
         estimate.status, estimate.converged = OrbitEstimate.STATUS_OK, True
         estimate.initial_guess = "track initiation"
         estimate.message = (f"initiated from {len(new.tracklets)} tracklets, chi2/dof "
                             f"{new.chi2_per_dof:.3f}")
-        estimate.srp_cr_area_to_mass = config.cr * config.area / config.mass
         self._estimates.publish(estimate)
         with self._lock:
             self._catalogue[new.object_id] = OrbitState(

@@ -1,5 +1,9 @@
 """association_node over real DDS: unlabelled tracklets in, decisions and relabelled out.
 
+The last test initiates a new object from the simulator's unlabelled tracklets (two sites,
+stars): INITIATED decisions, its latched OrbitEstimate, its later tracklets ASSIGNED to it,
+the stars CLUTTER.
+
 A real ``AssociationNode`` and a peer node in one process, talking over DDS: the peer
 publishes the site and the catalogue (latched) and tracklets on ``detections``, and reads
 ``associations``, ``tracklets`` and ``/diagnostics``. The tracklets are noise-free samples
@@ -11,12 +15,15 @@ from __future__ import annotations
 
 import math
 import time
+from dataclasses import replace
 
 import numpy as np
+import pytest
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
+from scipy.stats import chi2
 
 from geosync_estimator.association_node import (
     ASSOCIATIONS_TOPIC,
@@ -29,6 +36,7 @@ from geosync_propagator.conversions import stamp_from_epoch
 from geosync_propagator.core.catalogue_prediction import CatalogueConfig, predict_catalogue
 from geosync_propagator.core.constants import GM_EGM96
 from geosync_propagator.core.elements import convert
+from geosync_propagator.core.frames import greenwich_sidereal_angle
 from geosync_propagator.core.observation import Site
 from geosync_propagator.core.prediction import OrbitState
 from geosync_propagator.core.timescales import Epoch
@@ -39,7 +47,17 @@ from geosync_propagator.ros_common import (
     TRACKLET_QOS,
     TRACKLETS_TOPIC,
 )
-from geosync_sim_sensor.core.catalogue import generate_population
+from geosync_sim_sensor.conversions import site_to_msg, tracklet_to_msg
+from geosync_sim_sensor.core.catalogue import (
+    NETWORK_SITES,
+    generate_population,
+    semimajor_axis,
+    survey_schedule,
+)
+from geosync_sim_sensor.core.detections import CLUTTER
+from geosync_sim_sensor.core.scenario import ObjectSpec, Scenario
+from geosync_sim_sensor.core.scenario_sections import DetectionsSpec
+from geosync_sim_sensor.core.simulator import simulate
 
 OGS = Site.from_degrees(28.3003, -16.5122, 2393.0, "OGS")
 START = Epoch.from_utc_iso("2016-01-01T20:00:00Z")
@@ -89,11 +107,11 @@ def _tracklet(tracklet_id: str, angles: np.ndarray, first: int,
 class _Peer:
     """The association node and a peer publishing its inputs and reading its outputs."""
 
-    def __init__(self, context, idle_flush: float = 1.0) -> None:
+    def __init__(self, context, idle_flush: float = 1.0, extra: tuple = ()) -> None:
         self.node = AssociationNode(context=context, parameter_overrides=[
             Parameter("forces", value="twobody"), Parameter("idle_flush", value=idle_flush),
             Parameter("scan_latency", value=600.0),
-            Parameter("diagnostics_period", value=0.2)])  # fmt: skip
+            Parameter("diagnostics_period", value=0.2), *extra])  # fmt: skip
         self.peer = rclpy.create_node("association_peer", context=context)
         self.executor = SingleThreadedExecutor(context=context)
         for node in (self.node, self.peer):
@@ -105,6 +123,9 @@ class _Peer:
         self.associations: list[Association] = []
         self.relabelled: list[Tracklet] = []
         self.report: dict[str, str] = {}
+        self.published: list[OrbitEstimate] = []
+        self.peer.create_subscription(OrbitEstimate, ORBIT_ESTIMATES_TOPIC,
+                                      self.published.append, LATCHED_QOS)  # fmt: skip
         self.peer.create_subscription(Association, ASSOCIATIONS_TOPIC,
                                       self.associations.append, TRACKLET_QOS)  # fmt: skip
         self.peer.create_subscription(Tracklet, TRACKLETS_TOPIC, self.relabelled.append,
@@ -235,5 +256,87 @@ def test_association_node_assigns_relabels_and_counts(ros_context):
             "batches": 1,
         }
         assert {k: graph.count(k) for k in expected} == expected
+    finally:
+        graph.close()
+
+
+@pytest.mark.slow
+def test_new_object_initiated_from_unlabelled_tracklets_and_stars_judged_clutter(ros_context):
+    """A catalogued object and an uncatalogued one (near-stationary) over two 4-h nights
+    from OGS and SAAO, with stars: night 1's tracklets of the new object are INITIATED into
+    one new id (or, decided after its promotion, ASSIGNED to it) with a converged, latched
+    estimate; night 2's are ASSIGNED to it; the stars
+    get NEW, then CLUTTER once the data is more than initiation_horizon (3 h) past them."""
+    epoch = "2016-01-01T00:00:00Z"
+    gmst = math.degrees(greenwich_sidereal_angle(Epoch.from_utc_iso(epoch)))
+
+    def spec(object_id: str, longitude: float) -> ObjectSpec:
+        return ObjectSpec(id=object_id, epoch=epoch, a_m=semimajor_axis(0.0, False), e=3e-4,
+                          i_deg=0.1, raan_deg=0.0, argp_deg=0.0, forces="twobody",
+                          mean_anomaly_deg=(longitude + gmst) % 360.0)  # fmt: skip
+
+    sites = (NETWORK_SITES[0], NETWORK_SITES[3])
+    sim = simulate(Scenario(sites=sites, objects=(spec("UNCAT", 0.0), spec("CAT", 10.0)),
+                            schedule=replace(survey_schedule(epoch, 2), night_length_h=4.0),
+                            detections=DetectionsSpec(labelled=False, false_per_hour=3.0)))
+    truth = sim.detection_truth
+    cat = sim.truth["CAT"]
+    graph = _Peer(ros_context, extra=(Parameter("initiation_horizon", value=3 * 3600.0),))
+    try:
+        for site in sim.sites:
+            graph.sites.publish(site_to_msg(site))
+        first = Epoch.from_utc_posix(*divmod(int(cat.stamps_ns[0]), 10**9))
+        catalogued = _estimate("CAT", cat.states[0])
+        catalogued.header.stamp = stamp_from_epoch(first)
+        graph.estimates.publish(catalogued)
+        graph.spin_until(lambda: len(graph.node._sites) == 2 and graph.node._catalogue)
+        nights = {}
+        for t in sim.tracklets:  # the nights are ~20 h apart: split at 12 h
+            late = t.observations[0].stamp_ns - sim.tracklets[0].observations[0].stamp_ns
+            nights.setdefault(late > 12 * 3600 * 10**9, []).append(t)
+        for t in nights[False]:
+            graph.detections.publish(tracklet_to_msg(t))
+        initiated = lambda: [a for a in graph.associations  # noqa: E731
+                             if a.decision == Association.INITIATED]
+        graph.spin_until(lambda: initiated() and graph.published)
+        graph.spin_until(lambda: graph.count("pending") == 0 and graph.count("batches") >= 1)
+        uncat = [t for t in nights[False] if truth[t.tracklet_id] == "UNCAT"]
+        ids = {a.object_id for a in initiated()}
+        assert len(ids) == 1
+        (new_id,) = ids
+        # Each is INITIATED (in the pool when the object was promoted) or, decided after,
+        # ASSIGNED to the new object; the promotion needed at least min_tracklets (3).
+        final = lambda: {a.tracklet_id: (a.decision, a.object_id)  # noqa: E731
+                         for a in graph.associations if a.decision != Association.NEW}
+        graph.spin_until(lambda: {t.tracklet_id for t in uncat} <= set(final()))
+        assert {final()[t.tracklet_id][1] for t in uncat} == {new_id}
+        assert len(initiated()) >= 3
+        estimate = next(e for e in graph.published if e.object_id == new_id)
+        assert estimate.converged and estimate.status == OrbitEstimate.STATUS_OK
+        assert estimate.initial_guess == "track initiation"
+        assert np.all(np.linalg.eigvalsh(np.reshape(estimate.covariance_cartesian, (6, 6))) > 0)
+        assert np.all(np.linalg.eigvalsh(np.reshape(estimate.covariance_hybrid, (6, 6))) > 0)
+        assert estimate.hybrid.delta_a != 0.0 and estimate.cartesian.position.x != 0.0
+        # The INITIATED statistic is the confirming fit's chi2/dof, inside its 99.9 % gate.
+        dof = 2 * estimate.observations_used - 6
+        assert all(a.statistic <= chi2.ppf(0.999, dof) / dof for a in initiated())
+        for t in nights[True]:
+            graph.detections.publish(tracklet_to_msg(t))
+        later = [t for t in nights[True] if truth[t.tracklet_id] == "UNCAT"]
+        stars = {t.tracklet_id for t in nights[False] if truth[t.tracklet_id] == CLUTTER}
+        first_decision = lambda: {a.tracklet_id: a.object_id for a in graph.associations  # noqa: E731
+                                  if a.decision in (Association.ASSIGNED, Association.NEW)}
+        judged = lambda: {a.tracklet_id for a in graph.associations  # noqa: E731
+                          if a.decision == Association.CLUTTER}
+        graph.spin_until(lambda: {t.tracklet_id for t in later} <= set(first_decision())
+                         and stars <= judged())  # fmt: skip
+        # ASSIGNED to the new object (never to another): a true pair fails the 99.9 % gate
+        # with probability 1e-3, so of <= 40 tracklets P(>= 2 misses) <= C(40, 2) 1e-6 =
+        # 8e-4: at most one may stay NEW.
+        owners = [first_decision()[t.tracklet_id] for t in later]
+        assert set(owners) <= {new_id, ""} and owners.count("") <= 1, owners
+        assert stars and not stars & {a.tracklet_id for a in initiated()}
+        graph.spin_until(lambda: graph.count("initiation_initiated") == 1)
+        assert graph.count("initiation_clutter") >= len(stars)
     finally:
         graph.close()

@@ -10,6 +10,7 @@ check against the simulator is test_association_simulated.py.
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -26,7 +27,7 @@ from geosync_estimator.core.association import (
     attributables,
     tracklet_problems,
 )
-from geosync_propagator.core.catalogue_prediction import predict_catalogue
+from geosync_propagator.core.catalogue_prediction import CatalogueConfig, predict_catalogue
 from geosync_propagator.core.constants import GM_EGM96, NANOSECONDS_PER_SECOND, TWO_PI
 from geosync_propagator.core.elements import convert
 from geosync_propagator.core.frames import greenwich_sidereal_angle, ric_matrix
@@ -238,6 +239,64 @@ def test_clutter_far_from_every_object_is_new_without_candidates():
                      _population(OGS_CLUSTERS))  # fmt: skip
     assert (r.decision, r.object_id, r.candidates, r.runner_up_id) == (NEW, "", 0, "")
     assert math.isnan(r.statistic) and math.isnan(r.runner_up_statistic)
+
+
+def test_all_sites_share_one_prediction_and_match_each_site_alone():
+    # Each site's tracklets associated alone with the former dynamics (RK8 at 1200 s) is the
+    # former code exactly: one catalogue prediction per (site, kind) from the group's first
+    # observation; scans, hence assignment components, never span two sites. Together, one
+    # propagation (RK8 at 2880 s) serves both sites. The predictions differ by RK8's
+    # truncation (8.5e-3 m in 2 days at 2880 s) and the quintic Hermite between its nodes
+    # (0.08 m; CatalogueConfig), 0.1 m in all: 2.8e-9 rad from >= 3.58e7 m, against the
+    # attributable's angle sigma 2 arcsec / 2 = 4.8e-6 rad, 5.8e-4 sigma; rates: that
+    # error's derivative, <= 6 x 0.1 m / 2880 s / 3.58e7 m = 6e-12 rad/s against 7.2e-8
+    # rad/s (sigma / sqrt(sum tau^2) = sigma / 134 s), 8e-5 sigma. So the whitened residual
+    # moves by w <= sqrt(2 (5.8e-4^2 + 8e-5^2)) = 8.3e-4 and d^2 by <= 2 sqrt(d^2) w + w^2
+    # (the covariances by ~1e-8 relative: nothing at this scale).
+    rng = np.random.default_rng(11)
+    sites = {"SSO": _site("SSO"), "OGS": _site("OGS")}
+    truth = {"SSO": _population(SSO_OBJECTS), "OGS": _population(OGS_CLUSTERS)}
+    tracklets = {name: _tracklets(truth[name], sites[name], firsts, rng) for name, firsts
+                 in (("SSO", [10, 200, 400]), ("OGS", [40, 300]))}  # fmt: skip
+    catalogue = _perturbed({**truth["SSO"], **truth["OGS"]}, rng)
+    together = associate(tracklets["SSO"] + tracklets["OGS"], sites, catalogue)
+    former = AssociationConfig(catalogue=CatalogueConfig(step=1200.0))
+    alone = [r for name in ("SSO", "OGS")
+             for r in associate(tracklets[name], sites, catalogue, former)]  # fmt: skip
+    w = math.sqrt(2 * (5.8e-4**2 + 8e-5**2))
+    assert sum(r.decision == ASSIGNED for r in together) >= len(together) - 1
+    for a, b in zip(together, alone, strict=True):
+        assert (a.tracklet_id, a.decision, a.object_id, a.runner_up_id, a.candidates) == (
+            b.tracklet_id, b.decision, b.object_id, b.runner_up_id, b.candidates)
+        assert abs(a.statistic - b.statistic) <= 2 * math.sqrt(b.statistic) * w + w * w
+
+
+def test_the_catalogue_orbits_own_srp_product_is_used():
+    # Tracklets of objects with three times the configured C_r A/m, noise-free, 10 h after
+    # the catalogue epoch. A catalogue carrying the product (OrbitState.cr_area_to_mass) is
+    # the same as the per-object srp mapping with C_r = product m / a (2 ulp apart: d^2
+    # agrees to the solver's round-off, 1e-9); the configured product instead leaves
+    # ~0.5 x 4.5e-7 m/s^2 x (36000 s)^2 = 290 m along track, 8e-6 rad, against the
+    # catalogue's along-track sigma by then, sqrt(200^2 + (2 x 15 mm/s / n)^2 + (3 x 4 mm/s
+    # x 36000 s)^2) = 630 m = 1.75e-5 rad, and the tracklet's 4.8e-6 rad: d^2 ~ 0.19 from
+    # the angles alone; > 0.05 (a quarter of it for the crude SRP estimate) is still 50x the
+    # 1e-3 of a noise-free true pair (test_noise_free_tracklet_of_the_catalogue_orbit_...).
+    config = CatalogueConfig()
+    product = 3.0 * config.cr * config.area / config.mass  # m^2/kg
+    site = _site("OGS")
+    plain = _population(OGS_CLUSTERS[:2])
+    own = {name: replace(o, cr_area_to_mass=product) for name, o in plain.items()}
+    tracklets = _tracklets(own, site, [600], np.random.default_rng(2), noise=0.0)
+    carried = associate(tracklets, {"OGS": site}, own)
+    srp = {name: (config.mass, config.area, product * config.mass / config.area)
+           for name in plain}  # fmt: skip
+    mapped = associate(tracklets, {"OGS": site}, plain, srp=srp)
+    default = associate(tracklets, {"OGS": site}, plain)
+    for a, b, c in zip(carried, mapped, default, strict=True):
+        name = a.tracklet_id.split("@")[0]
+        assert (a.decision, a.object_id) == (b.decision, b.object_id) == (ASSIGNED, name)
+        assert a.statistic == pytest.approx(b.statistic, abs=1e-9) and a.statistic < 1e-3
+        assert c.statistic > 0.05
 
 
 def _record(sec: int, **changes) -> ObservationRecord:

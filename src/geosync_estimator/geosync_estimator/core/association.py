@@ -17,8 +17,9 @@ Attributable
     prediction shares with the truth cancels; what is left is the curvature of the prediction
     error, ``(error / range) omega^2 mean(tau^2) / 2``: 7e-11 rad for a 200 m error.
 Predicted attributables
-    ``predict_catalogue`` once per (site, angle type, frame, reduction) on a grid of
-    ``step`` s covering the tracklets, never once per tracklet-object pair. Between nodes
+    One grid of ``step`` s per (site, angle type, frame, reduction) covering its tracklets,
+    all evaluated from ONE catalogue propagation (``predict_catalogue_sites``: the Cowell
+    run with STMs is most of the cost), never once per tracklet-object pair. Between nodes
     the angles are the cubic Hermite interpolants of the nodes' angles and rates
     (``scipy.interpolate.CubicHermiteSpline``); the covariance is interpolated linearly.
     Interpolation error bound: ``|y''''| h^4 / 384``. The apparent motion of a GEO-like
@@ -62,7 +63,12 @@ from scipy.interpolate import CubicHermiteSpline
 from scipy.spatial import cKDTree
 from scipy.stats import chi2
 
-from geosync_propagator.core.catalogue_prediction import CatalogueConfig, predict_catalogue
+from geosync_propagator.core.catalogue_prediction import (
+    CatalogueConfig,
+    CataloguePrediction,
+    SiteGrid,
+    predict_catalogue_sites,
+)
 from geosync_propagator.core.constants import NANOSECONDS_PER_SECOND, TWO_PI
 from geosync_propagator.core.observation import Site
 from geosync_propagator.core.prediction import OrbitState
@@ -96,10 +102,10 @@ OMEGA_SIDEREAL = 7.292115e-5  # rad/s, Earth rotation rate (IERS Conventions 201
 APPARENT_AMPLITUDE = 2.0  # rad, bound on the apparent motion's harmonics (module docstring)
 ANGULAR_ACCELERATION_MAX = APPARENT_AMPLITUDE * OMEGA_SIDEREAL**2  # rad/s^2, 1.1e-8
 DEFAULT_STEP = 600.0  # s, prediction grid: Hermite error <= 1.9e-8 rad (module docstring)
-# RK5 at 1200 s: truncation ~ h^5, 0.33 m after 2 days at 600 s (CatalogueConfig) x 2^5 = 11 m,
-# 0.06 arcsec at GEO range against 2 arcsec sigmas; half the cost of 600 s (the propagation
-# with STMs is most of the association's time).
-CATALOGUE_DYNAMICS = CatalogueConfig(step=1200.0)
+# The catalogue propagation (with STMs, most of the association's time): RK8 at 2880 s,
+# CatalogueConfig's default: 8.5e-3 m after 2 days, the quintic Hermite between its nodes
+# 0.08 m (CatalogueConfig): 2e-9 rad at GEO range, 1e-4 of a 2 arcsec sigma.
+CATALOGUE_DYNAMICS = CatalogueConfig()
 
 
 class AssociationError(ValueError):
@@ -124,7 +130,7 @@ class AssociationConfig:
     step : float
         s, catalogue prediction grid step (``DEFAULT_STEP``).
     catalogue : CatalogueConfig
-        Dynamics of the predictions; default ``CATALOGUE_DYNAMICS`` (RK5 step 1200 s).
+        Dynamics of the predictions; default ``CATALOGUE_DYNAMICS`` (RK8 step 2880 s).
 
     """
 
@@ -320,31 +326,35 @@ class _Pairs:
     d2: list[F64] = field(default_factory=list)
 
 
+def _group_grid(fit: _Fitted, rows: NDArray[np.intp], site: Site, angle_type: str, frame: str,
+                reduction: str, h: float) -> tuple[SiteGrid, F64]:  # fmt: skip
+    """Return the prediction grid of the tracklets ``rows`` of one site and angle kind.
+
+    From their first observation, step ``h`` (s), past their last; with each one's first
+    observation (s after the grid's start).
+    """
+    start = min((fit.first[j] for j in rows), key=lambda e: e - fit.first[rows[0]])
+    base = np.array([fit.first[j] - start for j in rows])  # s, first obs after start
+    last = float(np.max(base + fit.mid[rows] + fit.tau[rows].max(axis=1)))
+    count = max(2, math.floor(last / h) + 2)
+    return SiteGrid(site, start, count, angle_type, frame, reduction), base
+
+
 def _group_pairs(
     fit: _Fitted,
     rows: NDArray[np.intp],
-    site: Site,
-    angle_type: str,
-    frame: str,
-    reduction: str,
-    orbits: Sequence[OrbitState],
-    spacecraft: F64,
+    grid: SiteGrid,
+    base: F64,
+    pred: CataloguePrediction,
     config: AssociationConfig,
     pairs: _Pairs,
 ) -> None:
     """Candidates and d^2 of the tracklets ``rows`` of one site and angle kind.
 
-    ``spacecraft`` (N, 3): mass (kg), area (m^2), C_r per object.
+    ``grid`` and ``base`` (s, each one's first observation after the grid's start) are
+    :func:`_group_grid`'s, ``pred`` the catalogue prediction on that grid.
     """
-    h = config.step
-    start = min((fit.first[j] for j in rows), key=lambda e: (e.tt1, e.tt2))
-    base = np.array([fit.first[j] - start for j in rows])  # s, first obs after start
-    last = float(np.max(base + fit.mid[rows] + fit.tau[rows].max(axis=1)))
-    count = max(2, math.floor(last / h) + 2)
-    pred = predict_catalogue(orbits, site, start, h, count, angle_type=angle_type,
-                             frame=frame, reduction=reduction, min_elevation=-0.5 * math.pi,
-                             config=config.catalogue, mass=spacecraft[:, 0],
-                             area=spacecraft[:, 1], cr=spacecraft[:, 2])  # fmt: skip
+    h, count, angle_type = config.step, grid.count, grid.angle_type
     nodes = np.arange(count) * h
     unwrapped = pred.angles.copy()
     unwrapped[..., 0] = np.unwrap(unwrapped[..., 0], axis=1)
@@ -457,10 +467,16 @@ def associate(
     for j, t in enumerate(tracklets):
         o = t.observations[0]
         kinds.setdefault((t.site_id, o.angle_type, o.frame, o.effective_reduction), []).append(j)
+    groups = [(np.array(rows), *_group_grid(fit, np.array(rows), sites[site_id], angle_type,
+                                            frame, reduction, config.step))
+              for (site_id, angle_type, frame, reduction), rows in kinds.items()]  # fmt: skip
+    predictions = predict_catalogue_sites(orbits, [g[1] for g in groups], config.step,
+                                          min_elevation=-0.5 * math.pi,
+                                          config=config.catalogue, mass=spacecraft[:, 0],
+                                          area=spacecraft[:, 1], cr=spacecraft[:, 2])  # fmt: skip
     pairs = _Pairs()
-    for (site_id, angle_type, frame, reduction), rows in kinds.items():
-        _group_pairs(fit, np.array(rows), sites[site_id], angle_type, frame, reduction, orbits,
-                     spacecraft, config, pairs)  # fmt: skip
+    for (rows, grid, base), pred in zip(groups, predictions, strict=True):
+        _group_pairs(fit, rows, grid, base, pred, config, pairs)
     n = len(tracklets)
     j, obj, d2 = (
         np.concatenate(p) if p else np.array([], dtype=kind)

@@ -16,8 +16,13 @@ bench/bench_maneuvers.py measures; the seeds are fixed, so a pass is reproducibl
 
 from __future__ import annotations
 
+import json
 import math
+import os
+import signal
+import sqlite3
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -29,6 +34,7 @@ from scipy.stats import chi2, norm
 from std_srvs.srv import Trigger
 
 from geosync_estimator.core.maneuver_tracking import START_POST_BURN
+from geosync_estimator.core.state_store import FILE_NAME
 from geosync_estimator.core.window_fit import START_PREVIOUS
 from geosync_estimator.estimator_node import CLOSE_NIGHTS_SERVICE, DIAGNOSTICS_TOPIC, EstimatorNode
 from geosync_msgs.msg import AngularObservation, ManeuverEvent, OrbitEstimate, SensorSite
@@ -36,6 +42,7 @@ from geosync_propagator.conversions import epoch_from_stamp
 from geosync_propagator.core.constants import A_GEO, GM_DEFAULT
 from geosync_propagator.core.forces import DEFAULT_AREA, DEFAULT_CR, DEFAULT_MASS
 from geosync_propagator.core.timescales import Epoch
+from geosync_propagator.graph import NodeProcess, node_command
 from geosync_propagator.ros_common import (
     LATCHED_QOS,
     MANEUVERS_TOPIC,
@@ -50,6 +57,7 @@ from geosync_sim_sensor.core.simulator import simulate
 
 BURN_UTC = "2005-07-04T00:00:00Z"
 BURN = Epoch.from_utc_iso(BURN_UTC)
+DAY = 86_400.0
 DV_RIC = np.array([0.0, 0.05, 0.0])  # m/s, in-track
 PARAMETERS = {"forces": "twobody", "diagnostics_period": 0.2}
 #: s (wall): each batch is a few two-body fits and one test per night; generous when loaded.
@@ -63,7 +71,7 @@ DV_Z = float(norm.isf(0.0005))
 N_GEO = math.sqrt(GM_DEFAULT / A_GEO**3)
 
 
-def scenario(nights: int, burn_utc: str) -> dict:
+def scenario(nights: int, burn_utc: str, cadence_s: float = 300.0) -> dict:
     """BURNER (burn at ``burn_utc``) and CLEAN over ``nights`` nights from 2005-07-02."""
     return {
         "objects": [
@@ -71,7 +79,7 @@ def scenario(nights: int, burn_utc: str) -> dict:
              "maneuvers": [{"utc": burn_utc, "dv_ric_mps": DV_RIC.tolist()}]},
             {"id": "CLEAN", "forces": "twobody", "mean_anomaly_deg": 15.5343}],
         "noise": {"seed": 3},
-        "schedule": {"nights": nights, "cadence_s": 300.0, "truth_step_s": 300.0},
+        "schedule": {"nights": nights, "cadence_s": cadence_s, "truth_step_s": 300.0},
     }  # fmt: skip
 
 
@@ -109,6 +117,10 @@ class Peer:
         if not self.diagnostics:
             return {}
         return {kv.key: kv.value for kv in self.diagnostics[-1].status[0].values}
+
+    def readers(self) -> list:
+        """The observation readers in the graph (their endpoint info)."""
+        return self.node.get_subscriptions_info_by_topic(OBSERVATIONS_TOPIC)
 
     def publish(self, observations) -> None:
         for o in observations:
@@ -218,3 +230,67 @@ def test_a_burn_is_detected_once_and_the_track_restarts_after_it(ros_context, fo
         assert e.srp_cr_area_to_mass == DEFAULT_CR * DEFAULT_AREA / DEFAULT_MASS
         assert e.srp_cr_area_to_mass_sigma == 0.0
         assert np.isfinite(e.drift_rate) and e.drift_rate_sigma > 0.0
+
+
+def _cut_committed(state_dir: Path) -> bool:
+    """The detection's cut is in the state file (committed with its post-burn estimate)."""
+    path = state_dir / FILE_NAME
+    if not path.exists():
+        return False
+    with sqlite3.connect(f"file:{path}?mode=ro", uri=True) as db:
+        try:
+            return db.execute("SELECT count(*) FROM cuts").fetchone()[0] == 1
+        except sqlite3.OperationalError:  # the table is not created yet
+            return False
+
+
+@pytest.mark.slow
+def test_a_restart_after_a_detection_keeps_the_cut(ros_context, tmp_path):
+    """Windows of three nights over five; the burn is between nights 3 and 4. The window
+    (2, 3, 4) detects it; the estimator is SIGKILLed once the cut is committed (perhaps
+    before its tracking store was cut: the restart must cut it again) and restarted on the
+    same state_dir. Night 5 then makes the window (4, 5), the post-burn nights (without the
+    durable cut: (3, 4, 5), pre-burn night 3 back in), fitted from the post-burn estimate,
+    with the burn still in the characterisation's history."""
+    sim = simulate(scenario_from_dict(scenario(5, "2005-07-05T00:00:00Z", cadence_s=600.0)))
+    burner = [o for o in sim.observations if o.object_id == "BURNER"]
+    first_post = min(Epoch.from_utc_posix(o.stamp_sec, o.stamp_nanosec)
+                     for o in burner if night_of(o) == 3)  # fmt: skip
+    command = node_command("estimator_node", {
+        **PARAMETERS, "nights_per_window": 3, "state_dir": json.dumps(str(tmp_path))})
+    executor = SingleThreadedExecutor(context=ros_context)
+    peer = Peer(ros_context, sim, executor)
+    estimator = NodeProcess(command)
+    try:
+        peer.spin_until(lambda: peer.observations.get_subscription_count() > 0, FIT_TIMEOUT_S)
+        peer.publish([o for o in burner if night_of(o) < 4])
+        peer.wait_values(lambda v: v["received"] == str(sum(night_of(o) < 4 for o in burner)))
+        peer.close_nights()
+        peer.spin_until(lambda: len(peer.events) == 1 and _cut_committed(tmp_path),
+                        FIT_TIMEOUT_S)  # fmt: skip
+        old = {bytes(i.endpoint_gid) for i in peer.readers()}
+        os.killpg(estimator.pid, signal.SIGKILL)
+        estimator.process.wait(10.0)
+        estimator = NodeProcess(command)
+        # the killed reader may still count as matched: wait for the new one and its reports
+        peer.spin_until(lambda: {bytes(i.endpoint_gid) for i in peer.readers()} - old,
+                        FIT_TIMEOUT_S)  # fmt: skip
+        peer.wait_values(lambda v: "restored" in v)
+        executor.spin_once(timeout_sec=1.0)  # matching completes with the discovery
+        peer.publish([o for o in burner if night_of(o) == 4])
+        peer.wait_values(lambda v: v["received"] == str(sum(night_of(o) == 4 for o in burner)))
+        peer.close_nights()
+        peer.spin_until(lambda: any(e.window_end.sec > first_post.posix_utc()[0] + DAY
+                                    for e in peer.estimates), FIT_TIMEOUT_S)  # fmt: skip
+        values = peer.wait_values(lambda v: v["fits_run"] == "1")
+    finally:
+        estimator.stop()
+        peer.node.destroy_node()
+    assert values["restored"] != "0" and values["maneuvers_detected"] == "0", values
+    assert len(peer.events) == 1  # nothing detected again after the restart
+    last = max(peer.estimates, key=lambda e: stamp(e.header.stamp) - BURN)
+    assert last.converged, last.message
+    assert abs(stamp(last.window_start) - first_post) < 1e-6  # s: night 4 first, not 3
+    assert last.initial_guess == START_PREVIOUS and last.apriori_weighted
+    assert (last.characterisation, last.maneuvers_detected) == ("ACTIVE", 1)
+    assert last.characterisation_estimates == 3  # windows (1-3), (4), (4, 5)

@@ -53,6 +53,7 @@ as ``AngularObservation`` (azimuth from north toward east).
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -215,8 +216,8 @@ def tracklet_problems(tracklet: TrackletRecord, sites: Mapping[str, Site]) -> li
     kinds = {(o.site_id, o.angle_type, o.frame, o.effective_reduction) for o in obs}
     if len(kinds) > 1 or obs[0].site_id != tracklet.site_id:
         return [f"mixed_observations: {sorted(kinds)}"]
-    stamps = np.array([o.stamp_ns for o in obs])
-    if np.any(np.diff(stamps) <= 0):
+    stamps = [o.stamp_ns for o in obs]
+    if any(later <= earlier for earlier, later in itertools.pairwise(stamps)):
         return ["unordered_times: observation stamps not strictly increasing"]
     return []
 

@@ -92,14 +92,14 @@ def assign(
     )
     _, label = connected_components(graph, directed=False)
     component = label[j]
-    order = np.argsort(component, kind="stable")
+    alone = np.bincount(component)[component] == 1  # one pair: one tracklet, one object
+    owner[j[alone]] = obj[alone]
+    shared = np.flatnonzero(~alone)
+    order = shared[np.argsort(component[shared], kind="stable")]
     bounds = np.flatnonzero(np.diff(component[order])) + 1
-    for members in np.split(order, bounds):
+    for members in np.split(order, bounds) if order.size else []:
         rows, row_of = np.unique(j[members], return_inverse=True)
         cols, col_of = np.unique(key_of[members], return_inverse=True)
-        if rows.size == 1 and cols.size == 1:
-            owner[rows[0]] = obj[members[0]]
-            continue
         cost = np.full((rows.size, cols.size), np.inf)
         cost[row_of, col_of] = d2[members]
         chosen, total = _solve(cost, gate)

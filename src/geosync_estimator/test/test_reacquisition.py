@@ -164,7 +164,8 @@ def test_burners_are_reacquired_and_their_neighbours_keep_theirs(night):
     _population, cluster, burns, sim, catalogue, srp, sites, first = night
     truth = sim.detection_truth
     rows = [k for k, a in enumerate(first) if a.decision == NEW]
-    found = reacquire(sim.tracklets, first, sites, catalogue, srp=srp)
+    second = reacquire(sim.tracklets, first, sites, catalogue, srp=srp)
+    found = {k: a for k, a in second.items() if a.decision == ASSIGNED}
     for object_id, dv in burns.items():
         after = _after_burn(sim, object_id)
         assert len(after) >= 6  # 4 h of 30 min revisits
@@ -180,7 +181,7 @@ def test_burners_are_reacquired_and_their_neighbours_keep_theirs(night):
     # nearest other object is 0.47 deg and 3.2 deg of inclination away.
     assert all(found[k].object_id == truth[sim.tracklets[k].tracklet_id] for k in found)
     # Only first-pass NEW tracklets take part; the neighbours keep their assignments.
-    assert set(found) <= set(rows)
+    assert set(second) == set(rows)
     for o in cluster[1:]:
         assert any(a.decision == ASSIGNED and a.object_id == o.spec.id for a in first)
     # Stars trail ~15 arcsec/s: the widened rate sigma (0.3 m/s / 38,000 km ~ 0.002
@@ -195,10 +196,11 @@ def test_a_burner_missing_from_the_catalogue_is_not_given_to_its_neighbours(nigh
     burner = cluster[0].spec.id
     without = {i: o for i, o in catalogue.items() if i != burner}
     first = associate(sim.tracklets, sites, without, srp=srp)
-    found = reacquire(sim.tracklets, first, sites, without, srp=srp)
+    second = reacquire(sim.tracklets, first, sites, without, srp=srp)
+    found = {k for k, a in second.items() if a.decision == ASSIGNED}
     # Its neighbours are assigned in its scans and so excluded; nothing else is within the
     # widened gate (previous test's precision argument): its tracklets stay NEW.
-    assert not {k for k in _after_burn(sim, burner)} & set(found)
+    assert not set(_after_burn(sim, burner)) & found
 
 
 @pytest.mark.slow

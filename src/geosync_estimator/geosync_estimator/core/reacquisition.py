@@ -227,9 +227,11 @@ def reacquire(
     Returns
     -------
     dict index -> Association
-        For each re-acquired tracklet (index into ``tracklets``) its ASSIGNED decision under
-        the hypothesis (``statistic`` its widened d^2, ``candidates`` among the left-overs).
-        Empty if nothing is left over or ``sigma_v`` is 0.
+        The second pass's decision on each first-pass NEW tracklet (index into
+        ``tracklets``) that met left-over objects: ASSIGNED = re-acquired (``statistic`` its
+        widened d^2), NEW or AMBIGUOUS = left NEW (``statistic`` the smallest widened d^2,
+        NaN if no object passed the pre-gate); ``candidates`` counts left-over objects.
+        Empty if ``sigma_v`` is 0 or nothing was left NEW.
 
     Raises
     ------
@@ -269,5 +271,5 @@ def reacquire(
         if not candidates:
             continue
         second = associate([tracklets[k] for k in members], sites, candidates, config, srp)
-        result.update((members[m], a) for m, a in enumerate(second) if a.decision == ASSIGNED)
+        result.update(zip(members, second, strict=True))
     return result

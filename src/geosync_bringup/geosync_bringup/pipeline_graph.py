@@ -316,7 +316,9 @@ class Pipeline:
             fresh = all(t > closed_at for t, _ in reports)
             pending = sum(int(v.get("fits_pending", 0)) + int(v.get("windows_waiting", 0))
                           for _, v in reports)
-            run = sum(int(v.get("fits_run", 0)) for _, v in reports)
+            # every fit is published, and so is every object the association node initiated
+            run = sum(int(v.get("fits_run", 0)) for _, v in reports) + sum(
+                int(v.get("initiation_initiated", 0)) for _, v in sup.association.values())
             return fresh and pending == 0 and len(sup.estimates) >= run
 
         if not sup.spin_until(idle, timeout_s, self.check_alive):

@@ -57,6 +57,18 @@ def _batches(tracklets):
     return [batches[k] for k in sorted(batches)]
 
 
+def _assert_within_covariance(sim, obj, new) -> None:
+    """The confirming fit against truth: with the truth's force model and the stated sigmas,
+    d2 = dx^T P^-1 dx is chi-square with 6 dof; gated at 99.9 % (each test checks <= 2)."""
+    states = sim.truth[obj]
+    sec, nanosec = new.fit.epoch.posix_utc()
+    stamp = sec * 10**9 + nanosec  # the fit's epoch: the group's last observation
+    x_true = states.states[np.searchsorted(states.stamps_ns, stamp)]
+    dx = new.fit.cartesian - x_true
+    d2 = float(dx @ np.linalg.solve(new.fit.covariance_cartesian, dx))
+    assert d2 <= chi2.ppf(0.999, 6), (obj, d2)
+
+
 def _run(tracklets, pool):
     """Feed the node's way; return the initiated objects, the decisions, the expired."""
     catalogue: dict[str, OrbitState] = {}
@@ -93,15 +105,7 @@ def test_both_objects_initiated_within_two_nights_and_no_clutter(sim):
         assert obj not in owners, "initiated twice"  # later tracklets were ASSIGNED instead
         owners[obj] = new.object_id
         assert when - first_seen[obj] <= 2 * DAY_NS  # catalogued within two nights
-        # The confirming fit against truth: with the truth's force model and the stated
-        # sigmas, d2 = dx^T P^-1 dx is chi-square with 6 dof; 99.9 % gate for each of 2.
-        states = sim.truth[obj]
-        sec, nanosec = new.fit.epoch.posix_utc()
-        stamp = sec * 10**9 + nanosec  # the fit's epoch: the group's last observation
-        x_true = states.states[np.searchsorted(states.stamps_ns, stamp)]
-        dx = new.fit.cartesian - x_true
-        d2 = float(dx @ np.linalg.solve(new.fit.covariance_cartesian, dx))
-        assert d2 <= chi2.ppf(0.999, 6), (obj, d2)
+        _assert_within_covariance(sim, obj, new)
     assert set(owners) == {"STAT", "DRIFT"}
     # No real tracklet is ever decided (linked or assigned) for another object.
     for obj, object_id in owners.items():
@@ -123,3 +127,27 @@ def test_clutter_alone_initiates_nothing_and_expires_as_clutter(sim):
     # Every star is either expired (older than 6 h of data) or still pooled: nothing lost.
     assert len(expired) + len(pool) == len(stars) and expired
     assert pool.counts["clutter"] == len(expired) and pool.counts["initiated"] == 0
+
+
+@pytest.mark.slow
+def test_the_general_iod_initiates_the_drifting_object_when_the_circular_is_refused(sim):
+    """iod_rms_max 0 refuses every circular IOD: the admissible-region IOD starts the fit."""
+    truth = sim.detection_truth
+    start = sim.tracklets[0].observations[0].stamp_ns
+    first_night = [t for t in sim.tracklets if truth[t.tracklet_id] in ("DRIFT", CLUTTER)
+                   and t.observations[-1].stamp_ns - start < DAY_NS // 2]  # fmt: skip
+    pool = TrackletPool(replace(InitiationConfig(), iod_rms_max=0.0))
+    promoted, _decided, _expired = _run(first_night, pool)
+    assert len(promoted) == 1 and pool.counts["iod_circular"] == 0
+    (new, _when), = promoted
+    assert new.iod == "admissible_region"
+    assert {truth[tracklet_id] for _site, tracklet_id in new.tracklets} == {"DRIFT"}
+    _assert_within_covariance(sim, "DRIFT", new)
+
+
+@pytest.mark.parametrize(("name", "value"), [("horizon_s", 0.0), ("max_drift", -1.0),
+                                             ("gate_probability", 1.0), ("min_tracklets", 2),
+                                             ("capacity", 0), ("chain_gap_s", math.nan)])
+def test_bad_settings_are_refused_by_name(name, value):
+    with pytest.raises(ValueError, match=name):
+        InitiationConfig(**{name: value})

@@ -119,12 +119,12 @@ class InitiationConfig:
     min_tracklets : int
         Tracklets of a promoted group (3).
     night_s : float
-        s, tracklets this far apart count as different nights (6 h).
+        s, tracklets this far apart count as different nights (12 h: longer than a night).
     gate_probability : float
         Chi-square quantile of the confirming fit (0.999).
     iod_rms_max : float
         Weighted RMS (sigmas) above which the circular IOD is not trusted (5: its two-body
-        model is wrong by a few km over two nights, ~ 2 sigmas).
+        model is wrong by a few km over two nights, ~ 2 sigmas; 0: always the general IOD).
     max_position_sigma : float
         m, largest position sigma of a promoted fit (10 km).
     capacity : int
@@ -143,7 +143,7 @@ class InitiationConfig:
     max_eccentricity: float = 0.05
     max_inclination: float = math.radians(20.0)
     min_tracklets: int = 3
-    night_s: float = 6.0 * 3600.0
+    night_s: float = 12.0 * 3600.0
     gate_probability: float = 0.999
     iod_rms_max: float = 5.0
     max_position_sigma: float = 10e3
@@ -154,15 +154,37 @@ class InitiationConfig:
     cr: float = DEFAULT_CR
     region: AdmissibleRegion = field(default_factory=AdmissibleRegion)
 
+    def __post_init__(self) -> None:
+        positive = ("horizon_s", "chain_gap_s", "night_s", "max_position_sigma", "mass", "area")
+        for name in positive:
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0.0):
+                raise ValueError(f"{name} must be finite and > 0: {value!r}")
+        for name in ("max_drift", "max_eccentricity", "max_inclination", "iod_rms_max", "cr"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0.0):
+                raise ValueError(f"{name} must be finite and >= 0: {value!r}")
+        for name in ("link_probability", "gate_probability"):
+            if not 0.0 < getattr(self, name) < 1.0:
+                raise ValueError(f"{name} must be in (0, 1): {getattr(self, name)!r}")
+        if self.min_tracklets < 3 or self.capacity < 1:
+            raise ValueError(f"min_tracklets must be >= 3 and capacity >= 1: "
+                             f"{self.min_tracklets!r}, {self.capacity!r}")
+
 
 @dataclass(frozen=True)
 class Initiated:
-    """A promoted object: its id, its tracklets (site_id, tracklet_id), the confirming fit."""
+    """A promoted object: its id, its tracklets (site_id, tracklet_id), the confirming fit.
+
+    ``iod`` names the initial orbit the fit started from: "circular" or
+    "admissible_region".
+    """
 
     object_id: str
     tracklets: list[tuple[str, str]]
     fit: FitResult
     chi2_per_dof: float
+    iod: str
 
 
 @dataclass
@@ -199,7 +221,8 @@ class TrackletPool:
         self._tried: set[frozenset[tuple[str, str]]] = set()
         self._newest_ns = -(2**62)
         self.counts = {"linked": 0, "initiated": 0, "clutter": 0, "iod_failures": 0,
-                       "fit_rejected": 0, "dropped": 0}  # fmt: skip
+                       "fit_rejected": 0, "dropped": 0, "iod_circular": 0,
+                       "iod_admissible_region": 0}  # fmt: skip
 
     def __len__(self) -> int:
         return len(self._entries)
@@ -222,6 +245,7 @@ class TrackletPool:
         oldest = sorted(self._entries, key=lambda key: self._entries[key].mid_ns)[:excess]
         for key in oldest:
             del self._entries[key]
+        self._prune()
         self.counts["dropped"] += excess
         self.counts["clutter"] += excess
         return oldest
@@ -247,12 +271,20 @@ class TrackletPool:
         for key in old:
             del self._entries[key]
         self.counts["clutter"] += len(old)
+        if old:
+            self._prune()
         return old
 
     def remove(self, keys: Sequence[tuple[str, str]]) -> None:
         """Forget tracklets decided elsewhere (e.g. assigned to a promoted object)."""
         for key in keys:
             self._entries.pop(key, None)
+        self._prune()
+
+    def _prune(self) -> None:
+        """Forget the tried groups that hold a tracklet no longer pooled (bounded memory)."""
+        pooled = self._entries.keys()
+        self._tried = {group for group in self._tried if group <= pooled}
 
     def _chains(self) -> list[list[tuple[str, str]]]:
         """Same-site chains of admissible tracklets (module docstring), time order."""
@@ -299,15 +331,24 @@ class TrackletPool:
         bound = k * np.sqrt(var) + 0.5 * ANGULAR_ACCELERATION_MAX * dt * dt
         return float(np.max(np.abs(diff) / bound))
 
-    def _compatible(self, a: list[tuple[str, str]], b: list[tuple[str, str]]) -> bool:
-        """Pseudo sub-satellite point pre-gate between two chains (module docstring)."""
+    def _compatibility(self, chains: list[list[tuple[str, str]]]) -> NDArray[np.bool_]:
+        """(C, C) pair pre-gate between chains (module docstring), symmetric.
+
+        Chains ``i`` and ``j`` are compared at their nearest ends in time: the end of the
+        earlier-starting one and the start of the other.
+        """
         c = self.config
-        ea, eb = self._entries[a[-1]], self._entries[b[0]]
-        dt = abs(eb.mid_ns - ea.mid_ns) / NANOSECONDS_PER_SECOND
+        ends = np.array([[self._entries[ch[k]].mid_ns / NANOSECONDS_PER_SECOND,
+                          self._entries[ch[k]].longitude, self._entries[ch[k]].latitude]
+                         for ch in chains for k in (0, -1)]).reshape(len(chains), 2, 3)
+        last, first = ends[:, None, 1], ends[None, :, 0]  # i's end against j's start
+        dt = np.abs(first[..., 0] - last[..., 0])
         lon_bound = c.max_drift * dt + 4.3 * c.max_eccentricity + 0.5 * c.max_inclination**2
         lat_bound = 2.0 * c.max_inclination + 0.15 * c.max_eccentricity
-        return (abs(math.remainder(eb.longitude - ea.longitude, TWO_PI)) <= lon_bound
-                and abs(eb.latitude - ea.latitude) <= lat_bound)  # fmt: skip
+        d_lon = np.abs(np.remainder(first[..., 1] - last[..., 1] + math.pi, TWO_PI) - math.pi)
+        ok = (d_lon <= lon_bound) & (np.abs(first[..., 2] - last[..., 2]) <= lat_bound)
+        upper = np.triu(ok, 1)  # chains are sorted by start: i < j starts first
+        return upper | upper.T
 
     def _spread(self, keys: Sequence[tuple[str, str]]) -> bool:
         """At least two sites, or tracklets ``night_s`` apart."""
@@ -324,6 +365,9 @@ class TrackletPool:
         its ``tracklets`` (so one object is never initiated twice from one pool).
         """
         chains = sorted(self._chains(), key=lambda ch: self._entries[ch[0]].mid_ns)
+        if not chains:
+            return []
+        compatible = self._compatibility(chains)
         gone: set[tuple[str, str]] = set()
         promoted = []
 
@@ -331,15 +375,15 @@ class TrackletPool:
             return not gone.intersection(chains[m])
 
         for i, a in enumerate(chains):
-            for j in range(i + 1, len(chains)):
+            for j in np.flatnonzero(compatible[i, i + 1:]) + i + 1:
                 if not free(i):
                     break
                 b = chains[j]
-                if not free(j) or not self._compatible(a, b) or not self._spread(a + b):
+                if not free(j) or not self._spread(a + b):
                     continue
                 groups = [[j]] if len(a) + len(b) >= self.config.min_tracklets else [
-                    [j, m] for m in range(len(chains)) if m not in (i, j) and free(m)
-                    and self._compatible(a, chains[m]) and self._compatible(b, chains[m])]
+                    [j, m] for m in np.flatnonzero(compatible[i] & compatible[j])
+                    if m not in (i, j) and free(m)]
                 for extra in groups:
                     keys = sorted(a + [key for m in extra for key in chains[m]],
                                   key=lambda key: self._entries[key].mid_ns)
@@ -387,11 +431,13 @@ class TrackletPool:
             iod = circular_geo_iod(observations, epoch, self.mu, self.eop_policy)
             if not iod.weighted_rms <= c.iod_rms_max:
                 raise EstimationError("circular IOD residuals too large", iod.weighted_rms)
+            method = "circular"
         except EstimationError:
             try:
                 first = len(records[0].observations)
                 iod = admissible_region_iod(observations, range(first), epoch, self.mu,
                                             c.region, self.eop_policy)  # fmt: skip
+                method = "admissible_region"
             except EstimationError:
                 self.counts["iod_failures"] += 1
                 return None
@@ -413,6 +459,7 @@ class TrackletPool:
                 and sigma <= c.max_position_sigma):  # fmt: skip
             self.counts["fit_rejected"] += 1
             return None
+        self.counts[f"iod_{method}"] += 1
         first = records[0]
         return Initiated(f"NEW-{first.site_id}-{first.tracklet_id}", list(keys), fit,
-                         chi_square / dof)
+                         chi_square / dof, method)

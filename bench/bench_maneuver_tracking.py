@@ -1,0 +1,95 @@
+"""Added cost of the estimator's maneuver test per object-night, against the window fit.
+
+Each object (TDRS 8's orbit shifted by up to +-10 deg in longitude, in view of AMOS;
+``--forces`` for the truth and the fits, 2 arcsec, ``--cadence`` s) is observed three nights
+without a burn. The prior of each is the fit of its window (1, 2); then, for the window
+(2, 3) of every object, what the node's worker does per batch:
+
+* the window fits, ``fit_windows`` of all the windows in one lock-step batch, each from its
+  prior with the prior's covariance as a priori (what the node did before the test);
+* the test of each window's new night (``maneuver_tracking.assess_window``: the prior
+  bridged across the gap, the residual statistic, a fit of the night alone), one object at
+  a time (the node runs it in its worker thread before the batch).
+
+Printed: wall and CPU time of both, per object-night, and the ratio of the test to the fit;
+the detections (expected 0: no burn). Usage:
+
+    .venv/bin/python bench/bench_maneuver_tracking.py --objects 8 --forces twobody
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+from geosync_estimator.core.batch import BatchSettings
+from geosync_estimator.core.maneuver_detection import DetectionConfig
+from geosync_estimator.core.maneuver_tracking import assess_window
+from geosync_estimator.core.tracking import TrackedObservation, Window
+from geosync_estimator.core.window_batch import WindowJob, fit_window, fit_windows
+from geosync_estimator.core.window_fit import PriorEstimate, WindowFitConfig
+from geosync_propagator.core.observation import Site
+from geosync_propagator.core.timescales import Epoch
+from geosync_sim_sensor.core.scenario import scenario_from_dict
+from geosync_sim_sensor.core.simulator import simulate
+
+START = Epoch.from_utc_iso("2005-07-02T00:00:00Z")
+
+
+def _nights(k: int, forces: str, cadence: float, seed: int):
+    """The three nights of object ``k`` (TrackedObservation tuples) and its site."""
+    shift = (0.7 * k) % 20.0 - 10.0
+    sim = simulate(scenario_from_dict({
+        "objects": [{"id": f"OBJ-{k}", "forces": forces, "mean_anomaly_deg": 12.5343 + shift}],
+        "noise": {"seed": seed + k},
+        "schedule": {"nights": 3, "cadence_s": cadence, "truth_step_s": 300.0}}))  # fmt: skip
+    nights: dict[int, list[TrackedObservation]] = {}
+    for o in sim.observations:
+        epoch = Epoch.from_utc_posix(o.stamp_sec, o.stamp_nanosec)
+        nights.setdefault(int((epoch - START) // 86_400.0), []).append(TrackedObservation(
+            o.object_id, o.site_id, epoch, o.azimuth, o.elevation, o.sigma_azimuth,
+            o.sigma_elevation))  # fmt: skip
+    (s,) = sim.sites
+    return [tuple(nights[d]) for d in sorted(nights)], Site(s.latitude, s.longitude, s.height,
+                                                            s.site_id)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--objects", type=int, default=8)
+    parser.add_argument("--forces", default="twobody", help="truth and fit force model")
+    parser.add_argument("--cadence", type=float, default=300.0, help="s between observations")
+    parser.add_argument("--seed", type=int, default=1)
+    args = parser.parse_args()
+    config = WindowFitConfig(forces=args.forces, settings=BatchSettings(step=60.0))
+    objects = [_nights(k, args.forces, args.cadence, args.seed) for k in range(args.objects)]
+    windows, priors = [], []
+    for nights, site in objects:
+        first = fit_window(nights[0] + nights[1], [site] * (len(nights[0]) + len(nights[1])),
+                           "hybrid", None, config).result  # fmt: skip
+        priors.append(PriorEstimate(first.epoch, first.cartesian, first.covariance_cartesian))
+        windows.append((Window(nights[1][0].object_id, nights[1] + nights[2],
+                               (len(nights[1]), len(nights[2])), 2), site))  # fmt: skip
+    wall, cpu = time.perf_counter(), time.process_time()
+    jobs = [WindowJob(w.observations, (s,) * len(w.observations), p)
+            for (w, s), p in zip(windows, priors, strict=True)]  # fmt: skip
+    outcomes = fit_windows(jobs, "hybrid", config)
+    fit_wall, fit_cpu = time.perf_counter() - wall, time.process_time() - cpu
+    wall, cpu = time.perf_counter(), time.process_time()
+    detection = DetectionConfig(window=config)
+    tests = [assess_window(w, (s,) * len(w.observations), p, detection)
+             for (w, s), p in zip(windows, priors, strict=True)]  # fmt: skip
+    test_wall, test_cpu = time.perf_counter() - wall, time.process_time() - cpu
+    n = args.objects
+    print(f"{n} objects, forces {args.forces!r}, {len(windows[0][0].observations)} "
+          f"observations per window; converged fits {sum(o.converged for o in outcomes)}/{n}, "
+          f"detections {sum(t.detected for t in tests)}/{n} (no burn: expected 0)")
+    print(f"window fits (one batch): wall {fit_wall:.2f} s, CPU {fit_cpu:.2f} s = "
+          f"{fit_wall / n * 1e3:.0f} ms wall per window")
+    print(f"maneuver tests (added): wall {test_wall:.2f} s, CPU {test_cpu:.2f} s = "
+          f"{test_wall / n * 1e3:.0f} ms wall per object-night; ratio to the window fits "
+          f"{test_wall / fit_wall:.2f} (wall), {test_cpu / fit_cpu:.2f} (CPU)")
+
+
+if __name__ == "__main__":
+    main()

@@ -37,10 +37,12 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "test"))
+
+import numpy as np  # noqa: E402
 from bench_association import perturbed_catalogue
 from geosync_bringup.pipeline_outputs import ESTIMATE_COLUMNS
-from operations_core import CoreRun, estimate_row
+from operations_core import FIT_STEP, CoreRun, estimate_row
 from operations_plots import best_burn, plot_association, plot_burn
 from operations_scenario import OperationsSpec, build_scenario, simulated
 from operations_score import (
@@ -51,6 +53,7 @@ from operations_score import (
     score_maneuvers,
     score_new_objects,
 )
+from pipeline_support import pipeline_params
 
 from geosync_estimator.core.association import AssociationConfig
 
@@ -58,6 +61,10 @@ ROOT = Path(__file__).resolve().parent.parent
 GOAL_RATE = 0.995  # association precision and recall (issue 12)
 GOAL_FA = 1.0  # false alarms per 1,000 object-nights (issue 12)
 GOAL_NEW_NIGHTS = 2.0  # nights from a new object's first tracklet to its cataloguing
+#: Estimator parameters of the pipeline run: the core run's 600 s step; C_r solved (the
+#: pipeline's catalogue does not carry each object's area-to-mass ratio); windows by silence
+#: (an object of the subset is watched by neighbouring sites only, so its nights end).
+ESTIMATOR = {"step": FIT_STEP, "solve_cr": True}
 
 
 def _spec(args: argparse.Namespace) -> OperationsSpec:
@@ -86,9 +93,10 @@ def write_catalogue(path: Path, population, withheld: set[str], seed: int) -> Pa
 
 
 def _run_pipeline(bag: Path, catalogue: Path, out: Path, timeout: float) -> float:
+    params = pipeline_params(out / "params.yaml", estimator=ESTIMATOR)
     command = [str(Path(sys.executable).with_name("geosync")), "pipeline", "--bag", str(bag),
-               "--rate", "0", "--associate", "--catalogue", str(catalogue), "--out", str(out),
-               "--timeout", str(timeout)]
+               "--params", str(params), "--rate", "0", "--associate", "--catalogue",
+               str(catalogue), "--out", str(out), "--timeout", str(timeout)]
     print("running:", " ".join(command), flush=True)
     wall = time.perf_counter()
     run = subprocess.run(command, capture_output=True, text=True, env=dict(os.environ))
@@ -117,8 +125,8 @@ def report(truth: Truth, run_dir: Path, catalogued: set[str], clustered: set[str
           f"{_fmt(a.cluster_recall)} of {a.cluster_real} (ratios "
           f"{_fmt(a.cluster_precision / GOAL_RATE, 4)}, {_fmt(a.cluster_recall / GOAL_RATE, 4)})")
     print(f"clutter: {a.clutter_assigned} of {a.clutter} assigned to an object (goal 0); "
-          f"uncatalogued objects' tracklets left unassigned {a.new_of_withheld}/"
-          f"{a.withheld_tracklets}")
+          f"uncatalogued objects' tracklets assigned to a catalogued object "
+          f"{a.withheld_misassigned}/{a.withheld_tracklets} (goal 0)")
     if a.d2_correct.size:
         print(f"correct pairs: mean d2 {a.d2_correct.mean():.3f} (chi-square 4 dof: 4), "
               f"beyond the gate {np.mean(a.d2_correct > gate):.4f} (0.001 expected)")
@@ -158,13 +166,14 @@ def report(truth: Truth, run_dir: Path, catalogued: set[str], clustered: set[str
           f"({m.object_nights} tested) = {_fmt(fa, 2)} per 1,000 (goal <= {GOAL_FA:g}, ratio "
           f"{_fmt(fa / GOAL_FA, 2)}); 95 % upper bound {_fmt(bound, 1)} per 1,000 (ratio "
           f"{_fmt(bound / GOAL_FA, 1)})")
-    delays = [d for _, d in n.initiated.values()]
+    nights = [v[2] for v in n.initiated.values()]
     print(f"new objects: {len(n.withheld)} uncatalogued observed, {len(n.initiated)} "
           f"initiated ids; clutter catalogued {n.clutter_catalogued} (goal 0), duplicates of "
           f"catalogued objects {n.duplicates}; time to catalogue (days after the first "
-          f"tracklet): {', '.join(f'{o}: {d:.2f}' for o, d in sorted(n.initiated.values()))} "
-          f"(goal <= {GOAL_NEW_NIGHTS:g}; ratio of the worst "
-          f"{_fmt(max(delays) / GOAL_NEW_NIGHTS if delays else math.nan, 2)})")
+          f"tracklet, nights): "
+          + ", ".join(f"{o}: {d:.2f} d, {k}" for o, d, k in sorted(n.initiated.values()))
+          + f" (goal <= {GOAL_NEW_NIGHTS:g} nights; ratio of the worst "
+          f"{_fmt(max(nights) / GOAL_NEW_NIGHTS if nights else math.nan, 2)})")
     print("plots:", plot_association(a, gate, run_dir / "association_d2.png"))
     best = best_burn(m.burns)
     if best is not None:

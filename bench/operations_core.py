@@ -33,8 +33,9 @@ of ``CHUNK_S``.
 The initial catalogue (assumption, stated): ``bench_association.perturbed_catalogue`` --
 each object's true state at the scenario epoch plus a draw from its stated RIC covariance
 (50/200/50 m, 15/4/4 mm/s) -- for every object except the ``withheld`` ones (new objects,
-whose tracklets must stay NEW). Every fit uses the object's true mass, area and C_r (a
-catalogue that estimated them) and the truth's force model.
+whose tracklets must stay NEW). Every fit and the association's predictions use the
+object's true mass, area and C_r (a catalogue that estimated them) and the truth's force
+model.
 
 Outputs in ``out`` (the formats of ``geosync pipeline --out``, so one scorer reads both):
 ``associations.csv``, ``maneuvers.csv``, ``estimates.csv``, and ``assessments.csv`` (one
@@ -59,7 +60,14 @@ from geosync_bringup.pipeline_outputs import (
 )
 
 from geosync_estimator.cli_fit import records_observations
-from geosync_estimator.core.association import ASSIGNED, DOF, NEW, AssociationConfig, associate
+from geosync_estimator.core.association import (
+    ASSIGNED,
+    CATALOGUE_DYNAMICS,
+    DOF,
+    NEW,
+    AssociationConfig,
+    associate,
+)
 from geosync_estimator.core.batch import BatchSettings, EstimationError
 from geosync_estimator.core.fit_result import FitResult
 from geosync_estimator.core.maneuver_detection import (
@@ -223,7 +231,7 @@ class CoreRun:
                                       cr=self.srp[k][2], settings=settings,
                                       apriori_scale=float(NIGHTS_PER_WINDOW)))
             for k, s in catalogue.items()}  # fmt: skip
-        self.config = AssociationConfig()
+        self.config = AssociationConfig(catalogue=replace(CATALOGUE_DYNAMICS, forces=forces))
         self.reacquire = reacquire
         self.session: dict[str, list[ObservationRecord]] = {}  # per object, its open night
         self.pool = TrackletPool()

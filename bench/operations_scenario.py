@@ -98,28 +98,33 @@ def build_scenario(spec: OperationsSpec) -> tuple[Scenario, list[CatalogueObject
 def simulated(spec: OperationsSpec, root: Path) -> Path:
     """The simulation directory of ``spec`` under ``root`` (simulated once, then cached).
 
-    Holds ``scenario.yaml``, the tracklet bag ``bag/`` and ``bag/detections_truth.csv``,
-    ``bag/maneuvers_truth.csv``; ``simulation.txt`` records the command, wall and CPU time.
+    Holds ``scenario.yaml``, ``bag/bag`` (the tracklet bag), ``bag/detections_truth.csv``,
+    ``bag/maneuvers_truth.csv`` and ``simulation.txt`` (:func:`simulate_scenario`).
     """
     out = root / spec.tag()
-    bag = out / "bag"
-    if (bag / "detections_truth.csv").exists():
-        return out
+    if not (out / "bag" / "detections_truth.csv").exists():
+        simulate_scenario(build_scenario(spec)[0], out)
+    return out
+
+
+def simulate_scenario(scenario: Scenario, out: Path) -> Path:
+    """Write ``scenario`` to ``out/scenario.yaml`` and run ``geosync simulate --tracklets``.
+
+    The outputs go to ``out/bag/``; ``out/simulation.txt`` records the command, its wall and
+    CPU time (children's rusage) and the simulator's summary line. Returns ``out``.
+    """
     out.mkdir(parents=True, exist_ok=True)
-    scenario, _ = build_scenario(spec)
     path = out / "scenario.yaml"
     path.write_text(yaml.safe_dump(scenario_to_dict(scenario), sort_keys=False),
                     encoding="utf-8")
     command = [str(Path(sys.executable).with_name("geosync")), "simulate", "--scenario",
-               str(path), "--out", str(bag), "--tracklets"]
-    wall = time.perf_counter()
+               str(path), "--out", str(out / "bag"), "--tracklets"]
+    wall, cpu = time.perf_counter(), _children_cpu()
     run = subprocess.run(command, check=True, capture_output=True, text=True)
-    wall = time.perf_counter() - wall
-    cpu = _children_cpu()
+    wall, cpu = time.perf_counter() - wall, _children_cpu() - cpu
     (out / "simulation.txt").write_text(
         f"{' '.join(command)}\nwall {wall:.1f} s, CPU {cpu:.1f} s\n"
-        f"{run.stdout.splitlines()[0]}\n",
-        encoding="utf-8")
+        f"{run.stdout.splitlines()[0]}\n", encoding="utf-8")
     return out
 
 

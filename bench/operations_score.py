@@ -16,7 +16,8 @@ the initial catalogue)
     assigned to an initiated object is correct when that object's truth is its own);
     recall = correctly assigned / tracklets of catalogued objects; the same two over the
     tracklets of co-located cluster members (precision: those assigned to a member);
-    clutter: clutter tracklets assigned to an object (goal 0) and left new or clutter.
+    clutter: clutter tracklets assigned to an object (goal 0) and left new or clutter;
+    tracklets of uncatalogued objects assigned to a catalogued object (goal 0).
 Maneuvers (truth burns of catalogued objects)
     A reported event (a ``maneuvers.csv`` row) *matches* a true burn of its object at
     ``t_b`` when ``last_pre_burn_utc - MATCH_SLACK_S <= t_b <= first_post_burn_utc +
@@ -39,8 +40,10 @@ New objects (objects not in the initial catalogue)
     An initiated object is a new ``object_id`` on rows with decision ``new`` (INITIATED);
     its truth is the majority truth of all rows carrying its id. Time to catalogue = the
     latest tracklet_utc of its initiating rows minus the truth object's first tracklet, in
-    days (goal <= 2 nights). Clutter catalogued: initiated ids whose majority truth is
-    clutter (goal 0); duplicates: ids whose truth object was already catalogued.
+    days, and in nights: 1 + the difference of the two local nights' indices (goal <= 2:
+    catalogued during the night of its first tracklet or the next). Clutter catalogued:
+    initiated ids whose majority truth is clutter (goal 0); duplicates: ids whose truth
+    object was already catalogued.
 """
 
 from __future__ import annotations
@@ -138,7 +141,7 @@ class AssociationScore:
     d2_correct: np.ndarray
     d2_runner_up: np.ndarray
     d2_clutter: np.ndarray
-    new_of_withheld: int
+    withheld_misassigned: int
     withheld_tracklets: int
 
 
@@ -177,7 +180,7 @@ def score_associations(truth: Truth, rows: list[dict[str, str]], catalogued: set
         Counter(r["decision"] for r in rows), finite(r["statistic"] for r in correct),
         finite(r["runner_up_statistic"] for r in assigned),
         finite(r["statistic"] for r in clutter),
-        sum(r["decision"] in ("new", "clutter") and r["object_id"] == "" for r in withheld),
+        sum(r["decision"] == "assigned" and r["object_id"] in catalogued for r in withheld),
         len(withheld))
 
 
@@ -276,7 +279,7 @@ def score_maneuvers(truth: Truth, events: list[dict[str, str]],
 class NewObjectScore:
     """New-object figures (module docstring): per initiated id its truth and delay (days)."""
 
-    initiated: dict[str, tuple[str, float]]
+    initiated: dict[str, tuple[str, float, int]]  # id -> (truth, days, nights)
     withheld: set[str]
     clutter_catalogued: int
     duplicates: int
@@ -296,10 +299,13 @@ def score_new_objects(truth: Truth, rows: list[dict[str, str]],
     initiated = {}
     for new_id, objs in carrying.items():
         obj = Counter(objs).most_common(1)[0][0]
-        delay = ((max(initiating[new_id]) - truth.first_seen[obj]) / DAY_S
-                 if new_id in initiating and obj in truth.first_seen else math.nan)
-        initiated[new_id] = (obj, delay)
+        if new_id in initiating and obj in truth.longitude:
+            last, first = max(initiating[new_id]), truth.first_seen[obj]
+            initiated[new_id] = (obj, (last - first) / DAY_S,
+                                 1 + truth.night(obj, last) - truth.night(obj, first))
+        else:
+            initiated[new_id] = (obj, math.nan, -1)
     withheld = {o for o in truth.first_seen if o not in catalogued and o != CLUTTER}
     return NewObjectScore(initiated, withheld,
-                          sum(o == CLUTTER for o, _ in initiated.values()),
-                          sum(o in catalogued for o, _ in initiated.values()))
+                          sum(v[0] == CLUTTER for v in initiated.values()),
+                          sum(v[0] in catalogued for v in initiated.values()))

@@ -108,8 +108,11 @@ def graph_commands(spec: GraphSpec) -> dict[str, list[str]]:
 
         commands["association"] = node_command(
             "association_node", spec.overrides.get("association"), spec.params_file)
-        # The source's tracklets are detections to identify; its only reader of them is the
-        # association node (the estimators are known to be up: Pipeline.start_source).
+        # The source's tracklets are detections to identify; their only reader is the
+        # association node, so the source can wait for one reader per topic (the estimators
+        # are known to be up: Pipeline.start_source). Single observations of a bag beside
+        # its tracklets go to the shards directly; one that a shard matched too late for
+        # is reported lost (exit 3), not silently missing.
         remaps = [f"{TRACKLETS_TOPIC}:={DETECTIONS_TOPIC}"]
         source["wait_for_subscribers"] = 1
     elif spec.shards > 1:

@@ -7,10 +7,12 @@ weather, the survey schedule) is simulated by the real simulator
 are associated with ``core.association.associate``.
 
 What is simulated: ``--simulated M`` of the objects (every member of a co-located cluster,
-then the others in population order, up to M; default all 1,040: about 1.5 CPU s per object
-and site-night on this machine, so the whole network takes over an hour; ``--cache FILE``
-keeps the simulation for later runs). The **catalogue always holds all 1,040 objects**, so
-every tracklet meets the whole catalogue as candidates, clusters included.
+then the others in population order, up to M; default all 1,040). The night's tracklets
+are the real simulator's (its DOP853 truth per object, light time, weather, clutter): about
+0.2 CPU s per object and site-night here, so the whole 1,040-object network night is
+~15 CPU minutes once; ``--cache FILE`` keeps it for later runs. The **catalogue always
+holds all 1,040 objects**, so every tracklet meets the whole catalogue as candidates,
+clusters included.
 
 The catalogue (assumption, stated): each object's true state at the scenario epoch
 (2016-01-01T00:00Z, the start of the first night, so predictions are up to 24 h old per
@@ -25,8 +27,14 @@ those of cluster members, clutter left unassigned, ambiguous and new counts, the
 the correct pairs (4 expected), wall and CPU time of the association and the ratios to the
 goals (precision and recall >= 99.5 %, a night's association < 10 s).
 
+The association's time is dominated by the catalogue prediction: one propagation of all
+1,040 objects with STMs over the night (``predict_catalogue_sites``, shared by the four
+sites), then each site's angles, rates and covariances on its 600 s grid; the rest (the
+tracklets' fits, pre-gate, d^2, assignment) grows with the tracklets.
+
 Run: ``.venv/bin/python bench/bench_association.py --simulated 120 --cache /tmp/a.pkl``
-(about 10 minutes, mostly the simulation); the full figure: ``--simulated 1040``.
+(a few minutes, mostly the simulation); the full figure: ``--simulated 1040 --cache
+/tmp/a1040.pkl``.
 """
 
 from __future__ import annotations

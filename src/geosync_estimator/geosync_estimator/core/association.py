@@ -433,11 +433,13 @@ def associate(
     sites : mapping site_id -> Site
         The observing sites.
     catalogue : mapping object_id -> OrbitState
-        GCRF states (m, m/s) with 6x6 covariances at their epochs.
+        GCRF states (m, m/s) with 6x6 covariances at their epochs; an orbit's own
+        ``cr_area_to_mass`` (m^2/kg, e.g. the estimate's fitted C_r A/m) is its SRP product.
     config : AssociationConfig, optional
         Gate, ambiguity margin, prediction grid and dynamics (default ``AssociationConfig()``).
     srp : mapping object_id -> (mass kg, area m^2, C_r), optional
-        Per-object SRP parameters (default the catalogue config's for every object).
+        Per-object SRP parameters for the orbits without their own ``cr_area_to_mass``
+        (default the catalogue config's for every object).
 
     Returns
     -------

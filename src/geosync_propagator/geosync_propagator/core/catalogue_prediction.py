@@ -18,6 +18,10 @@ tracklet association (issue 12) need, in one vectorised run:
 4. ``C = (H Phi) P(start) (H Phi)^T``.
 
 Times are processed in chunks (``CHUNK_POINTS`` object-points at once) to bound memory.
+:func:`predict_catalogue_sites` does steps 1 and 2 once for several sites' grids
+(:class:`SiteGrid`: site, start, count, angle kind) and 3 and 4 per grid, on the one
+trajectory: what a night's association at a network needs. An orbit's own
+``cr_area_to_mass`` (``prediction.OrbitState``) is its SRP product in both.
 """
 
 from __future__ import annotations

@@ -176,9 +176,9 @@ def test_burners_are_reacquired_and_their_neighbours_keep_theirs(night):
         assert len(missed) <= _allowed_misses(sim.tracklets, rows, catalogue, object_id, dv,
                                               len(after)), missed  # fmt: skip
     # Precision: a wrong re-acquisition needs another left-over object inside the widened
-    # gate, sqrt(18.47) x (3 sigma_i tau / sqrt 3 = 42 km in-track after 23 h) = 180 km
-    # (0.25 deg); the cluster's others are excluded (assigned in the same scans), the
-    # nearest other object is 0.47 deg and 3.2 deg of inclination away.
+    # gate, sqrt(18.47) x (3 sigma_i tau / sqrt 3 = 43 km in-track after 23 h) = 185 km
+    # (0.28 deg at 38,000 km); the cluster's others are excluded (assigned in the same
+    # scans), the nearest other object is 0.47 deg and 3.2 deg of inclination away.
     assert all(found[k].object_id == truth[sim.tracklets[k].tracklet_id] for k in found)
     # Only first-pass NEW tracklets take part; the neighbours keep their assignments.
     assert set(second) == set(rows)

@@ -40,20 +40,30 @@ Which objects, which tracklets
     overlapping in time): a co-located neighbour of a burner, assigned in that scan, cannot
     take the burner's tracklet, but an object seen earlier in the batch (before its burn)
     can. Until ``associate`` takes excluded pairs (requested), one ``associate`` call per
-    distinct excluded set: one per batch in live operation (a batch is about a scan).
+    distinct excluded set (about one per site in a live batch, which is about a scan),
+    each propagating the catalogue again.
 
 What the widened gate covers
     The burn adds a non-central term ``lambda`` to the 4-dof d^2. A linear map does not
     increase a Mahalanobis distance, so ``lambda`` is at most the burn's epoch-equivalent
     perturbation's distance under ``Q_0`` (6 dof), which ``burn_perturbation`` and
     ``burn_covariance`` give: for ``dv = sigma`` along one axis, at the worst burn time, at
-    most 5.1 (radial), 7.3 (in-track) and 4.1 (cross-track; 2.0 once the span exceeds half a
+    most 5.1 (radial), 7.3 (in-track) and 4.1 (cross-track; 2.0-2.4 for spans over half a
     day) for spans of 0.5 h to 5 days (``bench/bench_reacquisition.py --coverage``);
     ``lambda`` scales as ``(dv / sigma)^2``. With ``DEFAULT_SIGMA_V`` = (0.3, 0.3, 3.0) m/s:
     the simulator's east-west burns (in-track 4 mm/s - 0.23 m/s) have ``lambda <= 4.3``
     and its north-south burns (cross-track <= 3 m/s) ``lambda <= 4.1``, so a post-burn
     tracklet fails the 99.9 % gate with probability <= 4.2 % (``scipy.stats.ncx2``), an
     in-track 5 cm/s burn's with <= 0.15 %; burns of several m/s in-plane are not covered.
+
+False associations
+    The widened gate spans ~0.3 deg in-track and ~0.2 deg cross-track a day after the
+    estimate (``sqrt(18.47)`` times 3 sigma_i t / sqrt 3 and sigma_c / (n sqrt 2) over the
+    38,000 km range), but its rates stay within ~1e-8 rad/s: stars (the simulator's
+    clutter, ~7e-5 rad/s past a GEO-rate telescope) never pass it. What can pass is another
+    GEO-like object that is not in the catalogue (or not yet initiated) near a left-over
+    object: it is then given to that object, and the estimator's maneuver detection sees a
+    "burn".
 
 Times: UTC ``Epoch`` differences in s; states GCRF (m, m/s), covariances m^2, m^2/s, m^2/s^2.
 """

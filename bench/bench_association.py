@@ -32,6 +32,9 @@ The association's time is dominated by the catalogue prediction: one propagation
 sites), then each site's angles, rates and covariances on its 600 s grid; the rest (the
 tracklets' fits, pre-gate, d^2, assignment) grows with the tracklets.
 
+``--profile N`` repeats each night's association under cProfile and prints the N top
+functions by cumulative time (the timed run is not profiled).
+
 Run: ``.venv/bin/python bench/bench_association.py --simulated 120 --cache /tmp/a.pkl``
 (a few minutes, mostly the simulation); the full figure: ``--simulated 1040 --cache
 /tmp/a1040.pkl``.
@@ -40,8 +43,10 @@ Run: ``.venv/bin/python bench/bench_association.py --simulated 120 --cache /tmp/
 from __future__ import annotations
 
 import argparse
+import cProfile
 import math
 import pickle
+import pstats
 import time
 from collections import Counter
 from dataclasses import replace
@@ -132,6 +137,9 @@ def main() -> None:
     )
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--cache", type=Path, help="pickle of the simulated tracklets")
+    parser.add_argument("--profile", type=int, default=0, metavar="N",
+                        help="also print cProfile's N top functions by cumulative time "
+                        "(a profiled repeat of each night, after the timed run)")
     args = parser.parse_args()
     scenario, population = catalogue_scenario(
         args.objects, args.seed, schedule=survey_schedule(EPOCH, args.nights)
@@ -155,6 +163,10 @@ def main() -> None:
             f"associated in {wall:.2f} s wall, {cpu:.2f} s CPU; ratio to the {GOAL_S:.0f} s "
             f"goal {wall / GOAL_S:.3f} (CPU {cpu / GOAL_S:.3f})"
         )
+        if args.profile:
+            profile = cProfile.Profile()
+            profile.runcall(associate, batch, sites, catalogue, srp=srp)
+            pstats.Stats(profile).sort_stats("cumulative").print_stats(args.profile)
         rows += [(truth[r.tracklet_id], r.decision, r.object_id) for r in result]
         d2 += [r.statistic for r in result
                if r.decision == ASSIGNED and r.object_id == truth[r.tracklet_id]]  # fmt: skip

@@ -612,8 +612,8 @@ class EstimatorNode(Node):
             current = self._previous.get(msg.object_id)
             if current is not None and not current.epoch < prior.epoch:
                 return
-            cut = self._histories.get(msg.object_id, None)
-            if cut is not None and cut.cut is not None and prior.epoch - cut.cut < 0.0:
+            history = self._histories.get(msg.object_id)
+            if history is not None and history.cut is not None and prior.epoch < history.cut:
                 return  # a pre-burn estimate: never a prior after the burn
             self._previous[msg.object_id] = prior
         if self._state is not None:

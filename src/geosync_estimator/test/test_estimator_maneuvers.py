@@ -106,6 +106,8 @@ class Peer:
             self.sites.publish(SensorSite(site_id=s.site_id, latitude=s.latitude,
                                           longitude=s.longitude, height=s.height))
         self.closer = self.node.create_client(Trigger, CLOSE_NIGHTS_SERVICE)
+        self.republish = self.node.create_publisher(OrbitEstimate, ORBIT_ESTIMATES_TOPIC,
+                                                    LATCHED_QOS)  # fmt: skip
 
     def spin_until(self, done, timeout_s: float = 60.0) -> None:
         deadline = time.monotonic() + timeout_s
@@ -198,6 +200,19 @@ def test_a_burn_is_detected_once_and_the_track_restarts_after_it(ros_context, fo
         values = peer.wait_values(lambda v: v["fits_run"] == "6")
         peer.spin_until(lambda: len(peer.events) >= 1, 10.0)
         executor.spin_once(timeout_sec=1.0)  # a second event would have arrived with it
+        published = list(peer.estimates)
+        # a pre-burn estimate (e.g. latched by an earlier run) never becomes the prior again
+        kept = node._previous["BURNER"]
+        stale, other = (min((e for e in published if e.object_id == o),
+                            key=lambda e: stamp(e.header.stamp) - BURN)
+                        for o in ("BURNER", "CLEAN"))  # their windows 1
+        del node._previous["BURNER"], node._previous["CLEAN"]
+        for e in (stale, other):
+            peer.republish.publish(e)
+        peer.spin_until(lambda: "CLEAN" in node._previous)
+        executor.spin_once(timeout_sec=0.5)
+        assert "BURNER" not in node._previous
+        node._previous["BURNER"] = kept
     finally:
         node.destroy_node()
         peer.node.destroy_node()
@@ -208,8 +223,8 @@ def test_a_burn_is_detected_once_and_the_track_restarts_after_it(ros_context, fo
     assert values["maneuvers_detected"] == "1" and values["maneuver_nights_clear"] == "3"
     assert values["maneuver_not_assessed.no_prior"] == "2", values  # the first windows
     assert values["maneuver_assessment_failures"] == "0"
-    assert values["fits_converged"] == "6", [e.message for e in peer.estimates]
-    estimates = {o: sorted((e for e in peer.estimates if e.object_id == o),
+    assert values["fits_converged"] == "6", [e.message for e in published]
+    estimates = {o: sorted((e for e in published if e.object_id == o),
                            key=lambda e: stamp(e.header.stamp) - BURN)
                  for o in ("BURNER", "CLEAN")}  # fmt: skip
     before, restart, after = estimates["BURNER"]
@@ -226,7 +241,7 @@ def test_a_burn_is_detected_once_and_the_track_restarts_after_it(ros_context, fo
     assert [e.characterisation_estimates for e in estimates["BURNER"]] == [1, 2, 3]
     assert all(e.maneuvers_detected == 0 and e.characterisation for e in estimates["CLEAN"])
     assert all(e.initial_guess == START_PREVIOUS for e in estimates["CLEAN"][1:])
-    for e in peer.estimates:  # no solve_cr: the configured C_r A/m (the same arithmetic)
+    for e in published:  # no solve_cr: the configured C_r A/m (the same arithmetic)
         assert e.srp_cr_area_to_mass == DEFAULT_CR * DEFAULT_AREA / DEFAULT_MASS
         assert e.srp_cr_area_to_mass_sigma == 0.0
         assert np.isfinite(e.drift_rate) and e.drift_rate_sigma > 0.0

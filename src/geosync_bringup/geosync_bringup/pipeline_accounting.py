@@ -105,11 +105,14 @@ class AssociationAccount:
         """Return the association's counts, in tracklets and observations."""
         c = self.counts
         held = published - self.singles - self.forwarded_observations
+        reasons = ", ".join(f"{key.removeprefix('rejected_')} {n}"
+                            for key, n in sorted(c.items()) if key.startswith("rejected_") and n)
         return (f"association: {c.get('received', 0)} of {self.detections} tracklets "
                 f"received, {c.get('assigned', 0)} assigned ({self.forwarded_observations} "
                 f"observations forwarded), {c.get('new', 0)} new, {c.get('ambiguous', 0)} "
-                f"ambiguous, {self.rejected} rejected, {c.get('failed_tracklets', 0)} failed, "
-                f"{c.get('pending', 0)} pending; {held} observations held or rejected")
+                f"ambiguous, {self.rejected} rejected{f' ({reasons})' if reasons else ''}, "
+                f"{c.get('failed_tracklets', 0)} failed, {c.get('pending', 0)} pending; "
+                f"{held} observations held or rejected")
 
 
 @dataclass

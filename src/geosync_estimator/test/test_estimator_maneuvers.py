@@ -21,7 +21,7 @@ import math
 import os
 import signal
 import sqlite3
-import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -30,17 +30,22 @@ import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
+from ros_processes import spin_until
 from scipy.stats import chi2, norm
 from std_srvs.srv import Trigger
 
 from geosync_estimator.core.maneuver_tracking import START_POST_BURN
 from geosync_estimator.core.state_store import FILE_NAME
-from geosync_estimator.core.window_fit import START_PREVIOUS
+from geosync_estimator.core.tracking import TrackedObservation
+from geosync_estimator.core.window_batch import fit_window
+from geosync_estimator.core.window_fit import START_PREVIOUS, WindowFitConfig
 from geosync_estimator.estimator_node import CLOSE_NIGHTS_SERVICE, DIAGNOSTICS_TOPIC, EstimatorNode
+from geosync_estimator.maneuver_messages import CR_PARAMETER, fill_srp
 from geosync_msgs.msg import AngularObservation, ManeuverEvent, OrbitEstimate, SensorSite
 from geosync_propagator.conversions import epoch_from_stamp
 from geosync_propagator.core.constants import A_GEO, GM_DEFAULT
-from geosync_propagator.core.forces import DEFAULT_AREA, DEFAULT_CR, DEFAULT_MASS
+from geosync_propagator.core.forces import DEFAULT_AREA, DEFAULT_CR, DEFAULT_MASS, ForceModel
+from geosync_propagator.core.observation import Site
 from geosync_propagator.core.timescales import Epoch
 from geosync_propagator.graph import NodeProcess, node_command
 from geosync_propagator.ros_common import (
@@ -110,10 +115,7 @@ class Peer:
                                                     LATCHED_QOS)  # fmt: skip
 
     def spin_until(self, done, timeout_s: float = 60.0) -> None:
-        deadline = time.monotonic() + timeout_s
-        while not done() and time.monotonic() < deadline:
-            self.executor.spin_once(timeout_sec=0.05)
-        assert done(), self.values()
+        assert spin_until(self.executor, done, timeout_s), self.values()
 
     def values(self) -> dict[str, str]:
         if not self.diagnostics:
@@ -309,3 +311,29 @@ def test_a_restart_after_a_detection_keeps_the_cut(ros_context, tmp_path):
     assert last.initial_guess == START_PREVIOUS and last.apriori_weighted
     assert (last.characterisation, last.maneuvers_detected) == ("ACTIVE", 1)
     assert last.characterisation_estimates == 3  # windows (1-3), (4), (4, 5)
+
+
+def test_srp_area_to_mass_is_the_solved_cr_or_the_configured_one(four_nights):
+    """``fill_srp``: a fit of one BURNER window (two-body; C_r not solved) gives the
+    configured value with sigma 0; the same result with a solved C_r (the parameter as a
+    solve_cr fit reports it) gives C_r and its sigma times the force model's A/m."""
+    nights: dict[int, list[TrackedObservation]] = {}
+    for o in four_nights.observations:
+        if o.object_id == "BURNER":
+            nights.setdefault(night_of(o), []).append(TrackedObservation(
+                o.object_id, o.site_id, Epoch.from_utc_posix(o.stamp_sec, o.stamp_nanosec),
+                o.azimuth, o.elevation, o.sigma_azimuth, o.sigma_elevation))  # fmt: skip
+    (s,) = four_nights.sites
+    site = Site(s.latitude, s.longitude, s.height, s.site_id)
+    window = nights[0] + nights[1]
+    result = fit_window(window, [site] * len(window), "hybrid", None,
+                        WindowFitConfig(forces="twobody")).result  # fmt: skip
+    force = ForceModel.from_spec(result.epoch, "twobody,srp", mass=1000.0, area=20.0, cr=1.3)
+    msg = OrbitEstimate()
+    fill_srp(msg, result, force, 1.3, 20.0, 1000.0)
+    assert (msg.srp_cr_area_to_mass, msg.srp_cr_area_to_mass_sigma) == (1.3 * 20.0 / 1000.0, 0.0)
+    solved = replace(result, parameter_names=[CR_PARAMETER], parameters=np.array([1.1]),
+                     parameter_sigmas=np.array([0.05]))  # fmt: skip
+    fill_srp(msg, solved, force, 1.3, 20.0, 1000.0)
+    assert msg.srp_cr_area_to_mass == 1.1 * (20.0 / 1000.0)  # the same arithmetic
+    assert msg.srp_cr_area_to_mass_sigma == 0.05 * (20.0 / 1000.0)

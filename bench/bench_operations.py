@@ -56,6 +56,7 @@ from operations_score import (
 from pipeline_support import pipeline_params
 
 from geosync_estimator.core.association import AssociationConfig
+from geosync_estimator.core.reacquisition import DEFAULT_SIGMA_V
 
 ROOT = Path(__file__).resolve().parent.parent
 GOAL_RATE = 0.995  # association precision and recall (issue 12)
@@ -200,9 +201,9 @@ def main() -> None:
                         help="members of the co-located cluster")
     parser.add_argument("--withheld", type=int, default=2,
                         help="objects left out of the initial catalogue (new objects)")
-    parser.add_argument("--reacquire", type=float, default=1.0,
-                        help="m/s, core mode: the burn hypothesis of the second association "
-                             "pass (0 = none)")
+    parser.add_argument("--no-reacquire", action="store_true",
+                        help="core mode: without the re-acquisition pass (core.reacquisition, "
+                             f"burn sigma {DEFAULT_SIGMA_V} m/s RIC)")
     parser.add_argument("--out", type=Path, default=ROOT / "out" / "ops")
     parser.add_argument("--timeout", type=float, default=3600.0, help="s, pipeline mode")
     args = parser.parse_args()
@@ -216,12 +217,12 @@ def main() -> None:
     clustered = {o.spec.id for o in population if o.cluster >= 0}
     print(f"{len(population)} objects ({len(clustered)} in one co-located cluster), "
           f"withheld (new): {sorted(withheld)}")
-    run_dir = sim / (args.mode if args.reacquire == 1.0 or args.mode == "pipeline"
-                     else f"core_reacquire{args.reacquire:g}")
+    run_dir = sim / ("core_no_reacquire" if args.no_reacquire and args.mode == "core"
+                     else args.mode)
     run_dir.mkdir(parents=True, exist_ok=True)
     if args.mode == "core":
         summary = CoreRun(sim / "bag" / "bag", population, spec.forces, withheld, run_dir,
-                          args.seed, args.reacquire).run()
+                          args.seed, 0.0 if args.no_reacquire else DEFAULT_SIGMA_V).run()
         print(f"core run: {summary.assessments} object-nights tested, {summary.fits} fits, "
               f"{summary.failures} failures, {summary.reacquired} tracklets re-acquired by "
               "the burn hypothesis; wall / CPU s: "

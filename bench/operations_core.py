@@ -16,12 +16,11 @@ scenario's start, 00:00 UTC, the estimator's fixed windows):
    (``core.maneuver_estimation.estimate_burn``, direction free) once the next observed
    period has been fitted with it (the post-burn estimate of two nights), or from the night
    alone at the end of the data or when another burn is detected first.
-4. **Re-acquisition** (a step the cores do not have; ``reacquire`` m/s, 0 = off): a burn
-   moves an object out of its association gate within hours (5 cm/s in-track: 3 dv t =
-   6.5 km in 12 h, about 37 arcsec against ~1 arcsec of prediction sigma), so the tracklets
-   left NEW are associated a second time with the catalogued objects that got none, each
-   estimate's covariance widened by ``widened`` (the burn hypothesis); a tracklet so
-   assigned closes the object's open night, so pre- and post-burn data never share a test.
+4. **Re-acquisition** (``core.reacquisition.reacquire``, burn sigma ``reacquire`` m/s,
+   0 = off): a burn moves an object out of its association gate within hours, so the
+   tracklets left NEW get a second pass against the left-over catalogued objects with a
+   maneuver hypothesis; a tracklet so assigned closes the object's open night, so pre- and
+   post-burn data never share a test.
 5. **New objects.** The tracklets still NEW go to a ``core.track_initiation.TrackletPool``
    (what ``association_node`` runs); a promoted object joins the catalogue at once, its
    tracklets' rows become ``new`` with its id (INITIATED), expired ones ``clutter``.
@@ -76,13 +75,14 @@ from geosync_estimator.core.maneuver_detection import (
     assess_night,
 )
 from geosync_estimator.core.maneuver_estimation import estimate_burn
+from geosync_estimator.core.reacquisition import DEFAULT_SIGMA_V, reacquire
 from geosync_estimator.core.track_initiation import Initiated, TrackletPool
 from geosync_estimator.core.tracking_records import TrackedObservation
 from geosync_estimator.core.window_batch import fit_window
 from geosync_estimator.core.window_fit import PriorEstimate, WindowFitConfig
 from geosync_propagator.core.constants import TWO_PI
 from geosync_propagator.core.elements import ElementError
-from geosync_propagator.core.frames import greenwich_sidereal_angle, ric_matrix
+from geosync_propagator.core.frames import greenwich_sidereal_angle
 from geosync_propagator.core.observation import Site
 from geosync_propagator.core.prediction import OrbitState
 from geosync_propagator.core.timescales import Epoch
@@ -95,7 +95,6 @@ CHUNK_S = 3 * 3600.0  # s, tracklets associated together (scans never span 3 h)
 NIGHTS_PER_WINDOW = 2  # periods per fitted window (estimator_node's nights_per_window)
 FIT_STEP = 600.0  # s, integration step of the fits (the catalogue benchmarks' setting)
 POST_BURN_MESSAGE = "the detecting night alone (post-burn restart)"
-REACQUIRE_SIGMA_DV = 1.0  # m/s per RIC axis, the burn hypothesis of the second pass
 ASSESSMENT_COLUMNS = ["object_id", "period", "epoch_utc", "detected", "residual_chi2",
                       "residual_dof", "residual_gate", "chi2_east_west", "chi2_north_south",
                       "chi2_eccentricity", "element_gate", "message"]
@@ -143,14 +142,6 @@ def _tracked(record: ObservationRecord, object_id: str) -> TrackedObservation:
                               record.sigma_elevation, record.angle_type, record.reduction,
                               record.frame, record.right_ascension, record.declination,
                               record.sigma_right_ascension, record.sigma_declination)
-
-
-def widened(state: OrbitState, sigma_dv: float) -> OrbitState:
-    """``state`` with a burn hypothesis: + N(0, sigma_dv^2 I) in RIC velocity (m/s) at epoch."""
-    rot = ric_matrix(state.state[:3], state.state[3:])
-    extra = np.zeros((6, 6))
-    extra[3:, 3:] = sigma_dv**2 * rot.T @ rot
-    return OrbitState(state.epoch, state.state, state.covariance + extra)
 
 
 def _prior(fit: FitResult) -> PriorEstimate:
@@ -214,7 +205,7 @@ class CoreRun:
 
     def __init__(self, bag: Path, population: list[CatalogueObject], forces: str,
                  withheld: set[str], out: Path, seed: int = 1,
-                 reacquire: float = REACQUIRE_SIGMA_DV) -> None:
+                 reacquire: float | tuple[float, float, float] = DEFAULT_SIGMA_V) -> None:
         contents = read_bag(bag)
         contents.raise_if_damaged()
         self.tracklets: list[TrackletRecord] = sorted(contents.tracklets,
@@ -297,18 +288,14 @@ class CoreRun:
         results = self._timed("association", associate, batch, self.sites, catalogue,
                               self.config, self.srp)
         gate = self.config.gate
-        missing = set(catalogue) - {r.object_id for r in results if r.decision == ASSIGNED}
-        left = [j for j, r in enumerate(results) if r.decision == NEW]
+        second = self._timed("association", reacquire, batch, results, self.sites, catalogue,
+                             self.reacquire, self.config, self.srp)
         reacquired: set[str] = set()
-        if self.reacquire > 0.0 and missing and left:
-            second = self._timed("association", associate, [batch[j] for j in left],
-                                 self.sites, {k: widened(catalogue[k], self.reacquire)
-                                              for k in missing}, self.config, self.srp)
-            for j, r in zip(left, second, strict=True):
-                if r.decision == ASSIGNED:
-                    results[j] = r
-                    reacquired.add(r.object_id)
-                    self.counts["reacquired"] += 1
+        for j, r in second.items():
+            if r.decision == ASSIGNED:
+                results[j] = r
+                reacquired.add(r.object_id)
+                self.counts["reacquired"] += 1
         for object_id in sorted(reacquired & set(self.session)):
             self._close(object_id)  # a burn hypothesis starts a new night: never mix them
         for tracklet, r in zip(batch, results, strict=True):

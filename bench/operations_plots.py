@@ -40,6 +40,7 @@ def plot_association(score: AssociationScore, gate: float, path: Path) -> Path:
     ax.plot(x, chi2.pdf(x, DOF), "k--", lw=1, label=f"chi-square, {DOF} dof")
     ax.axvline(gate, color="r", lw=1, label=f"gate {gate:.2f} (99.9 %)")
     ax.set_yscale("log")
+    ax.set_ylim(bottom=1e-5)
     ax.set_xlabel("d² (last bin: everything beyond)")
     ax.set_ylabel("density")
     ax.set_title("Association statistic over all nights")

@@ -44,7 +44,7 @@ from bench_association import perturbed_catalogue
 from geosync_bringup.pipeline_outputs import ESTIMATE_COLUMNS
 from operations_core import FIT_STEP, CoreRun, estimate_row
 from operations_plots import best_burn, plot_association, plot_burn
-from operations_scenario import OperationsSpec, build_scenario, simulated
+from operations_scenario import EPOCH, OperationsSpec, build_scenario, simulated
 from operations_score import (
     DAY_S,
     Truth,
@@ -52,6 +52,7 @@ from operations_score import (
     score_associations,
     score_maneuvers,
     score_new_objects,
+    utc_s,
 )
 from pipeline_support import pipeline_params
 
@@ -204,6 +205,9 @@ def main() -> None:
     parser.add_argument("--no-reacquire", action="store_true",
                         help="core mode: without the re-acquisition pass (core.reacquisition, "
                              f"burn sigma {DEFAULT_SIGMA_V} m/s RIC)")
+    parser.add_argument("--use-nights", type=int, default=0,
+                        help="core mode: run over the first N nights of the simulation only "
+                             "(0 = all)")
     parser.add_argument("--out", type=Path, default=ROOT / "out" / "ops")
     parser.add_argument("--timeout", type=float, default=3600.0, help="s, pipeline mode")
     args = parser.parse_args()
@@ -217,12 +221,15 @@ def main() -> None:
     clustered = {o.spec.id for o in population if o.cluster >= 0}
     print(f"{len(population)} objects ({len(clustered)} in one co-located cluster), "
           f"withheld (new): {sorted(withheld)}")
-    run_dir = sim / ("core_no_reacquire" if args.no_reacquire and args.mode == "core"
-                     else args.mode)
+    use = args.use_nights if args.mode == "core" else 0
+    until = utc_s(EPOCH) + use * DAY_S if use else math.inf
+    run_dir = sim / (("core_no_reacquire" if args.no_reacquire and args.mode == "core"
+                      else args.mode) + (f"_{use}nights" if use else ""))
     run_dir.mkdir(parents=True, exist_ok=True)
     if args.mode == "core":
         summary = CoreRun(sim / "bag" / "bag", population, spec.forces, withheld, run_dir,
-                          args.seed, 0.0 if args.no_reacquire else DEFAULT_SIGMA_V).run()
+                          args.seed, 0.0 if args.no_reacquire else DEFAULT_SIGMA_V,
+                          None if not use else round(until * 1e9)).run()
         print(f"core run: {summary.assessments} object-nights tested, {summary.fits} fits, "
               f"{summary.failures} failures, {summary.reacquired} tracklets re-acquired by "
               "the burn hypothesis; wall / CPU s: "
@@ -232,7 +239,7 @@ def main() -> None:
         seconds = _run_pipeline(sim / "bag" / "bag", catalogue, run_dir, args.timeout)
         print(f"pipeline: {seconds:.0f} s wall")
     longitude = {o.spec.id: o.longitude_deg for o in population}
-    report(Truth.read(sim / "bag", longitude), run_dir, catalogued, clustered,
+    report(Truth.read(sim / "bag", longitude, until), run_dir, catalogued, clustered,
            AssociationConfig().gate)
     print(f"bench: wall {time.perf_counter() - wall:.0f} s, CPU {time.process_time() - cpu:.0f}"
           " s (this process; the pipeline's nodes are separate processes)")

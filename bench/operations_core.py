@@ -201,15 +201,18 @@ class _Writer:
 
 
 class CoreRun:
-    """The loop of the module docstring over one simulated bag."""
+    """The loop of the module docstring over one simulated bag (its tracklets before
+    ``until_ns``, UTC POSIX ns, if given)."""
 
     def __init__(self, bag: Path, population: list[CatalogueObject], forces: str,
                  withheld: set[str], out: Path, seed: int = 1,
-                 reacquire: float | tuple[float, float, float] = DEFAULT_SIGMA_V) -> None:
+                 reacquire: float | tuple[float, float, float] = DEFAULT_SIGMA_V,
+                 until_ns: int | None = None) -> None:
         contents = read_bag(bag)
         contents.raise_if_damaged()
-        self.tracklets: list[TrackletRecord] = sorted(contents.tracklets,
-                                                      key=lambda t: t.stamp_ns)
+        self.tracklets: list[TrackletRecord] = sorted(
+            (t for t in contents.tracklets if until_ns is None or t.stamp_ns < until_ns),
+            key=lambda t: t.stamp_ns)
         self.sites = {s.site_id: Site(s.latitude, s.longitude, s.height, s.site_id)
                       for s in contents.sites}  # fmt: skip
         self.srp = {o.spec.id: (o.spec.mass_kg, o.spec.area_m2, o.spec.cr) for o in population}

@@ -101,13 +101,19 @@ class Truth:
     first_seen: dict[str, float] = field(default_factory=dict)
 
     @classmethod
-    def read(cls, directory: Path, longitude: dict[str, float]) -> Truth:
-        """Read ``detections_truth.csv`` and ``maneuvers_truth.csv`` from ``directory``."""
+    def read(cls, directory: Path, longitude: dict[str, float],
+             until: float = math.inf) -> Truth:
+        """Read ``detections_truth.csv`` and ``maneuvers_truth.csv`` from ``directory``.
+
+        Only tracklets and burns before ``until`` (UTC POSIX s): a run over the first nights.
+        """
         tracklets = {(r["site_id"], r["tracklet_id"]): (utc_s(r["utc"]), r["object_id"])
-                     for r in read_csv(directory / "detections_truth.csv")}  # fmt: skip
+                     for r in read_csv(directory / "detections_truth.csv")
+                     if utc_s(r["utc"]) < until}  # fmt: skip
         burns = [TrueBurn(r["object_id"], utc_s(r["utc"]),
                           np.array([float(r[k]) for k in ("dv_r", "dv_i", "dv_c")]),
-                          r["source"]) for r in read_csv(directory / "maneuvers_truth.csv")]
+                          r["source"]) for r in read_csv(directory / "maneuvers_truth.csv")
+                 if utc_s(r["utc"]) < until]
         truth = cls(tracklets, sorted(burns, key=lambda b: b.t), longitude)
         for t, obj in sorted(tracklets.values()):
             truth.first_seen.setdefault(obj, t)

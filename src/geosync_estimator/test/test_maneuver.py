@@ -47,8 +47,10 @@ N_GEO = math.sqrt(GM_DEFAULT / A_GEO**3)
 GOAL_ABS = 5e-3
 
 
-def _simulate(dv: Sequence[float] | None, nights: int, seed: int) -> Simulation:
-    obj: dict = {"id": "TDRS-8", "forces": "twobody"}
+def _simulate(dv: Sequence[float] | None, nights: int, seed: int,
+              mean_anomaly_shift_deg: float = 0.0) -> Simulation:
+    obj: dict = {"id": "TDRS-8", "forces": "twobody",
+                 "mean_anomaly_deg": 12.5343 + mean_anomaly_shift_deg}  # the default + shift
     if dv is not None:
         obj["maneuvers"] = [{"utc": BURN_UTC, "dv_ric_mps": list(dv)}]
     return simulate(scenario_from_dict({
@@ -199,6 +201,42 @@ def test_burn_free_nights_raise_no_false_alarm():
         assert np.all(np.isfinite(a.element_chi2)), a.message
         alarms.append(a.detected)
     assert not any(alarms)
+
+
+def _with_foreign_tracklet(own: Observations, foreign: Observations) -> Observations:
+    """``own`` and the first tracklet (4 observations at 300 s cadence) of ``foreign``."""
+    one = foreign.subset(np.arange(4))
+    return Observations.build(
+        [*own.epochs, *one.epochs], np.r_[own.angle_1, one.angle_1],
+        np.r_[own.angle_2, one.angle_2], np.r_[own.sigma_1, one.sigma_1],
+        np.r_[own.sigma_2, one.sigma_2], [*own.site_list, *one.site_list])  # fmt: skip
+
+
+def test_one_foreign_tracklet_in_a_good_night_is_no_burn(in_track):
+    # A wrong tracklet handed over by the association (another object 0.1 deg along the
+    # orbit: ~360 arcsec off against 2 arcsec noise, i.e. ~180 sigma per angle). The night's
+    # own fit edits it (k-sigma editing: 4 of ~30 observations, below the edited-fraction
+    # cap), and the residual test runs on the retained set only, so neither test fires. A
+    # miss of the fix (residuals of all observations) gives chi2_r ~ 8 * 180^2 >> the gate.
+    sim = _simulate(None, nights=3, seed=3)
+    other = _simulate(None, nights=3, seed=4, mean_anomaly_shift_deg=0.1)
+    prior = _estimate(_fit(_nights(sim, (0, 1))))
+    own = _nights(sim, (2,))
+    mixed = _with_foreign_tracklet(own, _nights(other, (2,)))
+    a = assess_night(prior, mixed, CONFIG)
+    assert a.post_fit is not None and a.post_fit.status == STATUS_OK, a.message
+    assert a.post_fit.observations_rejected >= 4
+    assert a.residual_dof == 2 * a.post_fit.observations_used < 2 * len(mixed)
+    assert not a.detected, (a.residual_chi2, a.residual_gate, a.element_chi2)
+    # The same foreign tracklet beside a real 5 cm/s in-track burn: still detected by both
+    # tests (the burn displaces every observation, so the fit cannot edit it away).
+    burnt, _, _ = in_track
+    b = assess_night(_estimate(_fit(_nights(burnt, (0, 1)))),
+                     _with_foreign_tracklet(_nights(burnt, (2,)), _nights(other, (2,))),
+                     CONFIG)  # fmt: skip
+    assert b.detected
+    assert b.residual_chi2 > b.residual_gate
+    assert b.element_group == EAST_WEST
 
 
 def test_bad_input_is_refused():

@@ -16,6 +16,18 @@ a. **Residual chi-square.** The prior is carried to ``t_c`` with the full-force 
    chi-square with 2 N dof without a burn, to first order (the mapped prior covariance plus
    the unit measurement noise). A burn of 5 cm/s in-track moves the object ~3 dv t = 13 km
    along-track after a day (Clohessy-Wiltshire secular term), some 70 arcsec at GEO range.
+
+   The N observations are those the night's own fit (test b) RETAINED after its k-sigma
+   editing (all of them if that fit raised or did not converge). Trade-off: a single wrong
+   tracklet in an otherwise good night (another object handed over by the association)
+   would otherwise fire the test through residuals the night's fit rejects; on the other
+   hand a burn cannot hide by being edited. A burn displaces EVERY observation of the night
+   coherently from the prior's prediction (one new orbit), and the night fit has no a
+   priori: it absorbs the displacement in its state, so its residuals stay at the noise
+   level and its editing (relative to the night's own orbit, capped at a fraction of the
+   night) keeps the observations; the retained ones still carry the full displacement
+   relative to the prior. Editing can remove only a minority that disagrees with the rest
+   of the night, never the burn, which is the whole night.
 b. **Hybrid elements before and after.** The new night is fitted alone (``fit_batch``, no
    a priori, started from the bridged prior), at ``t_c``. The difference of the two
    estimates of the same propagated state, ``dy = y_post - y_pre(t_c)``, is tested per
@@ -52,6 +64,7 @@ from geosync_propagator.core.timescales import Epoch
 from .batch import STATUS_OK, FitResult, fit_batch, fit_space, force_cache_size
 from .fit_setup import EstimationError, FitSetup
 from .measurements import MeasurementModel, Observations
+from .residuals import FLAG_OK
 from .window_fit import PriorEstimate, WindowFitConfig, bridge_prior
 
 __all__ = [
@@ -117,7 +130,8 @@ class ManeuverAssessment:
     epoch : Epoch
         The common epoch ``t_c`` (the night's last observation).
     residual_chi2, residual_gate : float
-        Test a (dimensionless) and its gate; ``residual_dof`` = 2 N.
+        Test a (dimensionless) and its gate; ``residual_dof`` = 2 N (N: the observations
+        the night's fit retained, else all).
     element_chi2 : ndarray (3,)
         Test b per group, ``ELEMENT_GROUPS`` order (NaN when the night's fit failed).
     element_gate : float
@@ -150,15 +164,18 @@ class ManeuverAssessment:
     message: str = ""
 
 
-def residual_statistic(setup: FitSetup, covariance: NDArray[np.float64]) -> float:
+def residual_statistic(setup: FitSetup, covariance: NDArray[np.float64],
+                       used: NDArray[np.bool_] | None = None) -> float:
     """Test a: ``r^T (I + D P D^T)^-1 r`` at ``setup``'s starting state (module docstring).
 
-    ``covariance`` (6, 6) is that state's, in ``setup.space`` coordinates at ``setup.t0``.
+    ``covariance`` (6, 6) is that state's, in ``setup.space`` coordinates at ``setup.t0``;
+    ``used`` (N,) selects the observations in the statistic (default: all).
     """
     ev = setup.evaluate(MeasurementModel(setup.observations, setup.force.eop_policy),
                         setup.params0)  # fmt: skip
-    r = ev.normalised.reshape(-1)
-    d = ev.design[:, :, :6].reshape(r.size, 6)
+    keep = slice(None) if used is None else used
+    r = ev.normalised[keep].reshape(-1)
+    d = ev.design[keep, :, :6].reshape(r.size, 6)
     s = np.eye(r.size) + d @ covariance @ d.T
     return float(r @ np.linalg.solve(s, r))
 
@@ -214,10 +231,6 @@ def assess_night(
                                                              window.gap_step))  # fmt: skip
     x_c, p_c = bridge_prior(prior, "hybrid", force, window)
     setup = FitSetup.of(observations, "hybrid", force, epoch, x_c, window.settings)
-    chi2_r = residual_statistic(setup, p_c)
-    dof = 2 * len(observations)
-    gate_r = float(chi2.isf(config.test_probability, dof))
-    gate_e = float(chi2.isf(config.test_probability, 2))
     post: FitResult | None = None
     message = ""
     element = np.full(len(ELEMENT_GROUPS), np.nan)
@@ -225,10 +238,16 @@ def assess_night(
         post = fit_batch(observations, "hybrid", force, epoch, x_c, window.settings)
     except (ElementError, EstimationError) as err:
         message = f"the night's own fit failed: {err}"
+    used = None
     if post is not None and post.status == STATUS_OK:
         element = element_statistics(fit_space("hybrid", force), 0.0, x_c, p_c, post)
+        used = post.flags == FLAG_OK
     elif post is not None:
         message = f"the night's own fit did not converge: {post.status_name}"
+    chi2_r = residual_statistic(setup, p_c, used)
+    dof = 2 * (len(observations) if used is None else int(used.sum()))
+    gate_r = float(chi2.isf(config.test_probability, dof))
+    gate_e = float(chi2.isf(config.test_probability, 2))
     group = "" if np.isnan(element).all() else list(ELEMENT_GROUPS)[int(np.nanargmax(element))]
     detected = bool(chi2_r > gate_r or np.any(element > gate_e))  # NaN: no vote
     return ManeuverAssessment(

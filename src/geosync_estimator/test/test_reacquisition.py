@@ -102,6 +102,22 @@ def test_a_burn_at_the_epoch_widens_the_velocity_only():
     assert np.allclose(q[3:, 3:], rot.T @ np.diag(sigma**2) @ rot, rtol=0.0, atol=1e-13)
 
 
+def test_the_hypothesis_is_the_mean_over_burn_times_of_the_burn_covariance():
+    states = np.array([convert(np.array([42_164e3, e, 0.001, 1.0, 2.0, m]), "keplerian",
+                               "cartesian", mu=GM_EGM96)
+                       for e, m in ((3e-4, 3.0), (0.01, 1.0))])  # fmt: skip
+    sigma = np.array([0.3, 0.4, 3.0])
+    spans = np.array([2.0 * 86_400.0, -3600.0])  # 96 burn times: two chunks; and backwards
+    q = burn_covariance(states, spans, sigma)
+    count = 96  # ceil(2 days / BURN_NODE_SPACING)
+    delays = spans[:, None] * (np.arange(count) + 0.5) / count
+    columns = burn_perturbation(states, delays) * sigma
+    expected = np.einsum("nkia,nkja->nij", columns, columns) / count
+    # The same products summed in another order: round-off, ~1e-15 of the largest entry.
+    assert np.allclose(q, expected, rtol=0.0, atol=1e-12 * np.abs(expected).max())
+    assert np.all(np.linalg.eigvalsh(q[:1]) > 0.0)  # full rank over two days (module doc)
+
+
 def test_sigma_v_is_one_or_three_finite_non_negative_values():
     assert np.array_equal(sigma_v_ric(0.5), [0.5, 0.5, 0.5])
     assert np.array_equal(sigma_v_ric(DEFAULT_SIGMA_V), DEFAULT_SIGMA_V)

@@ -29,7 +29,8 @@ Maneuver hypothesis
     Clohessy-Wiltshire (Hill) STM of the circular orbit of the estimate's mean motion
     ``n = sqrt(mu / a^3)`` (relative error ``O(e)`` and ``O(J2 (R/a)^2) = 2e-5`` per orbit at
     GEO: a shape error of the widened gate, not of the prediction), averaged by the midpoint
-    rule over ``ceil(|t_h - t_0| / BURN_NODE_SPACING)`` burn times (>= ``MIN_BURN_NODES``):
+    rule over ``ceil(|t_h - t_0| / BURN_NODE_SPACING)`` burn times (``MIN_BURN_NODES`` to
+    ``MAX_BURN_NODES``):
     the averaged products are harmonics of frequency <= ``2 n``, relative error
     ``(2 n h)^2 / 24`` = 0.3 % for h = 1800 s. Rotating (RIC, Hill) to GCRF:
     ``dr = M^T rho``, ``dv = M^T (rho' + w x rho)``, ``w = (0, 0, |r x v| / r^2)`` in RIC.
@@ -97,6 +98,7 @@ from .association_assignment import scans
 __all__ = [
     "BURN_NODE_SPACING",
     "DEFAULT_SIGMA_V",
+    "MAX_BURN_NODES",
     "MIN_BURN_NODES",
     "burn_covariance",
     "burn_perturbation",
@@ -110,6 +112,10 @@ F64 = NDArray[np.float64]
 DEFAULT_SIGMA_V = (0.3, 0.3, 3.0)
 BURN_NODE_SPACING = 1800.0  # s, burn times averaged over: 0.3 % quadrature error (docstring)
 MIN_BURN_NODES = 8
+# At most 10 days at BURN_NODE_SPACING; a longer span is averaged more coarsely: for 30 days
+# 5400 s, (2 n h)^2 / 24 = 2.6 % of the hypothesis' second moment.
+MAX_BURN_NODES = 480
+NODE_CHUNK = 64  # burn times per vectorised step
 
 
 def sigma_v_ric(sigma_v: float | ArrayLike) -> F64:
@@ -205,10 +211,15 @@ def burn_covariance(states: ArrayLike, spans: ArrayLike, sigma_v: ArrayLike,
 
     """
     spans = np.atleast_1d(np.asarray(spans, dtype=np.float64))
-    count = max(MIN_BURN_NODES, math.ceil(float(np.max(np.abs(spans))) / BURN_NODE_SPACING))
-    delays = spans[:, None] * (np.arange(count) + 0.5) / count  # (N, K) midpoint rule
-    weighted = burn_perturbation(states, delays, mu) * np.asarray(sigma_v, dtype=np.float64)
-    q = np.einsum("nkia,nkja->nij", weighted, weighted) / count
+    count = min(MAX_BURN_NODES, max(MIN_BURN_NODES, math.ceil(
+        float(np.max(np.abs(spans))) / BURN_NODE_SPACING)))  # fmt: skip
+    q = np.zeros((len(spans), 6, 6))
+    for first in range(0, count, NODE_CHUNK):  # bounded memory: N x NODE_CHUNK x 6 x 3
+        nodes = np.arange(first, min(first + NODE_CHUNK, count))
+        delays = spans[:, None] * (nodes + 0.5) / count  # (N, chunk) midpoint rule
+        weighted = burn_perturbation(states, delays, mu) * np.asarray(sigma_v, dtype=np.float64)
+        q += np.einsum("nkia,nkja->nij", weighted, weighted)
+    q /= count
     return 0.5 * (q + np.transpose(q, (0, 2, 1)))
 
 

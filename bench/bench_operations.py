@@ -58,6 +58,7 @@ from pipeline_support import pipeline_params
 
 from geosync_estimator.core.association import AssociationConfig
 from geosync_estimator.core.reacquisition import DEFAULT_SIGMA_V
+from geosync_sim_sensor.core.bag_io import read_bag, write_bag
 
 ROOT = Path(__file__).resolve().parent.parent
 GOAL_RATE = 0.995  # association precision and recall (issue 12)
@@ -67,6 +68,10 @@ GOAL_NEW_NIGHTS = 2.0  # nights from a new object's first tracklet to its catalo
 #: pipeline's catalogue does not carry each object's area-to-mass ratio); windows by silence
 #: (an object of the subset is watched by neighbouring sites only, so its nights end).
 ESTIMATOR = {"step": FIT_STEP, "solve_cr": True}
+#: The bag player's wait for acknowledgements (s): association_node acknowledges a batch
+#: only after associating it, and its track initiation can take minutes (60 s, the default,
+#: lost two thirds of a 21-night bag).
+PLAYER = {"ack_timeout": 900.0}
 
 
 def _spec(args: argparse.Namespace) -> OperationsSpec:
@@ -94,8 +99,18 @@ def write_catalogue(path: Path, population, withheld: set[str], seed: int) -> Pa
     return path
 
 
+def first_nights(bag: Path, out: Path, until: float) -> Path:
+    """A bag of ``bag``'s sites and its tracklets before ``until`` (UTC POSIX s), cached."""
+    if not out.exists():
+        contents = read_bag(bag)
+        contents.raise_if_damaged()
+        write_bag(out, [], contents.sites,
+                  tracklets=[t for t in contents.tracklets if t.stamp_ns < until * 1e9])
+    return out
+
+
 def _run_pipeline(bag: Path, catalogue: Path, out: Path, timeout: float) -> float:
-    params = pipeline_params(out / "params.yaml", estimator=ESTIMATOR)
+    params = pipeline_params(out / "params.yaml", estimator=ESTIMATOR, bag_player=PLAYER)
     command = [str(Path(sys.executable).with_name("geosync")), "pipeline", "--bag", str(bag),
                "--params", str(params), "--rate", "0", "--associate", "--catalogue",
                str(catalogue), "--out", str(out), "--timeout", str(timeout)]
@@ -148,7 +163,7 @@ def report(truth: Truth, run_dir: Path, catalogued: set[str], clustered: set[str
               f"{_fmt(max(latency) if latency else math.nan, 1)} h")
         for b in req:
             if b.latency_nights != 0:
-                print(f"  not at the first night: {b.burn.object_id} {b.burn.source} at "
+                print(f"  missed or late: {b.burn.object_id} {b.burn.source} at "
                       f"{b.burn.t:.0f} |dv| {np.linalg.norm(b.burn.dv) * 1e3:.1f} mm/s; "
                       f"latency nights {b.latency_nights}")
         dv = [b for b in req if b.event is not None]
@@ -168,12 +183,16 @@ def report(truth: Truth, run_dir: Path, catalogued: set[str], clustered: set[str
           f"({m.object_nights} tested) = {_fmt(fa, 2)} per 1,000 (goal <= {GOAL_FA:g}, ratio "
           f"{_fmt(fa / GOAL_FA, 2)}); 95 % upper bound {_fmt(bound, 1)} per 1,000 (ratio "
           f"{_fmt(bound / GOAL_FA, 1)})")
-    nights = [v[2] for v in n.initiated.values()]
+    first = {}  # the withheld objects' first initiation (days, nights)
+    for obj, days, k in sorted(n.initiated.values(), key=lambda v: v[1]):
+        if obj in n.withheld:
+            first.setdefault(obj, (days, k))
+    nights = [k for _, k in first.values()]
     print(f"new objects: {len(n.withheld)} uncatalogued observed, {len(n.initiated)} "
           f"initiated ids; clutter catalogued {n.clutter_catalogued} (goal 0), duplicates of "
           f"catalogued objects {n.duplicates}; time to catalogue (days after the first "
-          f"tracklet, nights): "
-          + ", ".join(f"{o}: {d:.2f} d, {k}" for o, d, k in sorted(n.initiated.values()))
+          f"tracklet, nights) of the uncatalogued: "
+          + ", ".join(f"{o}: {d:.2f} d, {k}" for o, (d, k) in sorted(first.items()))
           + f" (goal <= {GOAL_NEW_NIGHTS:g} nights; ratio of the worst "
           f"{_fmt(max(nights) / GOAL_NEW_NIGHTS if nights else math.nan, 2)})")
     print("plots:", plot_association(a, gate, run_dir / "association_d2.png"))
@@ -206,8 +225,11 @@ def main() -> None:
                         help="core mode: without the re-acquisition pass (core.reacquisition, "
                              f"burn sigma {DEFAULT_SIGMA_V} m/s RIC)")
     parser.add_argument("--use-nights", type=int, default=0,
-                        help="core mode: run over the first N nights of the simulation only "
-                             "(0 = all)")
+                        help="run over the first N nights of the simulation only (0 = all; "
+                             "pipeline mode: a bag of those nights' tracklets)")
+    parser.add_argument("--score-only", action="store_true",
+                        help="score the run directory's CSVs again (no run); the truth is cut "
+                             "at its last tracklet")
     parser.add_argument("--out", type=Path, default=ROOT / "out" / "ops")
     parser.add_argument("--timeout", type=float, default=3600.0, help="s, pipeline mode")
     args = parser.parse_args()
@@ -221,12 +243,16 @@ def main() -> None:
     clustered = {o.spec.id for o in population if o.cluster >= 0}
     print(f"{len(population)} objects ({len(clustered)} in one co-located cluster), "
           f"withheld (new): {sorted(withheld)}")
-    use = args.use_nights if args.mode == "core" else 0
+    use = args.use_nights
     until = utc_s(EPOCH) + use * DAY_S if use else math.inf
     run_dir = sim / (("core_no_reacquire" if args.no_reacquire and args.mode == "core"
                       else args.mode) + (f"_{use}nights" if use else ""))
     run_dir.mkdir(parents=True, exist_ok=True)
-    if args.mode == "core":
+    if args.score_only:
+        until = min(until, max(utc_s(r["tracklet_utc"])
+                               for r in read_csv(run_dir / "associations.csv")) + 1.0)
+        print(f"scoring {run_dir} again, truth up to its last tracklet + 1 s")
+    elif args.mode == "core":
         summary = CoreRun(sim / "bag" / "bag", population, spec.forces, withheld, run_dir,
                           args.seed, 0.0 if args.no_reacquire else DEFAULT_SIGMA_V,
                           None if not use else round(until * 1e9)).run()
@@ -236,7 +262,9 @@ def main() -> None:
               + ", ".join(f"{k} {w:.0f}/{c:.0f}" for k, (w, c) in summary.seconds.items()))
     else:
         catalogue = write_catalogue(run_dir / "catalogue.csv", population, withheld, args.seed)
-        seconds = _run_pipeline(sim / "bag" / "bag", catalogue, run_dir, args.timeout)
+        bag = first_nights(sim / "bag" / "bag", run_dir / "bag", until) if use else \
+            sim / "bag" / "bag"  # fmt: skip
+        seconds = _run_pipeline(bag, catalogue, run_dir, args.timeout)
         print(f"pipeline: {seconds:.0f} s wall")
     longitude = {o.spec.id: o.longitude_deg for o in population}
     report(Truth.read(sim / "bag", longitude, until), run_dir, catalogued, clustered,

@@ -258,7 +258,8 @@ def main() -> None:
                           None if not use else round(until * 1e9)).run()
         print(f"core run: {summary.assessments} object-nights tested, {summary.fits} fits, "
               f"{summary.failures} failures, {summary.reacquired} tracklets re-acquired by "
-              "the burn hypothesis; wall / CPU s: "
+              f"the burn hypothesis, {summary.initiated} objects initiated, "
+              f"{summary.rejected} invalid tracklets rejected; wall / CPU s: "
               + ", ".join(f"{k} {w:.0f}/{c:.0f}" for k, (w, c) in summary.seconds.items()))
     else:
         catalogue = write_catalogue(run_dir / "catalogue.csv", population, withheld, args.seed)

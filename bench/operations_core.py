@@ -66,6 +66,7 @@ from geosync_estimator.core.association import (
     NEW,
     AssociationConfig,
     associate,
+    tracklet_problems,
 )
 from geosync_estimator.core.batch import BatchSettings, EstimationError
 from geosync_estimator.core.fit_result import FitResult
@@ -132,6 +133,7 @@ class CoreSummary:
     failures: int
     reacquired: int
     initiated: int
+    rejected: int
     seconds: dict[str, tuple[float, float]]
 
 
@@ -210,11 +212,14 @@ class CoreRun:
                  until_ns: int | None = None) -> None:
         contents = read_bag(bag)
         contents.raise_if_damaged()
-        self.tracklets: list[TrackletRecord] = sorted(
-            (t for t in contents.tracklets if until_ns is None or t.stamp_ns < until_ns),
-            key=lambda t: t.stamp_ns)
         self.sites = {s.site_id: Site(s.latitude, s.longitude, s.height, s.site_id)
                       for s in contents.sites}  # fmt: skip
+        kept = [t for t in contents.tracklets if until_ns is None or t.stamp_ns < until_ns]
+        # what association_node rejects (e.g. a one-observation track cut by the weather)
+        # is never decided: counted, left out of associations.csv, as the node does
+        self.tracklets: list[TrackletRecord] = sorted(
+            (t for t in kept if not tracklet_problems(t, self.sites)), key=lambda t: t.stamp_ns)
+        self.rejected = len(kept) - len(self.tracklets)
         self.srp = {o.spec.id: (o.spec.mass_kg, o.spec.area_m2, o.spec.cr) for o in population}
         catalogue = perturbed_catalogue([o for o in population if o.spec.id not in withheld],
                                         np.random.default_rng([seed, 12]))
@@ -266,7 +271,7 @@ class CoreRun:
             self.writer.close()
         return CoreSummary(len(chunks), len(self.tracklets), self.counts["assessments"],
                            self.counts["fits"], self.counts["failures"],
-                           self.counts["reacquired"], self.counts["initiated"],
+                           self.counts["reacquired"], self.counts["initiated"], self.rejected,
                            {k: (v[0], v[1]) for k, v in self.seconds.items()})
 
     def _night_end(self, object_id: str, stamp_ns: int) -> int:

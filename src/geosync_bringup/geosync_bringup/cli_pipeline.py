@@ -183,7 +183,8 @@ def shutdown(context: Any) -> None:
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add the ``pipeline`` sub-command to the ``geosync`` parser."""
     parser = subparsers.add_parser(
-        "pipeline", help="run sensor/bag -> estimator -> propagator as child processes")
+        "pipeline", help="run sensor/bag -> [association] -> estimator -> propagator as "
+                    "child processes")
     parser.add_argument("--params", type=Path, default=None,
                         help="parameters YAML with one section per node "
                              "(default: config/pipeline.yaml)")

@@ -8,18 +8,19 @@ initiated so far (``core.association``), only its NEW tracklets join the pool.
 
 from __future__ import annotations
 
+import importlib.util
 import math
+import sys
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
 from scipy.stats import chi2
 
-from geosync_estimator.core.association import ASSIGNED, NEW, associate
 from geosync_estimator.core.track_initiation import InitiationConfig, TrackletPool
 from geosync_propagator.core.frames import greenwich_sidereal_angle
 from geosync_propagator.core.observation import Site
-from geosync_propagator.core.prediction import OrbitState
 from geosync_propagator.core.timescales import Epoch
 from geosync_sim_sensor.core.catalogue import NETWORK_SITES, semimajor_axis, survey_schedule
 from geosync_sim_sensor.core.detections import CLUTTER
@@ -34,6 +35,13 @@ SITES = {s.id: Site.from_degrees(s.latitude_deg, s.longitude_deg, s.height_m, s.
 GMST = math.degrees(greenwich_sidereal_angle(Epoch.from_utc_iso(EPOCH)))
 BATCH_NS = 4 * 3600 * 10**9
 DAY_NS = 86_400 * 10**9
+# The benchmark's replay of tracklets the association node's way, reused.
+_spec = importlib.util.spec_from_file_location(
+    "bench_initiation", Path(__file__).parents[3] / "bench" / "bench_initiation.py"
+)
+bench = importlib.util.module_from_spec(_spec)
+sys.modules[_spec.name] = bench  # its dataclasses look their module up
+_spec.loader.exec_module(bench)
 
 
 def _object(object_id: str, longitude: float, drift: float, e: float, inc: float) -> ObjectSpec:
@@ -49,14 +57,6 @@ def sim():
                              detections=DetectionsSpec(labelled=False, false_per_hour=3.0)))
 
 
-def _batches(tracklets):
-    start = tracklets[0].observations[0].stamp_ns
-    batches: dict[int, list] = {}
-    for t in tracklets:
-        batches.setdefault((t.observations[-1].stamp_ns - start) // BATCH_NS, []).append(t)
-    return [batches[k] for k in sorted(batches)]
-
-
 def _assert_within_covariance(sim, obj, new) -> None:
     """The confirming fit against truth: with the truth's force model and the stated sigmas,
     d2 = dx^T P^-1 dx is chi-square with 6 dof; gated at 99.9 % (each test checks <= 2)."""
@@ -70,24 +70,9 @@ def _assert_within_covariance(sim, obj, new) -> None:
 
 
 def _run(tracklets, pool):
-    """Feed the node's way; return the initiated objects, the decisions, the expired."""
-    catalogue: dict[str, OrbitState] = {}
-    promoted, decided, expired = [], {}, []
-    for batch in _batches(tracklets):
-        if catalogue:
-            results = associate(batch, SITES, catalogue)
-            decided.update({(r.site_id, r.tracklet_id): r.object_id for r in results
-                            if r.decision == ASSIGNED})  # fmt: skip
-            batch = [t for t, r in zip(batch, results, strict=True) if r.decision == NEW]
-        pool.add(batch, SITES)
-        for new in pool.initiate(SITES):
-            promoted.append((new, batch[-1].observations[-1].stamp_ns))
-            fit = new.fit
-            catalogue[new.object_id] = OrbitState(fit.epoch, fit.cartesian,
-                                                  fit.covariance_cartesian)  # fmt: skip
-            decided.update({key: new.object_id for key in new.tracklets})
-        expired += pool.expire()
-    return promoted, decided, expired
+    """Feed the node's way (bench_initiation.run_pool); promotions, decisions, expired."""
+    replay = bench.run_pool(tracklets, SITES, pool, BATCH_NS)
+    return replay.promoted, replay.decided, replay.expired
 
 
 @pytest.mark.slow

@@ -97,7 +97,7 @@ from .measurements import MeasurementModel, Observations
 __all__ = ["Initiated", "InitiationConfig", "TrackletPool", "observations_of"]
 
 F64 = NDArray[np.float64]
-DAY = 86_164.0905  # s, sidereal day: a night-to-night step of an Earth-fixed geometry
+IOD_TRACKLETS = 12  # tracklets besides the first whose end points the IOD uses
 
 
 @dataclass(frozen=True)
@@ -131,6 +131,7 @@ class InitiationConfig:
         Pool size bound (10000).
     forces : str
         Force model of the confirming fit; ``mass``, ``area``, ``cr`` its SRP data.
+
     region : AdmissibleRegion
         Of the admissibility test and the general IOD.
 
@@ -207,6 +208,24 @@ def observations_of(tracklets: Sequence[TrackletRecord],
                               angles[:, 0], angles[:, 1], angles[:, 2], angles[:, 3],
                               [sites[o.site_id] for o in obs], [o.angle_type for o in obs],
                               [o.frame for o in obs], [o.effective_reduction for o in obs])
+
+
+def _iod_sample(records: Sequence[TrackletRecord]) -> list[int]:
+    """Return the indices (into ``observations_of(records)``) of the IOD's observations.
+
+    The first tracklet whole (the general IOD's attributable), then the first and last
+    observation of at most ``IOD_TRACKLETS`` tracklets spread evenly over the rest, the
+    last one included: the IOD needs the arc's geometry, not every point (its numerical
+    Jacobian costs one two-body prediction per observation and parameter); the confirming
+    fit uses them all.
+    """
+    starts = np.cumsum([0] + [len(r.observations) for r in records])
+    chosen = np.unique(np.linspace(1, len(records) - 1, min(IOD_TRACKLETS, len(records) - 1))
+                       .round().astype(int)) if len(records) > 1 else []  # fmt: skip
+    index = list(range(starts[1]))
+    for k in chosen:
+        index += sorted({int(starts[k]), int(starts[k + 1] - 1)})
+    return index
 
 
 class TrackletPool:
@@ -331,11 +350,12 @@ class TrackletPool:
         bound = k * np.sqrt(var) + 0.5 * ANGULAR_ACCELERATION_MAX * dt * dt
         return float(np.max(np.abs(diff) / bound))
 
-    def _compatibility(self, chains: list[list[tuple[str, str]]]) -> NDArray[np.bool_]:
+    def _compatibility(self, chains: list[list[tuple[str, str]]]) -> F64:
         """(C, C) pair pre-gate between chains (module docstring), symmetric.
 
         Chains ``i`` and ``j`` are compared at their nearest ends in time: the end of the
-        earlier-starting one and the start of the other.
+        earlier-starting one and the start of the other. Returns the larger of the two
+        misses (longitude, latitude) in units of their bounds: <= 1 passes.
         """
         c = self.config
         ends = np.array([[self._entries[ch[k]].mid_ns / NANOSECONDS_PER_SECOND,
@@ -346,9 +366,11 @@ class TrackletPool:
         lon_bound = c.max_drift * dt + 4.3 * c.max_eccentricity + 0.5 * c.max_inclination**2
         lat_bound = 2.0 * c.max_inclination + 0.15 * c.max_eccentricity
         d_lon = np.abs(np.remainder(first[..., 1] - last[..., 1] + math.pi, TWO_PI) - math.pi)
-        ok = (d_lon <= lon_bound) & (np.abs(first[..., 2] - last[..., 2]) <= lat_bound)
-        upper = np.triu(ok, 1)  # chains are sorted by start: i < j starts first
-        return upper | upper.T
+        miss = np.maximum(d_lon / lon_bound, np.abs(first[..., 2] - last[..., 2]) / lat_bound)
+        upper = np.triu(miss, 1)  # chains are sorted by start: i < j starts first
+        result = upper + upper.T
+        np.fill_diagonal(result, np.inf)
+        return result
 
     def _spread(self, keys: Sequence[tuple[str, str]]) -> bool:
         """At least two sites, or tracklets ``night_s`` apart."""
@@ -367,7 +389,7 @@ class TrackletPool:
         chains = sorted(self._chains(), key=lambda ch: self._entries[ch[0]].mid_ns)
         if not chains:
             return []
-        compatible = self._compatibility(chains)
+        compatible = self._compatibility(chains) <= 1.0
         gone: set[tuple[str, str]] = set()
         promoted = []
 
@@ -427,16 +449,17 @@ class TrackletPool:
         records = [self._entries[key].record for key in keys]
         observations = observations_of(records, sites)
         epoch = observations.epochs[-1]
+        sample = observations.subset(_iod_sample(records))
         try:
-            iod = circular_geo_iod(observations, epoch, self.mu, self.eop_policy)
+            iod = circular_geo_iod(sample, epoch, self.mu, self.eop_policy)
             if not iod.weighted_rms <= c.iod_rms_max:
                 raise EstimationError("circular IOD residuals too large", iod.weighted_rms)
             method = "circular"
         except EstimationError:
             try:
                 first = len(records[0].observations)
-                iod = admissible_region_iod(observations, range(first), epoch, self.mu,
-                                            c.region, self.eop_policy)  # fmt: skip
+                iod = admissible_region_iod(sample, range(first), epoch, self.mu, c.region,
+                                            self.eop_policy)  # fmt: skip
                 method = "admissible_region"
             except EstimationError:
                 self.counts["iod_failures"] += 1

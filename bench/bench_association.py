@@ -32,6 +32,15 @@ The association's time is dominated by the catalogue prediction: one propagation
 sites), then each site's angles, rates and covariances on its 600 s grid; the rest (the
 tracklets' fits, pre-gate, d^2, assignment) grows with the tracklets.
 
+Tracklets the node would refuse (``tracklet_problems``, e.g. a one-observation track cut
+by dawn) are dropped and counted first, as ``association_node`` does on receipt.
+
+Measured (2 shared cores, load 5-11; wall time is not meaningful, CPU is): the full
+1,040-object night, 22,841 valid tracklets: 6.6 s CPU (ratio 0.66 to the 10 s goal;
+before the shared multi-site propagation and the RK8 2880 s step: 17.9 s), precision
+1.00000, recall 0.99886, every decision as before; 120 observed objects, 2,818 tracklets:
+4.1-4.3 s CPU (before: 17.4 s).
+
 ``--profile N`` repeats each night's association under cProfile and prints the N top
 functions by cumulative time (the timed run is not profiled).
 
@@ -54,7 +63,13 @@ from pathlib import Path
 
 import numpy as np
 
-from geosync_estimator.core.association import AMBIGUOUS, ASSIGNED, NEW, associate
+from geosync_estimator.core.association import (
+    AMBIGUOUS,
+    ASSIGNED,
+    NEW,
+    associate,
+    tracklet_problems,
+)
 from geosync_propagator.core.constants import GM_EGM96
 from geosync_propagator.core.elements import convert
 from geosync_propagator.core.frames import ric_matrix
@@ -149,6 +164,11 @@ def main() -> None:
     srp = {o.spec.id: (o.spec.mass_kg, o.spec.area_m2, o.spec.cr) for o in population}
     sites = {s.id: Site.from_degrees(s.latitude_deg, s.longitude_deg, s.height_m, s.id)
              for s in scenario.sites}  # fmt: skip
+    # what association_node rejects on receipt (e.g. a one-observation track cut by dawn)
+    refused = Counter(tracklet_problems(t, sites)[0].split(":")[0] for t in tracklets
+                      if tracklet_problems(t, sites))  # fmt: skip
+    tracklets = [t for t in tracklets if not tracklet_problems(t, sites)]
+    print(f"{len(tracklets)} valid tracklets; refused as the node would: {dict(refused)}")
     clustered = {o.spec.id for o in population if o.cluster >= 0}
     first_ns = min(t.stamp_ns for t in tracklets)
     rows: list[tuple[str, str, str]] = []

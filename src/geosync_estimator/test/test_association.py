@@ -252,7 +252,9 @@ def test_all_sites_share_one_prediction_and_match_each_site_alone():
     # error's derivative, <= 6 x 0.1 m / 2880 s / 3.58e7 m = 6e-12 rad/s against 7.2e-8
     # rad/s (sigma / sqrt(sum tau^2) = sigma / 134 s), 8e-5 sigma. So the whitened residual
     # moves by w <= sqrt(2 (5.8e-4^2 + 8e-5^2)) = 8.3e-4 and d^2 by <= 2 sqrt(d^2) w + w^2
-    # (the covariances by ~1e-8 relative: nothing at this scale).
+    # (the covariances by ~1e-8 relative: nothing at this scale). Every object has the
+    # configured SRP product (0.05 m^2/kg): no high area-to-mass ratio, where shadow
+    # crossings would break these bounds (CATALOGUE_DYNAMICS).
     rng = np.random.default_rng(11)
     sites = {"SSO": _site("SSO"), "OGS": _site("OGS")}
     truth = {"SSO": _population(SSO_OBJECTS), "OGS": _population(OGS_CLUSTERS)}

@@ -105,7 +105,10 @@ ANGULAR_ACCELERATION_MAX = APPARENT_AMPLITUDE * OMEGA_SIDEREAL**2  # rad/s^2, 1.
 DEFAULT_STEP = 600.0  # s, prediction grid: Hermite error <= 1.9e-8 rad (module docstring)
 # The catalogue propagation (with STMs, most of the association's time): RK8 at 2880 s,
 # CatalogueConfig's default: 8.5e-3 m after 2 days, the quintic Hermite between its nodes
-# 0.08 m (CatalogueConfig): 2e-9 rad at GEO range, 1e-4 of a 2 arcsec sigma.
+# 0.08 m (CatalogueConfig): 2e-9 rad at GEO range, 1e-4 of a 2 arcsec sigma. Not so for an
+# object of high area-to-mass ratio crossing the Earth's shadow: any fixed step straddles
+# the SRP switch-off (bench_association's 66 objects with C_r A/m > 1 m^2/kg: d^2 differs
+# from a 300 s run's by up to 1.04, 0.60 at 1200 s; decisions unchanged).
 CATALOGUE_DYNAMICS = CatalogueConfig()
 
 

@@ -71,10 +71,14 @@ from geosync_estimator.core.association import (
 from geosync_estimator.core.track_initiation import Initiated, InitiationConfig, TrackletPool
 from geosync_estimator.estimator_node import EstimatorNode
 from geosync_msgs.msg import Association, OrbitEstimate, SensorSite, Tracklet
-from geosync_propagator.conversions import epoch_from_stamp, stamp_from_epoch
+from geosync_propagator.conversions import (
+    epoch_from_stamp,
+    orbit_state_from_estimate,
+    stamp_from_epoch,
+)
 from geosync_propagator.core.catalogue_prediction import CatalogueConfig
 from geosync_propagator.core.observation import Site
-from geosync_propagator.core.prediction import OrbitState, checked_covariance
+from geosync_propagator.core.prediction import OrbitState
 from geosync_propagator.ros_common import (
     ASSOCIATIONS_TOPIC,
     LATCHED_QOS,
@@ -100,19 +104,6 @@ NANOSECONDS = 1_000_000_000
 def _record(msg: Tracklet) -> TrackletRecord:
     observations = tuple(msg_to_observation(o) for o in msg.observations)
     return TrackletRecord(msg.tracklet_id, msg.object_id, msg.site_id, observations)
-
-
-def _orbit(estimate: OrbitEstimate) -> OrbitState:
-    """Return the GCRF state and covariance of a converged estimate (ValueError if not)."""
-    if not estimate.object_id:
-        raise ValueError("empty object_id")
-    c = estimate.cartesian
-    state = np.array([c.position.x, c.position.y, c.position.z,
-                      c.velocity.x, c.velocity.y, c.velocity.z])  # fmt: skip
-    if not np.all(np.isfinite(state)):
-        raise ValueError("non-finite state")
-    covariance = checked_covariance(estimate.covariance_cartesian)
-    return OrbitState(epoch_from_stamp(estimate.header.stamp), state, covariance)
 
 
 class _EstimateMessages:
@@ -242,7 +233,7 @@ class AssociationNode(Node):
             self.counts["estimates_not_converged"] += 1
             return
         try:
-            orbit = _orbit(estimate)
+            orbit = orbit_state_from_estimate(estimate)
         except ValueError as error:
             self.counts["estimates_rejected"] += 1
             self.get_logger().error(f"rejected estimate of {estimate.object_id!r}: {error}",

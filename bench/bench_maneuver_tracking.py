@@ -7,14 +7,18 @@ without a burn. The prior of each is the fit of its window (1, 2); then, for the
 
 * the window fits, ``fit_windows`` of all the windows in one lock-step batch, each from its
   prior with the prior's covariance as a priori (what the node did before the test);
-* the test of each window's new night (``maneuver_tracking.assess_window``: the prior
-  bridged across the gap, the residual statistic, a fit of the night alone), one object at
-  a time (the node runs it in its worker thread before the batch).
+* the test of each window's new night (the prior bridged across the gap, the residual
+  statistic, a fit of the night alone): one object at a time
+  (``maneuver_tracking.assess_window``, what the node did before the batching) and
+  batched (``assess_windows``: the nights of one epoch in lock-step, what the node does;
+  ``--workers N`` over N fit worker processes).
 
-Printed: wall and CPU time of both, per object-night, and the ratio of the test to the fit;
-the detections (expected 0: no burn). Usage:
+All windows share one estimate epoch (a fixed window boundary: 1 h after the latest last
+observation), as the node's fixed-window batches. Printed: wall and CPU time (of this
+process: the workers' CPU is not in it) of each, per object-night, and the ratio of the
+test to the window fits; the detections (expected 0: no burn). Usage:
 
-    .venv/bin/python bench/bench_maneuver_tracking.py --objects 8 --forces twobody
+    .venv/bin/python bench/bench_maneuver_tracking.py --objects 64 --forces twobody
 """
 
 from __future__ import annotations
@@ -23,8 +27,9 @@ import argparse
 import time
 
 from geosync_estimator.core.batch import BatchSettings
+from geosync_estimator.core.fit_workers import FitWorkers
 from geosync_estimator.core.maneuver_detection import DetectionConfig
-from geosync_estimator.core.maneuver_tracking import assess_window
+from geosync_estimator.core.maneuver_tracking import assess_window, assess_windows
 from geosync_estimator.core.tracking import TrackedObservation, Window
 from geosync_estimator.core.window_batch import WindowJob, fit_window, fit_windows
 from geosync_estimator.core.window_fit import PriorEstimate, WindowFitConfig
@@ -54,41 +59,61 @@ def _nights(k: int, forces: str, cadence: float, seed: int):
                                                             s.site_id)
 
 
+def _timed(function):
+    """``function()`` and its wall and CPU time, s."""
+    wall, cpu = time.perf_counter(), time.process_time()
+    out = function()
+    return out, time.perf_counter() - wall, time.process_time() - cpu
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--objects", type=int, default=8)
     parser.add_argument("--forces", default="twobody", help="truth and fit force model")
     parser.add_argument("--cadence", type=float, default=300.0, help="s between observations")
     parser.add_argument("--seed", type=int, default=1)
+    parser.add_argument("--workers", type=int, default=0, help="fit worker processes (0)")
+    parser.add_argument("--skip-one-by-one", action="store_true",
+                        help="only the batched test (the one-at-a-time one is slow)")
     args = parser.parse_args()
     config = WindowFitConfig(forces=args.forces, settings=BatchSettings(step=60.0))
     objects = [_nights(k, args.forces, args.cadence, args.seed) for k in range(args.objects)]
+    boundary = max((nights[2][-1].epoch for nights, _ in objects),
+                   key=lambda e: e - START) + 3600.0  # fmt: skip
     windows, priors = [], []
     for nights, site in objects:
         first = fit_window(nights[0] + nights[1], [site] * (len(nights[0]) + len(nights[1])),
                            "hybrid", None, config).result  # fmt: skip
         priors.append(PriorEstimate(first.epoch, first.cartesian, first.covariance_cartesian))
         windows.append((Window(nights[1][0].object_id, nights[1] + nights[2],
-                               (len(nights[1]), len(nights[2])), 2), site))  # fmt: skip
-    wall, cpu = time.perf_counter(), time.process_time()
-    jobs = [WindowJob(w.observations, (s,) * len(w.observations), p)
+                               (len(nights[1]), len(nights[2])), 2, boundary), site))  # fmt: skip
+    jobs = [WindowJob(w.observations, (s,) * len(w.observations), p, w.epoch)
             for (w, s), p in zip(windows, priors, strict=True)]  # fmt: skip
-    outcomes = fit_windows(jobs, "hybrid", config)
-    fit_wall, fit_cpu = time.perf_counter() - wall, time.process_time() - cpu
-    wall, cpu = time.perf_counter(), time.process_time()
-    detection = DetectionConfig(window=config)
-    tests = [assess_window(w, (s,) * len(w.observations), p, detection)
-             for (w, s), p in zip(windows, priors, strict=True)]  # fmt: skip
-    test_wall, test_cpu = time.perf_counter() - wall, time.process_time() - cpu
+    outcomes, fit_wall, fit_cpu = _timed(lambda: fit_windows(jobs, "hybrid", config))
     n = args.objects
     print(f"{n} objects, forces {args.forces!r}, {len(windows[0][0].observations)} "
-          f"observations per window; converged fits {sum(o.converged for o in outcomes)}/{n}, "
-          f"detections {sum(t.detected for t in tests)}/{n} (no burn: expected 0)")
+          f"observations per window; converged fits {sum(o.converged for o in outcomes)}/{n}")
     print(f"window fits (one batch): wall {fit_wall:.2f} s, CPU {fit_cpu:.2f} s = "
-          f"{fit_wall / n * 1e3:.0f} ms wall per window")
-    print(f"maneuver tests (added): wall {test_wall:.2f} s, CPU {test_cpu:.2f} s = "
-          f"{test_wall / n * 1e3:.0f} ms wall per object-night; ratio to the window fits "
-          f"{test_wall / fit_wall:.2f} (wall), {test_cpu / fit_cpu:.2f} (CPU)")
+          f"{fit_cpu / n * 1e3:.0f} ms CPU per window")
+    detection = DetectionConfig(window=config)
+    items = [(w, (s,) * len(w.observations), p) for (w, s), p in zip(windows, priors,
+                                                                     strict=True)]  # fmt: skip
+    runs = [] if args.skip_one_by_one else [
+        ("one at a time", lambda: [assess_window(*item, detection) for item in items])]
+    pool = FitWorkers(args.workers) if args.workers > 1 else None
+    runs.append((f"batched, workers {args.workers}",
+                 lambda: assess_windows(items, detection, pool)))
+    try:
+        for name, run in runs:
+            tests, wall, cpu = _timed(run)
+            print(f"maneuver tests, {name}: wall {wall:.2f} s, CPU {cpu:.2f} s = "
+                  f"{cpu / n * 1e3:.0f} ms CPU, {wall / n * 1e3:.0f} ms wall per object-night; "
+                  f"ratio to the window fits {wall / fit_wall:.2f} (wall), "
+                  f"{cpu / fit_cpu:.2f} (CPU); detections "
+                  f"{sum(t.detected for t in tests)}/{n} (no burn: expected 0)")
+    finally:
+        if pool is not None:
+            pool.close()
 
 
 if __name__ == "__main__":

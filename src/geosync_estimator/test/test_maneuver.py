@@ -17,6 +17,7 @@ import numpy as np
 import pytest
 
 from geosync_estimator.core.batch import STATUS_OK, BatchSettings, FitResult, fit_batch
+from geosync_estimator.core.fit_setup import FitSetup, InsufficientDataError
 from geosync_estimator.core.iod import circular_geo_iod
 from geosync_estimator.core.maneuver_detection import (
     EAST_WEST,
@@ -24,10 +25,14 @@ from geosync_estimator.core.maneuver_detection import (
     NORTH_SOUTH,
     DetectionConfig,
     ManeuverAssessment,
+    NightProblem,
     assess_night,
+    assess_nights,
+    residual_statistic,
 )
 from geosync_estimator.core.maneuver_estimation import BurnEstimate, estimate_burn
-from geosync_estimator.core.measurements import Observations
+from geosync_estimator.core.measurements import ARCSEC, MeasurementModel, Observations
+from geosync_estimator.core.residuals import FLAG_OK
 from geosync_estimator.core.window_fit import PriorEstimate, WindowFitConfig
 from geosync_propagator.core.constants import A_GEO, GM_DEFAULT
 from geosync_propagator.core.forces import ForceModel
@@ -237,6 +242,86 @@ def test_one_foreign_tracklet_in_a_good_night_is_no_burn(in_track):
     assert b.detected
     assert b.residual_chi2 > b.residual_gate
     assert b.element_group == EAST_WEST
+
+
+EPS = float(np.finfo(np.float64).eps)
+SIGMA = 2.0 * ARCSEC  # rad, the scenario's observation sigma
+
+
+def _angle_round_off(span_s: float, step: float) -> float:
+    """rad, lock-step vs one-object difference of a computed angle over a night fit's grid.
+
+    test_catalogue_fit.py's derivation with this grid: <= 8 eps |r| per RK5 step (stage
+    sums in another order), grown along-track by 3 n t < 10 over half a day, plus the 1e-6 m
+    perturbation recovery, over the least GEO range 3.5e7 m; the light-time iterations stop
+    below 1e-9 s (3.6e3 m/s x 1e-9 s).
+    """
+    position = 10.0 * (span_s / step + 4) * 8.0 * EPS * 4.3e7 + 1e-6
+    return (position + 3.6e3 * 1e-9) / 3.5e7
+
+
+def test_batched_assessment_equals_one_night_at_a_time(in_track):
+    # A mixed batch at one t_c (a fixed boundary after the night): a burn, a burn-free night,
+    # a burn-free night with a foreign tracklet (edited), a night too short to fit, a prior
+    # without covariance; lock_step_min=1 evaluates every iteration together.
+    burnt, _, _ = in_track
+    clean = _simulate(None, nights=3, seed=5)
+    other = _simulate(None, nights=3, seed=4, mean_anomaly_shift_deg=0.1)
+    p_burnt, p_clean = (_estimate(_fit(_nights(s, (0, 1)))) for s in (burnt, clean))
+    n_burnt, n_clean = _nights(burnt, (2,)), _nights(clean, (2,))
+    epoch = max([*n_burnt.epochs, *n_clean.epochs], key=lambda e: e - START) + 600.0
+    problems = [NightProblem(p_burnt, n_burnt, epoch), NightProblem(p_clean, n_clean, epoch),
+                NightProblem(p_clean, _with_foreign_tracklet(n_clean, _nights(other, (2,))),
+                             epoch),
+                NightProblem(p_clean, n_clean.subset([0, 1]), epoch),
+                NightProblem(PriorEstimate(p_clean.epoch, p_clean.cartesian), n_clean, epoch)]
+    batch = assess_nights(problems, CONFIG, lock_step_min=1)
+    assert isinstance(batch[3], InsufficientDataError)
+    assert isinstance(batch[4], ValueError)
+    assert [a.detected for a in batch[:3]] == [True, False, False]
+    force = ForceModel.from_spec(epoch, "twobody")
+    for p, many in zip(problems[:3], batch[:3], strict=True):
+        one = assess_night(p.prior, p.observations, CONFIG, epoch)
+        # the same bridge (same code, same force model values): bit for bit
+        np.testing.assert_array_equal(many.prior_state, one.prior_state)
+        np.testing.assert_array_equal(many.prior_covariance, one.prior_covariance)
+        a, b = one.post_fit, many.post_fit
+        assert (a.status, a.iterations) == (b.status, b.iterations) == (STATUS_OK, a.iterations)
+        np.testing.assert_array_equal(a.flags, b.flags)
+        n = len(p.observations)
+        delta = _angle_round_off(epoch - p.observations.epochs[0], WINDOW.settings.step) / SIGMA
+        # the night fits: a least-squares solution moves by <= sqrt(2N) x the largest
+        # normalised residual change (projection), doubled for the iterations carrying it
+        moved = 2 * math.sqrt(2 * n) * delta
+        dy = a.state - b.state
+        dy[0] = math.remainder(dy[0], 2 * math.pi)
+        assert math.sqrt(dy @ np.linalg.solve(a.covariance, dy)) <= moved
+        # the residual statistic of a fresh one-object evaluation (what the statistic was
+        # before the batching): bit for bit the one-night path's (the same computation)
+        setup = FitSetup.of(p.observations, "hybrid", force, epoch, one.prior_state,
+                            WINDOW.settings)  # fmt: skip
+        ev = setup.evaluate(MeasurementModel(p.observations, force.eop_policy), setup.params0)
+        used = a.flags == FLAG_OK
+        assert residual_statistic(ev, one.prior_covariance, used) == one.residual_chi2
+        assert many.residual_dof == one.residual_dof == 2 * int(used.sum())
+        # batched: r changes by <= delta per component (|dr| <= sqrt(2N) delta), so r^T S^-1
+        # r by <= 2 sqrt(chi2) |dr| + |dr|^2 (S >= I); D's rows relatively by the
+        # sensitivities' position bound over r plus 64 eps, so S by <= 2 that x ||D P D^T||,
+        # and the form by <= chi2 x ||dS|| (||S^-1|| <= 1)
+        d = ev.design[used, :, :6].reshape(-1, 6)
+        lam = np.linalg.norm(d @ one.prior_covariance @ d.T, 2)
+        dr = math.sqrt(2 * n) * delta
+        chi = one.residual_chi2
+        bound = 2 * math.sqrt(chi) * dr + dr**2 + chi * 2 * (delta * SIGMA + 64 * EPS) * lam
+        assert abs(many.residual_chi2 - chi) <= bound
+        # element statistics: quadratic forms of dy (moved <= `moved` formal sigmas of the
+        # post fit, P_post <= P_c + P_post) -> <= 2 sqrt(chi2_e) moved + moved^2, plus the
+        # post covariance's relative change (<= 2 kappa (dp / r + 64 eps), as the fits')
+        rel = 2 * a.condition_number * (delta * SIGMA + 64 * EPS)
+        e_bound = (2 * np.sqrt(one.element_chi2) * moved + moved**2
+                   + one.element_chi2 * rel)  # fmt: skip
+        np.testing.assert_array_less(np.abs(many.element_chi2 - one.element_chi2),
+                                     e_bound + 1e-300)
 
 
 def test_bad_input_is_refused():

@@ -15,6 +15,8 @@ import pytest
 from geosync_estimator.core import maneuver_tracking as mt
 from geosync_estimator.core.batch import BatchSettings
 from geosync_estimator.core.characterisation import ACTIVE, ElementRecord
+from geosync_estimator.core.fit_setup import InsufficientDataError
+from geosync_estimator.core.fit_workers import FitWorkers
 from geosync_estimator.core.maneuver_detection import DetectionConfig
 from geosync_estimator.core.state_store import PendingFit, StateStore
 from geosync_estimator.core.tracking import (
@@ -213,3 +215,40 @@ def test_a_burn_night_is_detected_and_its_restart_job_is_post_burn_only(burner):
     assert mt.restart_label(START_PREVIOUS) == "post-burn restart from the night's own fit"
     assert mt.restart_label(START_IOD) == "post-burn restart from the circular GEO IOD"
     assert math.isfinite(test.assessment.residual_chi2)
+
+
+@pytest.mark.slow
+def test_windows_are_assessed_together_and_over_worker_processes(burner):
+    # The burn window at a fixed boundary (1 h after its night), its copy with the night cut
+    # to 2 observations (too few for the night's fit: the error in its slot, from a worker
+    # as a RuntimeError naming it), the burn
+    # window again: in the worker processes each chunk runs the same deterministic
+    # computation (2 windows per chunk: below LOCK_STEP_MIN, evaluated one at a time as
+    # here), so the answers are bit for bit those of this process.
+    nights, site = burner
+    first = fit_window(nights[0] + nights[1], [site] * (len(nights[0]) + len(nights[1])),
+                       "hybrid", None, FIT)  # fmt: skip
+    r = first.result
+    prior = PriorEstimate(r.epoch, r.cartesian, r.covariance_cartesian)
+    boundary = nights[2][-1].epoch + 3600.0
+    window = Window("OBJ", nights[1] + nights[2], (len(nights[1]), len(nights[2])), 2,
+                    boundary)  # fmt: skip
+    short = Window("OBJ", nights[1] + nights[2][:2], (len(nights[1]), 2), 2, boundary)
+    items = [(w, (site,) * len(w.observations), prior) for w in (window, short, window)]
+    config = DetectionConfig(window=FIT)
+    here = mt.assess_windows(items, config)
+    assert isinstance(here[1], InsufficientDataError)
+    assert here[0].detected and here[0].assessment.epoch == boundary
+    assert here[0].first_post == nights[2][0].epoch
+    pool = FitWorkers(2)
+    try:
+        there = mt.assess_windows(items, config, pool)
+    finally:
+        pool.close()
+    assert isinstance(there[1], RuntimeError)  # the original named (it does not pickle)
+    assert str(there[1]) == f"InsufficientDataError: {here[1]}"
+    for a, b in ((here[0], there[0]), (here[2], there[2])):
+        assert (a.assessment.residual_chi2, a.first_post, a.last_pre) == (
+            b.assessment.residual_chi2, b.first_post, b.last_pre)
+        np.testing.assert_array_equal(a.assessment.element_chi2, b.assessment.element_chi2)
+        np.testing.assert_array_equal(a.assessment.post_fit.state, b.assessment.post_fit.state)

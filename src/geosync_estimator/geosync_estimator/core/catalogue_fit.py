@@ -51,7 +51,8 @@ from .fit_setup import CR_STEP, BatchSettings, EstimationError, FitSetup
 from .measurements import MeasurementModel, ModelPrediction, Observations
 from .optimiser import Evaluation, Optimiser
 
-__all__ = ["CARTESIAN_CHUNK", "LOCK_STEP_MIN", "FitProblem", "fit_batch_many"]
+__all__ = ["CARTESIAN_CHUNK", "LOCK_STEP_MIN", "FitProblem", "fit_batch_many",
+           "fit_batch_many_with_starts"]
 
 CARTESIAN_CHUNK = 64  # objects per Cartesian propagation (~5 MB of stage A's each, 2 days)
 # Fewer active objects than this are evaluated one at a time: a batched rate evaluation
@@ -241,11 +242,26 @@ def fit_batch_many(problems: Sequence[FitProblem], space_name: str, force, epoch
         ``EstimationError`` (e.g. ``InsufficientDataError``) it would have raised.
 
     """
+    return [fit for fit, _ in fit_batch_many_with_starts(problems, space_name, force, epoch,
+                                                         settings, lock_step_min=lock_step_min)]
+
+
+def fit_batch_many_with_starts(
+    problems: Sequence[FitProblem], space_name: str, force, epoch: Epoch,
+    settings: BatchSettings | None = None, *, lock_step_min: int = LOCK_STEP_MIN,
+) -> list[tuple[FitResult | EstimationError, Evaluation | Exception | None]]:
+    """:func:`fit_batch_many`, with each fit's first evaluation (at its starting state).
+
+    The evaluation (residuals and design over sigmas, ``optimiser.Evaluation``) is the one
+    the fit started from, computed in the same lock-step pass; it is the reason the start
+    cannot be evaluated (an exception) if that failed, None if the fit could not be set up.
+    """
     started = time.perf_counter()
     settings = settings or BatchSettings()
     if lock_step_min < 1:
         raise EstimationError("lock_step_min must be >= 1", lock_step_min)
     out: list[FitResult | EstimationError | None] = [None] * len(problems)
+    starts: list[Evaluation | Exception | None] = [None] * len(problems)
     setups: dict[int, FitSetup] = {}
     for i, p in enumerate(problems):
         try:
@@ -262,6 +278,7 @@ def fit_batch_many(problems: Sequence[FitProblem], space_name: str, force, epoch
             evaluator = _OneByOne(setups)
         opts: dict[int, Optimiser] = {}
         for i, first in evaluator.evaluate({i: s.params0 for i, s in setups.items()}).items():
+            starts[i] = first
             if isinstance(first, Evaluation):
                 s = setups[i]
                 opts[i] = Optimiser(settings, s.space, s.apriori, s.information, first)
@@ -277,4 +294,4 @@ def fit_batch_many(problems: Sequence[FitProblem], space_name: str, force, epoch
             active = [i for i in active if not opts[i].done]
         for i, opt in opts.items():
             out[i] = assemble_result(setups[i], opt, started)
-    return out  # type: ignore[return-value]
+    return list(zip(out, starts, strict=True))  # type: ignore[arg-type]

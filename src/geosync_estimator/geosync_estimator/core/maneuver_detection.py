@@ -2,8 +2,10 @@
 
 :func:`assess_night` runs two tests of the hypothesis "no burn since the prior" (the prior:
 the object's last converged estimate, GCRF state and covariance at its epoch, a
-``window_fit.PriorEstimate``). Everything is evaluated at the common epoch ``t_c`` = the
-new night's last observation (the estimator's window epoch):
+``window_fit.PriorEstimate``). Everything is evaluated at the common epoch ``t_c``: the
+estimate epoch of the object's window (a fixed window's boundary, shared by the batch; in
+silence mode the new night's last observation, the default). :func:`assess_nights` tests
+many nights, those sharing ``t_c`` in one lock-step batch:
 
 a. **Residual chi-square.** The prior is carried to ``t_c`` with the full-force STM and the
    white-noise-acceleration process noise of the gap (``window_fit.bridge_prior`` with
@@ -51,6 +53,7 @@ Time: epochs are :class:`Epoch`, durations SI seconds; states GCRF (m, m/s).
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -61,9 +64,11 @@ from geosync_propagator.core.elements import DELTA_A, EX, EY, INC1, INC2, LAMBDA
 from geosync_propagator.core.forces import ForceModel
 from geosync_propagator.core.timescales import Epoch
 
-from .batch import STATUS_OK, FitResult, fit_batch, fit_space, force_cache_size
-from .fit_setup import EstimationError, FitSetup
-from .measurements import MeasurementModel, Observations
+from .batch import STATUS_OK, FitResult, fit_space, force_cache_size
+from .catalogue_fit import LOCK_STEP_MIN, FitProblem, fit_batch_many_with_starts
+from .fit_setup import EstimationError
+from .measurements import Observations
+from .optimiser import Evaluation
 from .residuals import FLAG_OK
 from .window_fit import PriorEstimate, WindowFitConfig, bridge_prior
 
@@ -74,7 +79,9 @@ __all__ = [
     "NORTH_SOUTH",
     "DetectionConfig",
     "ManeuverAssessment",
+    "NightProblem",
     "assess_night",
+    "assess_nights",
     "element_statistics",
     "residual_statistic",
 ]
@@ -164,18 +171,17 @@ class ManeuverAssessment:
     message: str = ""
 
 
-def residual_statistic(setup: FitSetup, covariance: NDArray[np.float64],
+def residual_statistic(start: Evaluation, covariance: NDArray[np.float64],
                        used: NDArray[np.bool_] | None = None) -> float:
-    """Test a: ``r^T (I + D P D^T)^-1 r`` at ``setup``'s starting state (module docstring).
+    """Test a: ``r^T (I + D P D^T)^-1 r`` at the bridged prior (module docstring).
 
-    ``covariance`` (6, 6) is that state's, in ``setup.space`` coordinates at ``setup.t0``;
-    ``used`` (N,) selects the observations in the statistic (default: all).
+    ``start`` is the evaluation of the night at that state (the night fit's first one),
+    ``covariance`` (6, 6) the state's in the fit's coordinates at its epoch; ``used`` (N,)
+    selects the observations in the statistic (default: all).
     """
-    ev = setup.evaluate(MeasurementModel(setup.observations, setup.force.eop_policy),
-                        setup.params0)  # fmt: skip
     keep = slice(None) if used is None else used
-    r = ev.normalised[keep].reshape(-1)
-    d = ev.design[keep, :, :6].reshape(r.size, 6)
+    r = start.normalised[keep].reshape(-1)
+    d = start.design[keep, :, :6].reshape(r.size, 6)
     s = np.eye(r.size) + d @ covariance @ d.T
     return float(r @ np.linalg.solve(s, r))
 
@@ -194,10 +200,50 @@ def element_statistics(space, t: float, prior_state: NDArray[np.float64],
                      for g in ELEMENT_GROUPS.values()])  # fmt: skip
 
 
+@dataclass(frozen=True)
+class NightProblem:
+    """One object-night to test (:func:`assess_nights`).
+
+    Attributes
+    ----------
+    prior : PriorEstimate
+        The previous converged estimate, with a covariance, older than every observation.
+    observations : Observations
+        The new night of the object (only it: never the prior's nights).
+    epoch : Epoch or None
+        The common epoch ``t_c`` (the window's estimate epoch); None: the night's last
+        observation.
+
+    """
+
+    prior: PriorEstimate
+    observations: Observations
+    epoch: Epoch | None = None
+
+    def common_epoch(self) -> Epoch:
+        """``t_c``: ``epoch``, else the night's last observation."""
+        if self.epoch is not None:
+            return self.epoch
+        return max(self.observations.epochs, key=lambda e: e - self.prior.epoch)
+
+    def check(self) -> None:
+        """Raise ValueError for a prior without covariance or not older than the night."""
+        if self.prior.covariance is None:
+            raise ValueError("the prior needs a covariance to be tested against")
+        if not min(e - self.prior.epoch for e in self.observations.epochs) > 0.0:
+            raise ValueError("the prior's epoch must precede every observation of the night")
+        if self.common_epoch() - max(self.observations.epochs,
+                                     key=lambda e: e - self.prior.epoch) < 0.0:  # fmt: skip
+            raise ValueError("the common epoch must not precede the night's last observation")
+
+
 def assess_night(
-    prior: PriorEstimate, observations: Observations, config: DetectionConfig | None = None
+    prior: PriorEstimate, observations: Observations, config: DetectionConfig | None = None,
+    epoch: Epoch | None = None,
 ) -> ManeuverAssessment:
     """Test the new night ``observations`` of one object against its ``prior``.
+
+    :func:`assess_nights` of this one night, raising its error.
 
     Parameters
     ----------
@@ -208,6 +254,8 @@ def assess_night(
         The new night of the object (only it: never the prior's nights).
     config : DetectionConfig, optional
         Gates, force model, settings.
+    epoch : Epoch, optional
+        The common epoch ``t_c`` (default: the night's last observation; not earlier).
 
     Raises
     ------
@@ -217,51 +265,99 @@ def assess_night(
         The prior is not a bound prograde orbit; too few observations for a fit.
 
     """
+    (answer,) = assess_nights([NightProblem(prior, observations, epoch)], config)
+    if isinstance(answer, Exception):
+        raise answer
+    return answer
+
+
+def assess_nights(problems: Sequence[NightProblem], config: DetectionConfig | None = None,
+                  *, lock_step_min: int = LOCK_STEP_MIN
+                  ) -> list[ManeuverAssessment | Exception]:  # fmt: skip
+    """Test many object-nights; the nights sharing ``t_c`` as one lock-step batch.
+
+    Per batch: one force model (``epoch0 = t_c``, its cache covering the longest night and
+    the longest gap), each prior bridged with it, and the nights' own fits in lock-step
+    (``catalogue_fit.fit_batch_many_with_starts``), whose first evaluations (at the bridged
+    priors) give the residual statistics. Each answer equals :func:`assess_night` of the
+    same night to round-off (``fit_batch_many``'s bound).
+
+    Returns
+    -------
+    list of ManeuverAssessment or Exception
+        In order: the assessment, or what :func:`assess_night` would raise (ValueError,
+        ElementError, EstimationError).
+
+    """
     config = config or DetectionConfig()
-    if prior.covariance is None:
-        raise ValueError("the prior needs a covariance to be tested against")
-    epoch = max(observations.epochs, key=lambda e: e - prior.epoch)
-    if not min(e - prior.epoch for e in observations.epochs) > 0.0:
-        raise ValueError("the prior's epoch must precede every observation of the night")
+    out: list[ManeuverAssessment | Exception | None] = [None] * len(problems)
+    groups: dict[float, list[int]] = {}
+    for k, problem in enumerate(problems):
+        try:
+            problem.check()
+        except ValueError as error:
+            out[k] = error
+            continue
+        groups.setdefault(problem.common_epoch().tt_jd(), []).append(k)
+    for indices in groups.values():
+        answers = _assess_batch([problems[k] for k in indices], config, lock_step_min)
+        for k, answer in zip(indices, answers, strict=True):
+            out[k] = answer
+    return out  # type: ignore[return-value]
+
+
+def _assess_batch(problems: list[NightProblem], config: DetectionConfig,
+                  lock_step_min: int) -> list[ManeuverAssessment | Exception]:
+    """:func:`assess_nights` of nights sharing ``t_c`` (checked)."""
+    epoch = problems[0].common_epoch()
     window = replace(config.window, apriori_scale=1.0)
-    span = epoch - min(observations.epochs, key=lambda e: e - prior.epoch)
+    spans = [epoch - min(p.observations.epochs, key=lambda e: e - epoch) for p in problems]
+    gaps = [epoch - p.prior.epoch for p in problems]
     force = ForceModel.from_spec(
         epoch, window.forces, mass=window.mass, area=window.area, cr=window.cr,
-        cache_size=force_cache_size(span) + force_cache_size(epoch - prior.epoch,
-                                                             window.gap_step))  # fmt: skip
-    x_c, p_c = bridge_prior(prior, "hybrid", force, window)
-    setup = FitSetup.of(observations, "hybrid", force, epoch, x_c, window.settings)
-    post: FitResult | None = None
+        cache_size=force_cache_size(max(spans)) + force_cache_size(max(gaps),
+                                                                   window.gap_step))  # fmt: skip
+    out: list[ManeuverAssessment | Exception | None] = [None] * len(problems)
+    bridged: dict[int, tuple[NDArray[np.float64], NDArray[np.float64]]] = {}
+    for k, problem in enumerate(problems):
+        try:
+            bridged[k] = bridge_prior(problem.prior, "hybrid", force, window)  # type: ignore
+        except (ElementError, EstimationError) as error:
+            out[k] = error
+    ks = list(bridged)
+    fits = fit_batch_many_with_starts(
+        [FitProblem(problems[k].observations, bridged[k][0]) for k in ks], "hybrid", force,
+        epoch, window.settings, lock_step_min=lock_step_min)  # fmt: skip
+    space = fit_space("hybrid", force)
+    for k, (post, start) in zip(ks, fits, strict=True):
+        if isinstance(start, Exception):  # the starting state cannot be evaluated
+            out[k] = start
+        elif start is None:  # the night cannot be fitted at all (too few observations)
+            out[k] = post
+        else:
+            out[k] = _assessment(config, epoch, space, *bridged[k], post, start)
+    return out  # type: ignore[return-value]
+
+
+def _assessment(config: DetectionConfig, epoch: Epoch, space, x_c: NDArray[np.float64],
+                p_c: NDArray[np.float64], post: FitResult | EstimationError,
+                start: Evaluation) -> ManeuverAssessment:
+    """Both tests of one night from its bridged prior, its own fit and its first evaluation."""
     message = ""
     element = np.full(len(ELEMENT_GROUPS), np.nan)
-    try:
-        post = fit_batch(observations, "hybrid", force, epoch, x_c, window.settings)
-    except (ElementError, EstimationError) as err:
-        message = f"the night's own fit failed: {err}"
     used = None
-    if post is not None and post.status == STATUS_OK:
-        element = element_statistics(fit_space("hybrid", force), 0.0, x_c, p_c, post)
+    if isinstance(post, EstimationError):
+        message, post = f"the night's own fit failed: {post}", None
+    elif post.status == STATUS_OK:
+        element = element_statistics(space, 0.0, x_c, p_c, post)
         used = post.flags == FLAG_OK
-    elif post is not None:
+    else:
         message = f"the night's own fit did not converge: {post.status_name}"
-    chi2_r = residual_statistic(setup, p_c, used)
-    dof = 2 * (len(observations) if used is None else int(used.sum()))
+    chi2_r = residual_statistic(start, p_c, used)
+    dof = int(start.normalised.size if used is None else 2 * used.sum())
     gate_r = float(chi2.isf(config.test_probability, dof))
     gate_e = float(chi2.isf(config.test_probability, 2))
     group = "" if np.isnan(element).all() else list(ELEMENT_GROUPS)[int(np.nanargmax(element))]
     detected = bool(chi2_r > gate_r or np.any(element > gate_e))  # NaN: no vote
-    return ManeuverAssessment(
-        detected,
-        epoch,
-        chi2_r,
-        dof,
-        gate_r,
-        element,
-        gate_e,
-        group,
-        config.false_alarm_probability,
-        x_c,
-        p_c,
-        post,
-        message,
-    )
+    return ManeuverAssessment(detected, epoch, chi2_r, dof, gate_r, element, gate_e, group,
+                              config.false_alarm_probability, x_c, p_c, post, message)

@@ -7,7 +7,9 @@ The decision logic the estimator node runs around :mod:`~.maneuver_detection` (p
   with a covariance, older than the night's first observation and no older than
   ``max_prior_age``; else the window is not assessed (the reason is counted) and fitted as
   always.
-* **The test** (:func:`assess_window`): ``assess_night`` of the new night alone.
+* **The test** (:func:`assess_windows`): ``assess_nights`` of the windows' new nights
+  alone, at each window's estimate epoch (a fixed boundary's windows: one lock-step batch),
+  optionally over the fit worker processes.
 * **The restart** after a detection (:func:`restrict`, :func:`restart_job`). The window is
   cut at the new night's first observation (``first_post``): the window fitted holds the
   post-burn observations only, started from the night's own fit (``ManeuverAssessment.
@@ -35,7 +37,8 @@ from geosync_propagator.core.timescales import Epoch
 
 from .batch import STATUS_OK
 from .characterisation import Characterisation, ElementRecord, characterise
-from .maneuver_detection import DetectionConfig, ManeuverAssessment, assess_night
+from .fit_workers import FitWorkers
+from .maneuver_detection import DetectionConfig, ManeuverAssessment, NightProblem, assess_nights
 from .tracking_records import Window
 from .window_batch import WindowJob, observations_of
 from .window_fit import START_IOD, PriorEstimate
@@ -50,6 +53,7 @@ __all__ = [
     "restart_label",
     "restrict",
     "assess_window",
+    "assess_windows",
 ]
 
 #: Why a window is not assessed (``assessable``), the keys of the node's counters.
@@ -117,17 +121,72 @@ class NightTest:
 
 
 def assess_window(window: Window, sites: Sequence[Site], prior: PriorEstimate,
-               config: DetectionConfig) -> NightTest:
+                  config: DetectionConfig) -> NightTest:
     """Test the new night of ``window`` (``assessable`` said yes) against ``prior``.
 
-    ``sites`` are the sites of ``window.observations``, in order. Raises what
-    ``assess_night`` raises (a prior that is not a bound orbit, a night too short).
+    ``sites`` are the sites of ``window.observations``, in order. :func:`assess_windows` of
+    this one window, raising what ``assess_night`` raises (a prior that is not a bound
+    orbit, a night too short).
     """
-    k = _night_start(window)
-    night = window.observations[k:]
-    assessment = assess_night(prior, observations_of(night, sites[k:]), config)
-    last_pre = window.observations[k - 1].epoch if k else prior.epoch
-    return NightTest(assessment, prior, last_pre, night[0].epoch)
+    (answer,) = assess_windows([(window, sites, prior)], config)
+    if isinstance(answer, Exception):
+        raise answer
+    return answer
+
+
+def assess_windows(items: Sequence[tuple[Window, Sequence[Site], PriorEstimate]],
+                   config: DetectionConfig, workers: FitWorkers | None = None
+                   ) -> list[NightTest | Exception]:  # fmt: skip
+    """Test the new night of each (window, its sites, prior) (``assessable`` said yes).
+
+    ``t_c`` is each window's ``fit_epoch`` (the estimate's epoch), so the windows of a fixed
+    boundary are one lock-step batch (``maneuver_detection.assess_nights``). With
+    ``workers`` the windows are dealt round-robin over its processes (a chunk whose process
+    failed: a RuntimeError with the reason for each of its windows; an error of one window
+    there: a RuntimeError naming the original). Never raises: each answer is the test or
+    what ``assess_night`` would raise.
+    """
+    problems = []
+    for window, sites, prior in items:
+        k = _night_start(window)
+        problems.append(NightProblem(prior, observations_of(window.observations[k:], sites[k:]),
+                                     window.fit_epoch))  # fmt: skip
+    if workers is None or workers.count < 2 or len(problems) < 2:
+        answers = assess_nights(problems, config)
+    else:
+        count = min(workers.count, len(problems))
+        chunks = [(problems[part::count], config) for part in range(count)]
+        answered = workers.run(_assess_chunk, chunks, _chunk_failed)
+        answers = [None] * len(problems)
+        for part, chunk in enumerate(answered):
+            answers[part::count] = chunk
+    tests: list[NightTest | Exception] = []
+    for (window, _, prior), answer in zip(items, answers, strict=True):
+        if isinstance(answer, Exception):
+            tests.append(answer)
+            continue
+        k = _night_start(window)
+        last_pre = window.observations[k - 1].epoch if k else prior.epoch
+        tests.append(NightTest(answer, prior, last_pre, window.observations[k].epoch))
+    return tests
+
+
+def _assess_chunk(args: tuple[list[NightProblem], DetectionConfig]
+                  ) -> list[ManeuverAssessment | Exception]:  # fmt: skip
+    """``assess_nights`` of one chunk in a worker process.
+
+    An error comes back as a RuntimeError with the original's type name and text: the
+    estimator's exceptions (``EstimationError``, ``ElementError``) take several arguments
+    and do not unpickle, which would break the whole pool.
+    """
+    return [RuntimeError(f"{type(a).__name__}: {a}") if isinstance(a, Exception) else a
+            for a in assess_nights(*args)]  # fmt: skip
+
+
+def _chunk_failed(args: tuple[list[NightProblem], DetectionConfig],
+                  reason: str) -> list[ManeuverAssessment | Exception]:
+    """Return the answers of a chunk whose worker process failed (``reason``)."""
+    return [RuntimeError(f"worker process failed: {reason}")] * len(args[0])
 
 
 def restrict(window: Window, cut: Epoch | None) -> tuple[Window, int]:

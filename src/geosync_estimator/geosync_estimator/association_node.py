@@ -29,22 +29,23 @@ arrive while the catalogue is empty are counted ``no_catalogue`` and kept until 
 (an association that raised, e.g. an epoch outside the EOP table: its tracklets are
 counted and logged, not retried).
 
-Track initiation (``core.track_initiation``): every NEW tracklet joins a bounded pool; after
-each batch the pool is linked, and each confirmed group becomes a catalogue object
-``NEW-<site>-<tracklet id>``: an INITIATED ``Association`` for each of its tracklets
-(a second message for that tracklet; statistic = the confirming fit's chi-square per degree
-of freedom) and the fit as a converged ``OrbitEstimate`` (``initial_guess`` "track
-initiation", both state representations and covariances) on ``orbit_estimates`` (latched:
-the estimator takes it as the object's prior, the propagator serves it, and this node adds
-it to its catalogue at once, so the object's later tracklets are ASSIGNED). A NEW tracklet
-not linked ``initiation_horizon`` s (data time) after it gets a CLUTTER ``Association``.
-The linked tracklets are NOT republished on ``tracklets``: their information is in the
-published estimate, which the estimator uses as a priori; fitting them again with it would
-count them twice (and in fixed windows the older periods would be refused as
-``before_retained_history``). Diagnostics: ``pool`` (size), ``initiation_linked``,
-``initiation_initiated``, ``initiation_clutter``, ``initiation_iod_failures``,
-``initiation_fit_rejected``, ``initiation_dropped`` (pool over ``pool_capacity``: the oldest
-judged CLUTTER early), ``initiation_failures`` (a pool step that raised), ``last_initiation_s``.
+Track initiation (``core.track_initiation``): every NEW tracklet joins a bounded pool;
+after each batch the pool is linked, and each confirmed group becomes a catalogue object
+``NEW-<site>-<tracklet id>``: an INITIATED ``Association`` for each of its tracklets (a
+second message for that tracklet; statistic = the confirming fit's chi-square per degree of
+freedom, dof = 2 N - 6, gate = its chi-square gate / dof) and the fit as a converged
+``OrbitEstimate`` (``initial_guess`` "track initiation", both state representations and
+covariances) on ``orbit_estimates`` (latched: the estimator takes it as the object's prior,
+the propagator serves it, and this node adds it to its catalogue at once, so the object's
+later tracklets are ASSIGNED). A NEW tracklet not linked ``initiation_horizon`` s (data
+time) after it gets a CLUTTER ``Association``. The linked tracklets are NOT republished on
+``tracklets``: their information is in the published estimate, which the estimator uses as
+a priori; fitting them again with it would count them twice (and in fixed windows the older
+periods would be refused as ``before_retained_history``). Diagnostics: ``pool`` (size),
+``initiation_linked``, ``initiation_initiated``, ``initiation_clutter``,
+``initiation_iod_failures``, ``initiation_fit_rejected``, ``initiation_dropped`` (pool over
+``pool_capacity``: the oldest judged CLUTTER early), ``initiation_failures`` (a pool step
+that raised), ``last_initiation_s``.
 """
 
 from __future__ import annotations
@@ -59,6 +60,7 @@ from types import SimpleNamespace
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.node import Node
+from scipy.stats import chi2
 
 from geosync_estimator.core.association import (
     CATALOGUE_DYNAMICS,
@@ -327,7 +329,7 @@ class AssociationNode(Node):
             first = self._pool_msgs.pop(key, None)
             if first is not None:
                 self._associations.publish(self._later(first, Association.CLUTTER, "",
-                                                       math.nan))  # fmt: skip
+                                                       math.nan, 0, math.nan))  # fmt: skip
 
     def _promote(self, new: Initiated) -> None:
         """Publish a promoted object's decisions and estimate; catalogue it here at once."""
@@ -348,23 +350,30 @@ class AssociationNode(Node):
             self._catalogue[new.object_id] = OrbitState(
                 fit.epoch, np.asarray(fit.cartesian, float),
                 np.asarray(fit.covariance_cartesian, float))
+        dof = 2 * fit.observations_used - 6
+        gate = float(chi2.ppf(config.gate_probability, dof)) / dof  # on chi2 / dof
         for key in new.tracklets:
             self._associations.publish(self._later(self._pool_msgs.pop(key),
                                                    Association.INITIATED, new.object_id,
-                                                   new.chi2_per_dof))  # fmt: skip
+                                                   new.chi2_per_dof, dof, gate))  # fmt: skip
         self.get_logger().info(f"new object {new.object_id} from {len(new.tracklets)} "
                                f"tracklets, chi2/dof {new.chi2_per_dof:.3f}")
 
     @staticmethod
-    def _later(first: Association, decision: str, object_id: str,
-               statistic: float) -> Association:
-        """Return the second ``Association`` of a NEW tracklet (INITIATED or CLUTTER)."""
+    def _later(first: Association, decision: str, object_id: str, statistic: float,
+               dof: int, gate: float) -> Association:  # fmt: skip
+        """Return the second ``Association`` of a NEW tracklet (INITIATED or CLUTTER).
+
+        INITIATED: ``statistic`` the confirming fit's chi-square per degree of freedom,
+        ``dof`` its degrees of freedom (2 N - 6), ``gate`` its gate divided by ``dof``;
+        CLUTTER: NaN, 0, NaN.
+        """
         out = Association()
         out.header = first.header
         out.tracklet_id, out.site_id = first.tracklet_id, first.site_id
         out.tracklet_stamp = first.tracklet_stamp
         out.decision, out.object_id = decision, object_id
-        out.statistic, out.dof, out.gate = statistic, 0, math.nan
+        out.statistic, out.dof, out.gate = statistic, dof, gate
         out.runner_up_id, out.runner_up_statistic = "", math.nan
         return out
 

@@ -319,7 +319,8 @@ def test_new_object_initiated_from_unlabelled_tracklets_and_stars_judged_clutter
         assert estimate.hybrid.delta_a != 0.0 and estimate.cartesian.position.x != 0.0
         # The INITIATED statistic is the confirming fit's chi2/dof, inside its 99.9 % gate.
         dof = 2 * estimate.observations_used - 6
-        assert all(a.statistic <= chi2.ppf(0.999, dof) / dof for a in initiated())
+        gate = chi2.ppf(0.999, dof) / dof
+        assert all(a.dof == dof and a.gate == gate and a.statistic <= gate for a in initiated())
         for t in nights[True]:
             graph.detections.publish(tracklet_to_msg(t))
         later = [t for t in nights[True] if truth[t.tracklet_id] == "UNCAT"]

@@ -49,7 +49,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from numpy.typing import NDArray
@@ -97,6 +97,13 @@ from .measurements import MeasurementModel, Observations
 __all__ = ["Initiated", "InitiationConfig", "TrackletPool", "observations_of"]
 
 F64 = NDArray[np.float64]
+# m, m/s: the admissibility test's grid. The node nearest a true state is <= 250 km and
+# 25 m/s off; the velocity error is <= 250 km x 7.3e-5 rad/s (the line of sight's rate) +
+# 25 = 43 m/s, so a changes by <= 2 x 43 / 3075 + 250 / 42164 = 3.4 % and e by about as
+# much: every object with |a/A - 1| <= max_delta_a - 0.034 and e <= max_eccentricity -
+# 0.034 (with the defaults: drift <= 8.6 deg/day, e <= 0.166) has an admissible node, at
+# 1/100 of the IOD grid's cost.
+ADMISSIBILITY_STEPS = (500e3, 50.0)
 IOD_TRACKLETS = 12  # tracklets besides the first whose end points the IOD uses
 
 
@@ -252,9 +259,12 @@ class TrackletPool:
         if not tracklets:
             return []
         att = attributables(tracklets)
+        model = MeasurementModel(observations_of(tracklets, sites),
+                                 self.eop_policy)  # type: ignore[arg-type]  # one geometry
+        starts = np.cumsum([0] + [len(t.observations) for t in tracklets])
         for k, t in enumerate(tracklets):
             mid_ns = round(float(np.mean([o.stamp_ns for o in t.observations])))
-            admissible, lon, lat = self._geometry(t, sites)
+            admissible, lon, lat = self._geometry(model, range(starts[k], starts[k + 1]))
             self._entries[(t.site_id, t.tracklet_id)] = _Entry(
                 t, mid_ns, att.values[k], att.covariance[k], admissible, lon, lat)
             self._newest_ns = max(self._newest_ns, t.observations[-1].stamp_ns)
@@ -269,13 +279,16 @@ class TrackletPool:
         self.counts["clutter"] += excess
         return oldest
 
-    def _geometry(self, t: TrackletRecord, sites: Mapping[str, Site]
-                  ) -> tuple[bool, float, float]:  # fmt: skip
-        """Admissibility and pseudo sub-satellite longitude/latitude (module docstring)."""
-        observations = observations_of([t], sites)
-        model = MeasurementModel(observations, self.eop_policy)  # type: ignore[arg-type]
-        att = gcrf_attributable(model, range(len(t.observations)))
-        admissible = admissible_hypotheses(att, self.mu, self.config.region).shape[0] > 0
+    def _geometry(self, model: MeasurementModel, index: range) -> tuple[bool, float, float]:
+        """Return the admissibility and pseudo sub-satellite longitude, latitude (rad).
+
+        Of the tracklet whose observations are ``index`` in ``model`` (module docstring);
+        admissibility on the coarse grid ``ADMISSIBILITY_STEPS``.
+        """
+        att = gcrf_attributable(model, index)
+        coarse = replace(self.config.region, range_step=ADMISSIBILITY_STEPS[0],
+                         range_rate_step=ADMISSIBILITY_STEPS[1])  # fmt: skip
+        admissible = admissible_hypotheses(att, self.mu, coarse).shape[0] > 0
         b = float(att.site @ att.u)
         rho = -b + math.sqrt(max(b * b - float(att.site @ att.site) + A_GEO**2, 0.0))
         r = att.site + rho * att.u

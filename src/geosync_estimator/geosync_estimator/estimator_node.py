@@ -56,8 +56,9 @@ replaces it.
 
 Maneuvers (``maneuver_detection``, :mod:`~geosync_estimator.core.maneuver_tracking`): before
 a window is fitted, its new night (the last) is tested against the object's previous
-converged estimate (``core.maneuver_detection.assess_night``: one more fit per
-object-night; windows without a usable prior with covariance are not tested and counted
+converged estimate (``core.maneuver_tracking.assess_windows``: one more fit per
+object-night, the batch's nights of one epoch in lock-step, over the ``workers``
+processes when there are; windows without a usable prior with covariance are not tested and counted
 by reason). Without a detection the window is fitted exactly as without the test. On a
 detection: the window is fitted from its post-burn observations only, started from the
 night's own fit or the IOD, never with the pre-burn estimate as a priori (``initial_guess``
@@ -160,7 +161,7 @@ from .core.maneuver_tracking import (
     NOT_ASSESSED,
     NightTest,
     ObjectHistory,
-    assess_window,
+    assess_windows,
     assessable,
     restart_job,
     restart_label,
@@ -705,9 +706,10 @@ class EstimatorNode(Node):
 
         Spaces in the order of ``method`` ("both": hybrid first, so each Cartesian fit
         starts from the hybrid estimate of its window, as the node always did). In the
-        first space each window's new night is tested for a maneuver first (one fit per
-        object-night, ``_assess``); a window with a detection is fitted restarted
-        (``maneuver_tracking.restart_job``), the others exactly as without the test.
+        first space the windows' new nights are tested for a maneuver first (one fit per
+        object-night, all of the batch in one call: ``_assess``); a window with a detection
+        is fitted restarted (``maneuver_tracking.restart_job``), the others exactly as
+        without the test.
         """
         started = time.perf_counter()
         config = WindowFitConfig(forces=self._forces, mass=self._mass, area=self._area,
@@ -719,8 +721,8 @@ class EstimatorNode(Node):
                     for fit, s in zip(batch, sites, strict=True) if fit.space == space]
             if not part:
                 continue
-            tests = [self._assess(fit, s, config) if space == self._spaces[0] else None
-                     for fit, s in part]  # fmt: skip
+            tests = (self._assess(part, config) if space == self._spaces[0]
+                     else [None] * len(part))  # fmt: skip
             part = [self._restricted(fit, s) if test is not None and test.detected
                     else (fit, s) for (fit, s), test in zip(part, tests, strict=True)]
             with self._lock:
@@ -762,41 +764,52 @@ class EstimatorNode(Node):
         window, dropped = restrict(fit.window, cut)
         return (replace(fit, window=window), sites[dropped:]) if dropped else (fit, sites)
 
-    def _assess(self, fit: PendingFit, sites: tuple[Site, ...],
-                config: WindowFitConfig) -> NightTest | None:
-        """Test the new night of ``fit``'s window for a maneuver (worker thread; counted).
+    def _assess(self, part: list[tuple[PendingFit, tuple[Site, ...]]],
+                config: WindowFitConfig) -> list[NightTest | None]:
+        """Test the new night of each window of ``part`` for a maneuver (worker; counted).
 
-        None when not tested (detection off, no usable prior: ``assessable``) or when the
-        test failed (logged); then the window is fitted as without the test. A detection
-        cuts the object's windows at the night (``ObjectHistory.cut``; the track: by the
-        executor at its next flush, durably with the window's ``finish_fit``).
+        One ``assess_windows`` call for all (a fixed boundary's windows in lock-step, over
+        the fit workers when there are). None when not tested (detection off, no usable
+        prior: ``assessable``) or when the test failed (logged); then the window is fitted
+        as without the test. A detection cuts the object's windows at the night
+        (``ObjectHistory.cut``; the track: by the executor at its next flush, durably with
+        the window's ``finish_fit``).
         """
+        tests: list[NightTest | None] = [None] * len(part)
         if not self._detection:
-            return None
-        oid = fit.window.object_id
-        with self._lock:
-            prior = self._previous.get(oid)
-        reason = assessable(fit.window, prior, self._max_prior_age)
-        if reason:
+            return tests
+        items, where = [], []
+        for k, (fit, sites) in enumerate(part):
             with self._lock:
-                self._maneuvers[reason] += 1
-            return None
-        try:
-            test = assess_window(fit.window, sites, prior,
-                                 DetectionConfig(self._false_alarm, config))  # fmt: skip
-        except Exception as error:  # noqa: BLE001 - a failed test leaves the fit as it was
+                prior = self._previous.get(fit.window.object_id)
+            reason = assessable(fit.window, prior, self._max_prior_age)
+            if reason:
+                with self._lock:
+                    self._maneuvers[reason] += 1
+            else:
+                items.append((fit.window, sites, prior))
+                where.append(k)
+        if not items:
+            return tests
+        answers = assess_windows(items, DetectionConfig(self._false_alarm, config),
+                                 self._fit_workers)  # fmt: skip
+        for k, answer in zip(where, answers, strict=True):
+            window = part[k][0].window
+            if isinstance(answer, Exception):  # a failed test leaves the fit as it was
+                with self._lock:
+                    self._maneuvers["failed"] += 1
+                self.get_logger().warn(f"{window.object_id}: window {window.sequence} not "
+                                       f"tested for a maneuver: {type(answer).__name__}: "
+                                       f"{answer}", throttle_duration_sec=ERROR_LOG_PERIOD_S)
+                continue
+            tests[k] = answer
             with self._lock:
-                self._maneuvers["failed"] += 1
-            self.get_logger().warn(f"{oid}: window {fit.window.sequence} not tested for a "
-                                   f"maneuver: {type(error).__name__}: {error}",
-                                   throttle_duration_sec=ERROR_LOG_PERIOD_S)  # fmt: skip
-            return None
-        with self._lock:
-            self._maneuvers["detected" if test.detected else "clear"] += 1
-            if test.detected:
-                self._history(oid).add_burn(test.assessment.epoch, test.first_post)
-                self._new_cuts.append((oid, test.first_post))
-        return test
+                self._maneuvers["detected" if answer.detected else "clear"] += 1
+                if answer.detected:
+                    self._history(window.object_id).add_burn(answer.assessment.epoch,
+                                                             answer.first_post)  # fmt: skip
+                    self._new_cuts.append((window.object_id, answer.first_post))
+        return tests
 
     def _publish_event(self, fit: PendingFit, outcome: WindowFitOutcome | str,
                        test: NightTest, config: WindowFitConfig) -> None:

@@ -43,7 +43,9 @@ time) after it gets a CLUTTER ``Association``. The linked tracklets are NOT repu
 a priori; fitting them again with it would count them twice (and in fixed windows the older
 periods would be refused as ``before_retained_history``). Diagnostics: ``pool`` (size),
 ``initiation_linked``, ``initiation_initiated``, ``initiation_clutter``,
-``initiation_iod_failures``, ``initiation_fit_rejected``, ``initiation_dropped`` (pool over
+``initiation_iod_failures``, ``initiation_fit_rejected``, ``initiation_iod_circular`` and
+``initiation_iod_admissible_region`` (which IOD started each promoted fit),
+``initiation_dropped`` (pool over
 ``pool_capacity``: the oldest judged CLUTTER early), ``initiation_failures`` (a pool step
 that raised), ``last_initiation_s``.
 """

@@ -45,9 +45,8 @@ periods would be refused as ``before_retained_history``). Diagnostics: ``pool`` 
 ``initiation_linked``, ``initiation_initiated``, ``initiation_clutter``,
 ``initiation_iod_failures``, ``initiation_fit_rejected``, ``initiation_iod_circular`` and
 ``initiation_iod_admissible_region`` (which IOD started each promoted fit),
-``initiation_dropped`` (pool over
-``pool_capacity``: the oldest judged CLUTTER early), ``initiation_failures`` (a pool step
-that raised), ``last_initiation_s``.
+``initiation_dropped`` (pool over ``pool_capacity``: the oldest judged CLUTTER early),
+``initiation_failures`` (a pool step that raised), ``last_initiation_s``.
 """
 
 from __future__ import annotations

@@ -136,3 +136,17 @@ def test_the_general_iod_initiates_the_drifting_object_when_the_circular_is_refu
 def test_bad_settings_are_refused_by_name(name, value):
     with pytest.raises(ValueError, match=name):
         InitiationConfig(**{name: value})
+
+
+def test_a_flood_beyond_capacity_drops_the_oldest_as_clutter_and_counts_them(sim):
+    truth = sim.detection_truth
+    stars = [t for t in sim.tracklets if truth[t.tracklet_id] == CLUTTER
+             and len(t.observations) >= 2]  # fmt: skip
+    pool = TrackletPool(replace(InitiationConfig(), capacity=5))
+    dropped = pool.add(stars, SITES)
+    assert len(stars) > 5 and len(pool) == 5
+    # the pool's age is the mid time (mean observation stamp)
+    oldest = sorted(stars, key=lambda t: np.mean([o.stamp_ns for o in t.observations])
+                    )[: len(stars) - 5]  # fmt: skip
+    assert set(dropped) == {(t.site_id, t.tracklet_id) for t in oldest}
+    assert pool.counts["dropped"] == pool.counts["clutter"] == len(stars) - 5

@@ -194,12 +194,16 @@ def burner():
     return [tuple(nights[k]) for k in sorted(nights)], site["AMOS"]
 
 
+def _prior(nights, site: Site) -> PriorEstimate:
+    """The converged estimate of the first two nights (the pre-burn prior)."""
+    r = fit_window(nights[0] + nights[1], [site] * (len(nights[0]) + len(nights[1])),
+                   "hybrid", None, FIT).result  # fmt: skip
+    return PriorEstimate(r.epoch, r.cartesian, r.covariance_cartesian)
+
+
 def test_a_burn_night_is_detected_and_its_restart_job_is_post_burn_only(burner):
     nights, site = burner
-    first = fit_window(nights[0] + nights[1], [site] * (len(nights[0]) + len(nights[1])),
-                       "hybrid", None, FIT)  # fmt: skip
-    r = first.result
-    prior = PriorEstimate(r.epoch, r.cartesian, r.covariance_cartesian)
+    prior = _prior(nights, site)
     window = Window("OBJ", nights[1] + nights[2], (len(nights[1]), len(nights[2])), 2)
     sites = (site,) * len(window.observations)
     assert mt.assessable(window, prior, FIT.max_prior_age) == ""
@@ -221,15 +225,12 @@ def test_a_burn_night_is_detected_and_its_restart_job_is_post_burn_only(burner):
 def test_windows_are_assessed_together_and_over_worker_processes(burner):
     # The burn window at a fixed boundary (1 h after its night), its copy with the night cut
     # to 2 observations (too few for the night's fit: the error in its slot, from a worker
-    # as a RuntimeError naming it), the burn
-    # window again: in the worker processes each chunk runs the same deterministic
+    # as a RuntimeError naming it), the burn window again: in the worker processes each
+    # chunk runs the same deterministic
     # computation (2 windows per chunk: below LOCK_STEP_MIN, evaluated one at a time as
     # here), so the answers are bit for bit those of this process.
     nights, site = burner
-    first = fit_window(nights[0] + nights[1], [site] * (len(nights[0]) + len(nights[1])),
-                       "hybrid", None, FIT)  # fmt: skip
-    r = first.result
-    prior = PriorEstimate(r.epoch, r.cartesian, r.covariance_cartesian)
+    prior = _prior(nights, site)
     boundary = nights[2][-1].epoch + 3600.0
     window = Window("OBJ", nights[1] + nights[2], (len(nights[1]), len(nights[2])), 2,
                     boundary)  # fmt: skip

@@ -19,7 +19,10 @@ tracklets (``core.association.tracklet_problems``: empty id, unknown site, < 2
 observations, NaN or out of range, mixed, unordered), estimates (empty id, non-finite
 state, bad covariance; not converged ones are counted apart) and sites. Tracklets that
 arrive while the catalogue is empty are counted ``no_catalogue`` and kept until it is not
-(``pending``).
+(``pending``). A tracklet of a site not known yet is held up to ``site_grace`` s (wall) for
+its ``SensorSite`` (DDS does not order delivery across topics), then checked as any other
+(``rejected_unknown_site`` if the site never came); held ones are counted in ``pending``
+and in ``held_for_unknown_site``.
 
 ``/diagnostics`` (``association`` status, every ``diagnostics_period`` s): ``received``,
 ``assigned``, ``new``, ``ambiguous``, ``no_catalogue`` (waiting), ``pending``,
@@ -28,6 +31,16 @@ arrive while the catalogue is empty are counted ``no_catalogue`` and kept until 
 ``last_batch_s`` (wall s of the last association), ``failures`` and ``failed_tracklets``
 (an association that raised, e.g. an epoch outside the EOP table: its tracklets are
 counted and logged, not retried).
+
+Re-acquisition after a burn (``core.reacquisition``): the tracklets a batch leaves NEW are
+tried again against the catalogued objects that got no ASSIGNED tracklet of their scan,
+each covariance widened by one burn of sigma ``maneuver_sigma_v`` (m/s per RIC axis, or
+one value for all; default 0.3, 0.3, 3.0; zeros disable the pass) at a time uniform since
+its estimate, with the same gate and assignment. A re-acquired tracklet is published like
+an ASSIGNED one (``Association`` ASSIGNED with ``maneuver_hypothesis`` true, the tracklet
+on ``tracklets``) and counted in ``assigned`` and in ``reacquired``;
+``reacquisition_failures`` counts a pass that raised (its tracklets stay NEW),
+``last_reacquisition_s`` the wall s of the last pass.
 
 Track initiation (``core.track_initiation``): every NEW tracklet joins a bounded pool;
 after each batch the pool is linked, and each confirmed group becomes a catalogue object
@@ -55,6 +68,7 @@ import math
 import threading
 import time
 from collections import Counter
+from collections.abc import Callable
 from dataclasses import replace
 from types import SimpleNamespace
 
@@ -71,6 +85,8 @@ from geosync_estimator.core.association import (
     associate,
     tracklet_problems,
 )
+from geosync_estimator.core.association import Association as Decision
+from geosync_estimator.core.reacquisition import DEFAULT_SIGMA_V, reacquire, sigma_v_ric
 from geosync_estimator.core.track_initiation import Initiated, InitiationConfig, TrackletPool
 from geosync_estimator.estimator_node import EstimatorNode
 from geosync_msgs.msg import Association, OrbitEstimate, SensorSite, Tracklet
@@ -150,15 +166,25 @@ class AssociationNode(Node):
                 forces=declare_checked(self, "forces", CatalogueConfig.forces,
                                        "catalogue prediction force model"),
                 step=declare_checked(self, "propagation_step", CATALOGUE_DYNAMICS.step,
-                                     "s, RK5 step of the catalogue propagation",
+                                     "s, RK8 step of the shared catalogue propagation",
                                      (1.0, 3600.0))),
         )  # fmt: skip
+        self.site_grace = declare_checked(self, "site_grace", 5.0, "s (wall), hold a tracklet "
+                                          "of a not yet known site this long for its "
+                                          "SensorSite", (0.0, 3600.0))  # fmt: skip
         self.scan_latency = declare_checked(self, "scan_latency", 600.0, "s of data time "
                                             "after a tracklet before its scan is closed",
                                             (0.0, 86_400.0))  # fmt: skip
         self.idle_flush = declare_checked(self, "idle_flush", 5.0, "s of wall time without "
                                           "tracklets after which every waiting one is "
                                           "associated", (0.01, 3600.0))  # fmt: skip
+        sigma_v = declare_checked(self, "maneuver_sigma_v", list(DEFAULT_SIGMA_V),
+                                  "m/s, burn sigma per RIC axis (or one value) of the "
+                                  "re-acquisition pass; zeros disable it")  # fmt: skip
+        try:
+            self.maneuver_sigma_v = sigma_v_ric(sigma_v)
+        except AssociationError as error:
+            raise ValueError(f"parameter 'maneuver_sigma_v': {error}") from None
         catalogue = self.config.catalogue
         self.initiation = InitiationConfig(
             horizon_s=declare_checked(self, "initiation_horizon", 2.0 * 86_400.0,
@@ -189,6 +215,8 @@ class AssociationNode(Node):
         self.counts: Counter[str] = Counter()
         self._lock = threading.Lock()
         self._pending: list[tuple[TrackletRecord, Tracklet]] = []
+        # (monotonic s of arrival, tracklet) of a site not known yet, for up to site_grace
+        self._held: list[tuple[float, Tracklet]] = []
         self._newest: dict[str, int] = {}  # site -> newest observation stamp, POSIX ns
         self._last_arrival = time.monotonic()
         self._catalogue: dict[str, OrbitState] = {}
@@ -199,11 +227,13 @@ class AssociationNode(Node):
         self._estimates = self.create_publisher(OrbitEstimate, ORBIT_ESTIMATES_TOPIC,
                                                 LATCHED_QOS)  # fmt: skip
         self._diagnostics = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
+        # Sites first: rclpy serves ready subscriptions in creation order, and a source
+        # publishes a site and its first tracklets back to back (site_grace covers the rest).
+        self.create_subscription(SensorSite, SENSOR_SITES_TOPIC, self._on_site, LATCHED_QOS)
         self.create_subscription(Tracklet, DETECTIONS_TOPIC, self._on_tracklet,
                                  OBSERVATION_KEEP_ALL_QOS)  # fmt: skip
         self.create_subscription(OrbitEstimate, ORBIT_ESTIMATES_TOPIC, self._on_estimate,
                                  LATCHED_QOS)  # fmt: skip
-        self.create_subscription(SensorSite, SENSOR_SITES_TOPIC, self._on_site, LATCHED_QOS)
         self.create_timer(min(0.5, self.idle_flush), self._on_timer)
         self.create_timer(period, self._publish_diagnostics)
 
@@ -214,6 +244,14 @@ class AssociationNode(Node):
     @guarded
     def _on_tracklet(self, msg: Tracklet) -> None:
         self.counts["received"] += 1
+        with self._lock:
+            if msg.site_id not in self._sites and msg.site_id and self.site_grace > 0.0:
+                self._held.append((time.monotonic(), msg))  # until its site (site_grace)
+                return
+        self._accept(msg)
+
+    def _accept(self, msg: Tracklet) -> None:
+        """Check one received tracklet and queue it for association, or reject it."""
         record = _record(msg)
         with self._lock:
             sites = dict(self._sites)
@@ -260,6 +298,15 @@ class AssociationNode(Node):
             return
         with self._lock:
             self._sites[msg.site_id] = site
+        self._release_held(lambda held: held.site_id == msg.site_id)
+
+    def _release_held(self, release: Callable[[Tracklet], bool]) -> None:
+        """Accept (or reject, as unknown_site) the held tracklets ``release`` selects."""
+        with self._lock:
+            taken = [m for _, m in self._held if release(m)]
+            self._held = [(t, m) for t, m in self._held if not release(m)]
+        for held in taken:
+            self._accept(held)
 
     def _ready(self) -> list[tuple[TrackletRecord, Tracklet]]:
         """Take the tracklets whose scans have closed (module docstring); lock held."""
@@ -275,6 +322,10 @@ class AssociationNode(Node):
 
     @guarded
     def _on_timer(self) -> None:
+        with self._lock:
+            deadline = time.monotonic() - self.site_grace
+            late = {id(m) for t, m in self._held if t <= deadline}
+        self._release_held(lambda held: id(held) in late)
         with self._lock:
             ready = self._ready()
             catalogue, sites = dict(self._catalogue), dict(self._sites)
@@ -293,11 +344,15 @@ class AssociationNode(Node):
             return
         self.counts["batches"] += 1
         self.counts["last_batch_s"] = round(time.monotonic() - started, 3)
+        reacquired = self._reacquire([r for r, _ in ready], results, sites, catalogue)
         gate = self.config.gate
         fresh = []
-        for (record, msg), result in zip(ready, results, strict=True):
+        for k, ((record, msg), result) in enumerate(zip(ready, results, strict=True)):
+            result = reacquired.get(k, result)
             self.counts[result.decision.lower()] += 1
             decision = self._message(msg, result, gate)
+            decision.maneuver_hypothesis = k in reacquired
+            self.counts["reacquired"] += k in reacquired
             self._associations.publish(decision)
             if result.decision == Association.ASSIGNED:
                 msg.object_id = result.object_id
@@ -308,6 +363,26 @@ class AssociationNode(Node):
                 fresh.append(record)
                 self._pool_msgs[(record.site_id, record.tracklet_id)] = decision
         self._initiate(fresh, sites)
+
+    def _reacquire(
+        self,
+        records: list[TrackletRecord],
+        results: list[Decision],
+        sites: dict[str, Site],
+        catalogue: dict[str, OrbitState],
+    ) -> dict[int, Decision]:
+        """Re-acquire the batch's NEW tracklets (module docstring): index -> ASSIGNED one."""
+        started = time.monotonic()
+        try:
+            found = reacquire(records, results, sites, catalogue, self.maneuver_sigma_v,
+                              self.config)  # fmt: skip
+        except (AssociationError, ValueError) as error:  # e.g. an epoch outside the EOP table
+            self.counts["reacquisition_failures"] += 1
+            self.get_logger().error(f"re-acquisition of a batch failed (its tracklets stay "
+                                    f"NEW): {describe_exception(error)}")  # fmt: skip
+            return {}
+        self.counts["last_reacquisition_s"] = round(time.monotonic() - started, 3)
+        return {k: a for k, a in found.items() if a.decision == Association.ASSIGNED}
 
     def _initiate(self, fresh: list[TrackletRecord], sites: dict[str, Site]) -> None:
         """Pool the NEW tracklets, link and promote, judge the expired CLUTTER (module doc)."""
@@ -396,7 +471,8 @@ class AssociationNode(Node):
     def _publish_diagnostics(self) -> None:
         with self._lock:
             values = dict(self.counts)
-            values["pending"] = len(self._pending)
+            values["pending"] = len(self._pending) + len(self._held)
+            values["held_for_unknown_site"] = len(self._held)
             values["pool"] = len(self._pool)
             values["catalogue_objects"] = len(self._catalogue)
             values["sites"] = len(self._sites)

@@ -56,7 +56,7 @@ from geosync_sim_sensor.core.catalogue import (
 )
 from geosync_sim_sensor.core.detections import CLUTTER
 from geosync_sim_sensor.core.scenario import ObjectSpec, Scenario
-from geosync_sim_sensor.core.scenario_sections import DetectionsSpec
+from geosync_sim_sensor.core.scenario_sections import Burn, DetectionsSpec
 from geosync_sim_sensor.core.simulator import simulate
 
 OGS = Site.from_degrees(28.3003, -16.5122, 2393.0, "OGS")
@@ -194,11 +194,43 @@ def test_a_scan_is_decided_once_the_data_time_passes_its_latency(ros_context):
         graph.close()
 
 
+
+def test_a_tracklet_before_its_site_is_held_then_associated(ros_context):
+    """DDS does not order delivery across topics: a tracklet that arrives before its
+    SensorSite is held (counted pending and held_for_unknown_site), not rejected, and is
+    associated once the site arrives (site_grace 60 s: far longer than the test's steps)."""
+    graph = _Peer(ros_context, extra=(Parameter("site_grace", value=60.0),))
+    try:
+        states = _states()
+        for o, state in zip(OBJECTS, states, strict=True):
+            graph.estimates.publish(_estimate(o.id, state))
+        graph.spin_until(lambda: len(graph.node._catalogue) == len(OBJECTS))
+        orbits = [OrbitState(START, s, COVARIANCE) for s in states]
+        pred = predict_catalogue(orbits, OGS, START, 60.0, 34,
+                                 config=CatalogueConfig(forces="twobody"))  # fmt: skip
+        graph.detections.publish(_tracklet("OGS-early", pred.angles[0, 30:34], 30))
+        graph.spin_until(lambda: graph.count("held_for_unknown_site") == 1
+                         and graph.count("pending") == 1)  # fmt: skip
+        time.sleep(1.5)  # longer than idle_flush (1 s): a held tracklet is not decided
+        assert graph.associations == [] and graph.count("rejected_unknown_site") == 0
+        graph.sites.publish(SensorSite(site_id="OGS", latitude=OGS.lat, longitude=OGS.lon,
+                                       height=OGS.h))  # fmt: skip
+        graph.spin_until(lambda: len(graph.associations) == 1)
+        a = graph.associations[0]
+        assert (a.tracklet_id, a.decision, a.object_id) == ("OGS-early", Association.ASSIGNED,
+                                                            OBJECTS[0].id)  # fmt: skip
+        graph.spin_until(lambda: graph.count("held_for_unknown_site") == 0
+                         and graph.count("assigned") == 1 and graph.count("pending") == 0)
+        assert graph.count("rejected_unknown_site") == 0
+    finally:
+        graph.close()
+
 def test_association_node_assigns_relabels_and_counts(ros_context):
     """Tracklets before the catalogue wait (no_catalogue); then the cluster members are
     assigned to their own objects and republished with their ids, a star is NEW, bad
-    tracklets and a diverged estimate are counted by reason, nothing else published."""
-    graph = _Peer(ros_context)
+    tracklets and a diverged estimate are counted by reason, nothing else published. The
+    tracklet of a site that never comes is held site_grace (0.5 s), then rejected."""
+    graph = _Peer(ros_context, extra=(Parameter("site_grace", value=0.5),))
     try:
         states = _states()
         config = CatalogueConfig(forces="twobody")
@@ -341,3 +373,76 @@ def test_new_object_initiated_from_unlabelled_tracklets_and_stars_judged_clutter
         assert graph.count("initiation_clutter") >= len(stars)
     finally:
         graph.close()
+
+
+@pytest.mark.slow
+def test_a_burners_tracklets_are_reacquired_under_the_maneuver_hypothesis(ros_context):
+    """Three co-located objects (0.05 deg apart) seen from OGS in the morning and evening of
+    2016-01-01 (stars too); one burns 0.1 m/s in-track at 06:00 UTC. Its evening tracklets
+    fail the ordinary gate (3 dv t = 16 km against 2.4 km of in-track sigma from 1 cm/s)
+    and are re-acquired: ASSIGNED to it with maneuver_hypothesis, republished, counted in
+    assigned and reacquired; its neighbours (assigned in the same scans) keep theirs; with
+    maneuver_sigma_v 0 they stay NEW."""
+    epoch = "2016-01-01T00:00:00Z"
+    gmst = math.degrees(greenwich_sidereal_angle(Epoch.from_utc_iso(epoch)))
+    burn = (Burn("2016-01-01T06:00:00Z", (0.0, 0.1, 0.0)),)
+    specs = tuple(ObjectSpec(id=f"SLOT-{k}", epoch=epoch, a_m=semimajor_axis(0.0, False),
+                             e=3e-4, i_deg=0.05, raan_deg=0.0, argp_deg=0.0, forces="twobody",
+                             mean_anomaly_deg=(0.05 * k + gmst) % 360.0,
+                             maneuvers=burn if k == 0 else ()) for k in range(3))  # fmt: skip
+    sim = simulate(Scenario(sites=(NETWORK_SITES[0],), objects=specs,
+                            schedule=replace(survey_schedule(epoch, 1), night_length_h=4.0),
+                            detections=DetectionsSpec(labelled=False, false_per_hour=3.0)))
+    truth = sim.detection_truth
+    burn_ns = Epoch.from_utc_iso(burn[0].utc).posix_utc()[0] * 10**9
+    after = {t.tracklet_id for t in sim.tracklets
+             if truth[t.tracklet_id] == "SLOT-0" and t.stamp_ns > burn_ns}  # fmt: skip
+    assert len(after) >= 6  # 4 evening hours of 30 min revisits
+    n = len(sim.tracklets)
+
+    def firsts(g: _Peer) -> dict[str, Association]:
+        return {a.tracklet_id: a for a in g.associations if a.decision in
+                (Association.ASSIGNED, Association.NEW, Association.AMBIGUOUS)}  # fmt: skip
+
+    for sigma_v, reacquired in (([0.3, 0.3, 3.0], True), ([0.0], False)):
+        graph = _Peer(ros_context, extra=(Parameter("maneuver_sigma_v", value=sigma_v),))
+        decided = lambda g=graph: sum(g.count(k) for k in ("assigned", "new",  # noqa: E731
+                                                           "ambiguous"))  # fmt: skip
+        try:
+            for site in sim.sites:
+                graph.sites.publish(site_to_msg(site))
+            for spec in specs:
+                state = convert(np.array(spec.keplerian), "keplerian", "cartesian",
+                                mu=GM_EGM96)  # fmt: skip
+                estimate = _estimate(spec.id, state)
+                estimate.header.stamp = stamp_from_epoch(Epoch.from_utc_iso(epoch))
+                graph.estimates.publish(estimate)
+            graph.spin_until(lambda g=graph: g.node._sites and len(g.node._catalogue) == 3)
+            for t in sim.tracklets:
+                graph.detections.publish(tracklet_to_msg(t))
+            graph.spin_until(lambda g=graph, d=decided: g.count("received") == n == d()
+                             and len(firsts(g)) == n)  # fmt: skip
+            first = firsts(graph)
+            hypothesis = {i for i, a in first.items() if a.maneuver_hypothesis}
+            relabelled = {t.tracklet_id: t.object_id for t in graph.relabelled}
+            if reacquired:
+                # The burn's non-centrality is <= 7.3 (0.1 / 0.3)^2 = 0.8 (core.reacquisition),
+                # a miss ncx2.sf(18.47, 4, 0.8) = 3.6e-3 per tracklet: for <= 16 tracklets
+                # P(>= 2 misses) <= C(16, 2) 1.3e-5 = 1.6e-3, so at most one may stay NEW.
+                assert hypothesis <= after and len(after - hypothesis) <= 1
+                assert all(first[i].decision == Association.ASSIGNED
+                           and first[i].object_id == relabelled[i] == "SLOT-0"
+                           for i in hypothesis)  # fmt: skip
+            else:
+                assert not hypothesis and all(first[i].decision == Association.NEW
+                                              for i in after)  # fmt: skip
+            assert graph.count("reacquired") == len(hypothesis)
+            # The neighbours' tracklets are never given to another object (ordinary pass).
+            assert all(first[t.tracklet_id].decision != Association.ASSIGNED
+                       or first[t.tracklet_id].object_id == truth[t.tracklet_id]
+                       for t in sim.tracklets if truth[t.tracklet_id] in ("SLOT-1", "SLOT-2"))
+            # Stars never pass the widened gate (their rates): NEW.
+            assert all(first[t.tracklet_id].decision == Association.NEW for t in sim.tracklets
+                       if truth[t.tracklet_id] == CLUTTER)  # fmt: skip
+        finally:
+            graph.close()

@@ -10,8 +10,10 @@ the estimator ingests it unchanged. All numerics are in ``core.association``.
 Batching: a tracklet waits until its scan can have closed: until the newest observation
 received from its site is ``scan_latency`` s (data time) past the tracklet's last
 observation, or until no tracklet has arrived for ``idle_flush`` s (wall time: the end of a
-night or of a replay). The ready tracklets are associated together (one object per
-tracklet in each scan, ``core.association``). A tracklet arriving after its scan was
+night or of a replay). The ready tracklets are associated together, on a thread of their
+own (one batch at a time: the executor keeps receiving tracklets, and acknowledging them to
+their writers, while a batch is decided; one object per tracklet
+in each scan, ``core.association``). A tracklet arriving after its scan was
 decided is decided with the next batch (on its own scan).
 
 Bad input is rejected with a reason, counted and logged (rate-limited), never raised:
@@ -69,6 +71,7 @@ import threading
 import time
 from collections import Counter
 from collections.abc import Callable
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import replace
 from types import SimpleNamespace
 
@@ -136,6 +139,27 @@ class _EstimateMessages:
 
     def __init__(self, cr: float, area: float, mass: float) -> None:
         self._cr, self._area, self._mass = cr, area, mass
+
+
+
+class _Counts(Counter):
+    """Counters updated by the executor and the batch thread: updates and copies atomic."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self._guard = threading.Lock()
+
+    def add(self, key: str, n: int = 1) -> None:
+        with self._guard:
+            self[key] += n
+
+    def put(self, key: str, value: float) -> None:
+        with self._guard:
+            self[key] = value
+
+    def snapshot(self) -> dict[str, float]:
+        with self._guard:
+            return dict(self)
 
 
 class AssociationNode(Node):
@@ -212,7 +236,12 @@ class AssociationNode(Node):
         self._pool_msgs: dict[tuple[str, str], Association] = {}  # their NEW decisions
         period = declare_checked(self, "diagnostics_period", 1.0, "s between /diagnostics",
                                  (0.01, 3600.0))  # fmt: skip
-        self.counts: Counter[str] = Counter()
+        self.counts = _Counts()
+        # The batches run on their own thread, so that the executor keeps taking tracklets
+        # (and acknowledging them to their writers) while one is decided: a batch of a whole
+        # night with initiation can take tens of seconds.
+        self._worker = ThreadPoolExecutor(max_workers=1, thread_name_prefix="association")
+        self._batch: Future | None = None
         self._lock = threading.Lock()
         self._pending: list[tuple[TrackletRecord, Tracklet]] = []
         # (monotonic s of arrival, tracklet) of a site not known yet, for up to site_grace
@@ -238,12 +267,12 @@ class AssociationNode(Node):
         self.create_timer(period, self._publish_diagnostics)
 
     def _reject(self, what: str, reason: str, detail: str) -> None:
-        self.counts[f"rejected_{reason}"] += 1
+        self.counts.add(f"rejected_{reason}", 1)
         self.get_logger().error(f"rejected {what}: {detail}", throttle_duration_sec=10.0)
 
     @guarded
     def _on_tracklet(self, msg: Tracklet) -> None:
-        self.counts["received"] += 1
+        self.counts.add("received", 1)
         with self._lock:
             if msg.site_id not in self._sites and msg.site_id and self.site_grace > 0.0:
                 self._held.append((time.monotonic(), msg))  # until its site (site_grace)
@@ -262,7 +291,7 @@ class AssociationNode(Node):
             return
         with self._lock:
             if not self._catalogue:
-                self.counts["no_catalogue"] += 1  # kept until the catalogue arrives
+                self.counts.add("no_catalogue", 1)  # kept until the catalogue arrives
             self._pending.append((record, msg))
             last = record.observations[-1].stamp_ns
             self._newest[record.site_id] = max(self._newest.get(record.site_id, last), last)
@@ -271,12 +300,12 @@ class AssociationNode(Node):
     @guarded
     def _on_estimate(self, estimate: OrbitEstimate) -> None:
         if not (estimate.converged and estimate.status == OrbitEstimate.STATUS_OK):
-            self.counts["estimates_not_converged"] += 1
+            self.counts.add("estimates_not_converged", 1)
             return
         try:
             orbit = orbit_state_from_estimate(estimate)
         except ValueError as error:
-            self.counts["estimates_rejected"] += 1
+            self.counts.add("estimates_rejected", 1)
             self.get_logger().error(f"rejected estimate of {estimate.object_id!r}: {error}",
                                     throttle_duration_sec=10.0)  # fmt: skip
             return
@@ -292,7 +321,7 @@ class AssociationNode(Node):
                 raise ValueError("empty site_id")
             site = Site(msg.latitude, msg.longitude, msg.height, msg.site_id)
         except ValueError as error:
-            self.counts["sites_rejected"] += 1
+            self.counts.add("sites_rejected", 1)
             self.get_logger().error(f"rejected site {msg.site_id!r}: {error}",
                                     throttle_duration_sec=10.0)  # fmt: skip
             return
@@ -326,33 +355,46 @@ class AssociationNode(Node):
             deadline = time.monotonic() - self.site_grace
             late = {id(m) for t, m in self._held if t <= deadline}
         self._release_held(lambda held: id(held) in late)
+        if self._batch is not None and not self._batch.done():
+            return  # one batch at a time; the tracklets arriving meanwhile wait for the next
         with self._lock:
             ready = self._ready()
             catalogue, sites = dict(self._catalogue), dict(self._sites)
-        if not ready:
-            return
+        if ready:
+            self._batch = self._worker.submit(self._decide, ready, catalogue, sites)
+            self._batch.add_done_callback(self._batch_done)
+
+    def _batch_done(self, future: Future) -> None:
+        error = None if future.cancelled() else future.exception()
+        if error is not None:  # _decide catches what it expects: this is a defect, logged
+            self.counts.add("failures", 1)
+            self.get_logger().error(f"association batch failed: {describe_exception(error)}")
+
+    def _decide(self, ready: list[tuple[TrackletRecord, Tracklet]],
+                catalogue: dict[str, OrbitState], sites: dict[str, Site]) -> None:
+        """Associate, re-acquire, initiate one batch and publish it (the batch thread)."""
         started = time.monotonic()
         try:
             results = associate([r for r, _ in ready], sites, catalogue, self.config)
         except (AssociationError, ValueError) as error:  # e.g. an epoch outside the EOP table
-            self.counts["failures"] += 1
-            self.counts["failed_tracklets"] += len(ready)
+            self.counts.add("failures", 1)
+            self.counts.add("failed_tracklets", len(ready))
             self.get_logger().error(
                 f"association of {len(ready)} tracklets failed (counted "
                 f"failed_tracklets): {describe_exception(error)}"
             )
             return
-        self.counts["batches"] += 1
-        self.counts["last_batch_s"] = round(time.monotonic() - started, 3)
+        self.counts.add("batches", 1)
+        self.counts.put("last_batch_s", round(time.monotonic() - started, 3))
         reacquired = self._reacquire([r for r, _ in ready], results, sites, catalogue)
         gate = self.config.gate
         fresh = []
         for k, ((record, msg), result) in enumerate(zip(ready, results, strict=True)):
             result = reacquired.get(k, result)
-            self.counts[result.decision.lower()] += 1
+            self.counts.add(result.decision.lower(), 1)
             decision = self._message(msg, result, gate)
             decision.maneuver_hypothesis = k in reacquired
-            self.counts["reacquired"] += k in reacquired
+            self.counts.add("reacquired", int(k in reacquired))
             self._associations.publish(decision)
             if result.decision == Association.ASSIGNED:
                 msg.object_id = result.object_id
@@ -377,11 +419,11 @@ class AssociationNode(Node):
             found = reacquire(records, results, sites, catalogue, self.maneuver_sigma_v,
                               self.config)  # fmt: skip
         except (AssociationError, ValueError) as error:  # e.g. an epoch outside the EOP table
-            self.counts["reacquisition_failures"] += 1
+            self.counts.add("reacquisition_failures", 1)
             self.get_logger().error(f"re-acquisition of a batch failed (its tracklets stay "
                                     f"NEW): {describe_exception(error)}")  # fmt: skip
             return {}
-        self.counts["last_reacquisition_s"] = round(time.monotonic() - started, 3)
+        self.counts.put("last_reacquisition_s", round(time.monotonic() - started, 3))
         return {k: a for k, a in found.items() if a.decision == Association.ASSIGNED}
 
     def _initiate(self, fresh: list[TrackletRecord], sites: dict[str, Site]) -> None:
@@ -391,14 +433,14 @@ class AssociationNode(Node):
             clutter = self._pool.add(fresh, sites)
             promoted = self._pool.initiate(sites, self.config)
         except ValueError as error:  # e.g. an epoch outside the EOP table
-            self.counts["initiation_failures"] += 1
+            self.counts.add("initiation_failures", 1)
             self.get_logger().error(f"track initiation failed (counted initiation_failures): "
                                     f"{describe_exception(error)}")  # fmt: skip
             clutter, promoted = [], []
         clutter += self._pool.expire()
-        self.counts["last_initiation_s"] = round(time.monotonic() - started, 3)
+        self.counts.put("last_initiation_s", round(time.monotonic() - started, 3))
         for key, value in self._pool.counts.items():
-            self.counts[f"initiation_{key}"] = value
+            self.counts.put(f"initiation_{key}", value)
         for new in promoted:
             self._promote(new)
         for key in clutter:
@@ -468,9 +510,14 @@ class AssociationNode(Node):
         return out
 
     @guarded
+    def destroy_node(self) -> None:
+        """Finish the batch in flight (its decisions are published), then destroy the node."""
+        self._worker.shutdown(wait=True, cancel_futures=True)
+        super().destroy_node()
+
     def _publish_diagnostics(self) -> None:
         with self._lock:
-            values = dict(self.counts)
+            values = self.counts.snapshot()
             values["pending"] = len(self._pending) + len(self._held)
             values["held_for_unknown_site"] = len(self._held)
             values["pool"] = len(self._pool)

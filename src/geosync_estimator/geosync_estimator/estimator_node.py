@@ -54,7 +54,8 @@ was never reported as accepted (a replay sends it again). The latched ``orbit_es
 are read too: a converged estimate of this shard's object newer than the stored one
 replaces it.
 
-Maneuvers (``maneuver_detection``, :mod:`~geosync_estimator.core.maneuver_tracking`): before
+Maneuvers (``maneuver_detection``, :mod:`~geosync_estimator.core.maneuver_tracking`; the
+worker-side steps in :mod:`~geosync_estimator.maneuver_worker`): before
 a window is fitted, its new night (the last) is tested against the object's previous
 converged estimate (``core.maneuver_tracking.assess_windows``: one more fit per
 object-night, the batch's nights of one epoch in lock-step, over the ``workers``
@@ -121,7 +122,6 @@ import zlib
 from collections import deque
 from collections.abc import Callable
 from concurrent.futures import Future, ThreadPoolExecutor
-from dataclasses import replace
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -155,17 +155,12 @@ from geosync_propagator.ros_common import (
 from .core.batch import STATUS_INTERNAL_ERROR, BatchSettings, FitResult
 from .core.characterisation import ElementRecord
 from .core.fit_workers import FitWorkers
-from .core.maneuver_detection import DetectionConfig
-from .core.maneuver_estimation import estimate_burn
 from .core.maneuver_tracking import (
     NOT_ASSESSED,
     NightTest,
     ObjectHistory,
-    assess_windows,
-    assessable,
     restart_job,
     restart_label,
-    restrict,
 )
 from .core.state_store import FILE_NAME, PendingFit, StateStore
 from .core.tracking import (
@@ -183,13 +178,13 @@ from .core.tracking import (
 )
 from .core.window_batch import WindowJob, fit_windows
 from .core.window_fit import PriorEstimate, WindowFitConfig, WindowFitOutcome
-from .maneuver_messages import fill_characterisation, fill_srp, maneuver_event
+from .maneuver_messages import fill_characterisation, fill_srp
+from .maneuver_worker import ERROR_LOG_PERIOD_S, ManeuverWorker
 
 METHODS = ("hybrid", "cartesian", "both")  # "both": one fit and one estimate per space
 DIAGNOSTICS_TOPIC = "/diagnostics"
 CLOSE_NIGHTS_SERVICE = "close_nights"
 REJECTION_LOG_PERIOD_S = 5.0
-ERROR_LOG_PERIOD_S = 5.0
 #: Most observations held for unknown sites at once; beyond it they are rejected at once.
 MAX_HELD = 10_000
 #: s, longest an accepted observation waits for its batch to be committed (with state_dir).
@@ -274,7 +269,7 @@ def _guarded(service: bool = False) -> Callable[[Callable], Callable]:
     return decorate
 
 
-class EstimatorNode(Node):
+class EstimatorNode(ManeuverWorker, Node):
     """Tracks observations per object and publishes one batch fit per closed night."""
 
     def __init__(self, **node_options) -> None:
@@ -749,94 +744,6 @@ class EstimatorNode(Node):
             self._last_batch_size = len(batch)
             self._last_batch_seconds = seconds
             self._last_fit_seconds = seconds / len(batch)
-
-    def _history(self, object_id: str) -> ObjectHistory:
-        """Return the history of ``object_id`` (new and empty at first); under the lock."""
-        return self._histories.setdefault(object_id, ObjectHistory(self._history_span,
-                                                                   self._history_max))
-
-    def _restricted(self, fit: PendingFit, sites: tuple[Site, ...]
-                    ) -> tuple[PendingFit, tuple[Site, ...]]:  # fmt: skip
-        """``fit`` without the observations before its object's latest burn (worker)."""
-        with self._lock:
-            history = self._histories.get(fit.window.object_id)
-            cut = None if history is None else history.cut
-        window, dropped = restrict(fit.window, cut)
-        return (replace(fit, window=window), sites[dropped:]) if dropped else (fit, sites)
-
-    def _assess(self, part: list[tuple[PendingFit, tuple[Site, ...]]],
-                config: WindowFitConfig) -> list[NightTest | None]:
-        """Test the new night of each window of ``part`` for a maneuver (worker; counted).
-
-        One ``assess_windows`` call for all (a fixed boundary's windows in lock-step, over
-        the fit workers when there are). None when not tested (detection off, no usable
-        prior: ``assessable``) or when the test failed (logged); then the window is fitted
-        as without the test. A detection cuts the object's windows at the night
-        (``ObjectHistory.cut``; the track: by the executor at its next flush, durably with
-        the window's ``finish_fit``).
-        """
-        tests: list[NightTest | None] = [None] * len(part)
-        if not self._detection:
-            return tests
-        items, where = [], []
-        for k, (fit, sites) in enumerate(part):
-            with self._lock:
-                prior = self._previous.get(fit.window.object_id)
-            reason = assessable(fit.window, prior, self._max_prior_age)
-            if reason:
-                with self._lock:
-                    self._maneuvers[reason] += 1
-            else:
-                items.append((fit.window, sites, prior))
-                where.append(k)
-        if not items:
-            return tests
-        answers = assess_windows(items, DetectionConfig(self._false_alarm, config),
-                                 self._fit_workers)  # fmt: skip
-        for k, answer in zip(where, answers, strict=True):
-            window = part[k][0].window
-            if isinstance(answer, Exception):  # a failed test leaves the fit as it was
-                with self._lock:
-                    self._maneuvers["failed"] += 1
-                self.get_logger().warn(f"{window.object_id}: window {window.sequence} not "
-                                       f"tested for a maneuver: {type(answer).__name__}: "
-                                       f"{answer}", throttle_duration_sec=ERROR_LOG_PERIOD_S)
-                continue
-            tests[k] = answer
-            with self._lock:
-                self._maneuvers["detected" if answer.detected else "clear"] += 1
-                if answer.detected:
-                    self._history(window.object_id).add_burn(answer.assessment.epoch,
-                                                             answer.first_post)  # fmt: skip
-                    self._new_cuts.append((window.object_id, answer.first_post))
-        return tests
-
-    def _publish_event(self, fit: PendingFit, outcome: WindowFitOutcome | str,
-                       test: NightTest, config: WindowFitConfig) -> None:
-        """Estimate the burn ``test`` detected and publish its ManeuverEvent (worker)."""
-        oid = fit.window.object_id
-        burn, note = None, ""
-        if isinstance(outcome, WindowFitOutcome) and outcome.converged:
-            r = outcome.result
-            post = PriorEstimate(r.epoch, r.cartesian, r.covariance_cartesian, r.method)
-            try:
-                burn = estimate_burn(test.prior, post, test.last_pre, test.first_post, config,
-                                     radial_free=self._radial_free)  # fmt: skip
-            except Exception as error:  # noqa: BLE001 - the event is published without it
-                note = f"; burn not estimated: {type(error).__name__}: {error}"
-        else:
-            note = "; burn not estimated: the post-burn fit did not converge"
-        event = maneuver_event(oid, test, burn, fit.window.fit_epoch)
-        if self._closing:
-            return
-        self._events.publish(event)
-        a = test.assessment
-        self.get_logger().warn(
-            f"{oid}: maneuver detected in window {fit.window.sequence} (residual chi2 "
-            f"{a.residual_chi2:.1f} / gate {a.residual_gate:.1f}, elements "
-            f"{a.element_group or 'n/a'}); burn between {test.last_pre.utc_iso()} and "
-            f"{test.first_post.utc_iso()}, dv_ric {np.round(event.dv_ric, 4).tolist()} m/s"
-            f"{note}")  # fmt: skip
 
     def _publish_fit(self, fit: PendingFit, outcome: WindowFitOutcome | str,
                      restart: NightTest | None = None) -> dict:

@@ -788,7 +788,7 @@ class EstimatorNode(ManeuverWorker, Node):
             done["prior"] = self._previous.get(window.object_id)
         if restart is not None:
             done.update(drop_prior=not estimate.converged, cut=restart.first_post,
-                        burn=restart.assessment.epoch)
+                        burn=restart.detected_at)
         if not self._closing:
             self._estimates.publish(estimate)
             log = self.get_logger().info if estimate.converged else self.get_logger().warn

@@ -39,7 +39,7 @@ def maneuver_event(object_id: str, test: NightTest, burn: BurnEstimate | None,
     """
     a = test.assessment
     msg = ManeuverEvent(object_id=object_id)
-    msg.header.stamp = stamp_from_epoch(a.epoch)  # the night's last observation
+    msg.header.stamp = stamp_from_epoch(test.detected_at)  # the night's last observation
     msg.header.frame_id = "gcrf"
     msg.residual_chi2, msg.residual_dof = float(a.residual_chi2), int(a.residual_dof)
     msg.residual_gate = float(a.residual_gate)

@@ -113,7 +113,7 @@ class ManeuverWorker:
             with self._lock:
                 self._maneuvers["detected" if answer.detected else "clear"] += 1
                 if answer.detected:
-                    self._history(window.object_id).add_burn(answer.assessment.epoch,
+                    self._history(window.object_id).add_burn(answer.detected_at,
                                                              answer.first_post)  # fmt: skip
                     self._new_cuts.append((window.object_id, answer.first_post))
         return tests

@@ -241,6 +241,7 @@ def test_windows_are_assessed_together_and_over_worker_processes(burner):
     assert isinstance(here[1], InsufficientDataError)
     assert here[0].detected and here[0].assessment.epoch == boundary
     assert here[0].first_post == nights[2][0].epoch
+    assert here[0].detected_at == nights[2][-1].epoch  # the detection: the night's end
     pool = FitWorkers(2)
     try:
         there = mt.assess_windows(items, config, pool)

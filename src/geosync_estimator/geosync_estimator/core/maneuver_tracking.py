@@ -106,6 +106,9 @@ class NightTest:
     last_pre, first_post : Epoch
         The last observation before the night (the prior's epoch if the window has none)
         and the night's first: a burn lies between them.
+    detected_at : Epoch
+        The night's last observation (the detection time; ``assessment.epoch`` is ``t_c``,
+        a fixed window's boundary).
 
     """
 
@@ -113,6 +116,7 @@ class NightTest:
     prior: PriorEstimate
     last_pre: Epoch
     first_post: Epoch
+    detected_at: Epoch
 
     @property
     def detected(self) -> bool:
@@ -167,7 +171,8 @@ def assess_windows(items: Sequence[tuple[Window, Sequence[Site], PriorEstimate]]
             continue
         k = _night_start(window)
         last_pre = window.observations[k - 1].epoch if k else prior.epoch
-        tests.append(NightTest(answer, prior, last_pre, window.observations[k].epoch))
+        tests.append(NightTest(answer, prior, last_pre, window.observations[k].epoch,
+                               window.observations[-1].epoch))
     return tests
 
 

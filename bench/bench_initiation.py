@@ -17,6 +17,14 @@ clutter tracklets catalogued (goal 0), time to catalogue per object in nights (t
 the batch that promoted it minus its first tracklet; goal <= 2), the pool's counters, and
 the CPU and wall time of the pool (add, link, IOD and fits) per batch and per NEW tracklet.
 
+With ``--catalogue K``, every K-th object is catalogued at the start (its true state at
+its first tracklet, covariance 100 m / 1 cm/s per axis) with a WRONG C_r A/m
+(``--wrong-area-to-mass``, m^2/kg: its tracklets go NEW, as a high area-to-mass object's
+do with the default SRP). Those objects must not be initiated again: the pool tests each
+confirmed group against the catalogue (``core.initiation_matching``; ``--no-match``
+switches that off, the baseline). Printed then: duplicates of catalogued objects, groups
+matched to the catalogue, and truly new objects matched to a catalogued one (goal 0).
+
 Run: ``.venv/bin/python bench/bench_initiation.py --objects 20 --cache /tmp/init.pkl``
 (the simulation is ~1.5 CPU s per object and site-night; ``--cache`` keeps it).
 """
@@ -30,6 +38,8 @@ import time
 from collections import Counter
 from dataclasses import dataclass, field, replace
 from pathlib import Path
+
+import numpy as np
 
 from geosync_estimator.core.association import ASSIGNED, NEW, associate, tracklet_problems
 from geosync_estimator.core.track_initiation import Initiated, TrackletPool
@@ -57,12 +67,15 @@ class Replay:
     wall_s: list[float] = field(default_factory=list)
 
 
-def run_pool(tracklets, sites: dict[str, Site], pool: TrackletPool,
-             batch_ns: int) -> Replay:  # fmt: skip
+def run_pool(tracklets, sites: dict[str, Site], pool: TrackletPool, batch_ns: int,
+             catalogue: dict[str, OrbitState] | None = None,
+             match: bool = True) -> Replay:  # fmt: skip
     """Replay ``tracklets`` (time order) the association node's way (module docstring).
 
     Tracklets the node would reject (``tracklet_problems``: e.g. one observation) are left
-    out and counted in ``Replay.rejected``.
+    out and counted in ``Replay.rejected``. ``catalogue``: the objects known at the start;
+    with ``match`` each confirmed group is tested against the catalogue (a matched group
+    is decided for that object and does not replace its orbit, as in association_node).
     """
     replay = Replay(rejected=sum(bool(tracklet_problems(t, sites)) for t in tracklets))
     tracklets = [t for t in tracklets if not tracklet_problems(t, sites)]
@@ -70,7 +83,7 @@ def run_pool(tracklets, sites: dict[str, Site], pool: TrackletPool,
     batches: dict[int, list] = {}
     for t in tracklets:
         batches.setdefault((t.observations[-1].stamp_ns - start) // batch_ns, []).append(t)
-    catalogue: dict[str, OrbitState] = {}
+    catalogue = dict(catalogue or {})
     for k in sorted(batches):
         batch = batches[k]
         if catalogue:
@@ -81,16 +94,18 @@ def run_pool(tracklets, sites: dict[str, Site], pool: TrackletPool,
         replay.new += len(batch)
         cpu, wall = time.process_time(), time.perf_counter()
         pool.add(batch, sites)
-        promoted = pool.initiate(sites)
+        promoted = pool.initiate(sites, None, catalogue if match else None)
         replay.expired += pool.expire()
         replay.cpu_s.append(time.process_time() - cpu)
         replay.wall_s.append(time.perf_counter() - wall)
         for new in promoted:
             replay.promoted.append((new, start + (k + 1) * batch_ns))
+            replay.decided.update({key: new.object_id for key in new.tracklets})
+            if new.matched:
+                continue
             fit = new.fit
             catalogue[new.object_id] = OrbitState(fit.epoch, fit.cartesian,
                                                   fit.covariance_cartesian)  # fmt: skip
-            replay.decided.update({key: new.object_id for key in new.tracklets})
     return replay
 
 
@@ -107,10 +122,28 @@ def _simulation(args):
           f"{len(sim.tracklets)} tracklets in {time.process_time() - started:.0f} CPU s")
     sites = {s.id: Site.from_degrees(s.latitude_deg, s.longitude_deg, s.height_m, s.id)
              for s in scenario.sites}  # fmt: skip
-    result = (sim.tracklets, sim.detection_truth, sites)
+    result = (sim.tracklets, sim.detection_truth, sites, sim.truth)
     if args.cache:
         args.cache.write_bytes(pickle.dumps(result))
     return result
+
+
+def _catalogue(tracklets, truth, trajectories, args) -> dict[str, OrbitState]:
+    """Every ``--catalogue``-th object at its first tracklet, with the wrong C_r A/m."""
+    if not args.catalogue:
+        return {}
+    first: dict[str, int] = {}
+    for t in tracklets:
+        first.setdefault(truth[t.tracklet_id], t.observations[0].stamp_ns)
+    first.pop(CLUTTER, None)
+    covariance = np.diag([100.0**2] * 3 + [0.01**2] * 3)  # m^2, m^2/s^2
+    catalogue = {}
+    for obj in sorted(first)[::args.catalogue]:
+        trajectory = trajectories[obj]
+        k = int(np.searchsorted(trajectory.stamps_ns, first[obj]))
+        catalogue[obj] = OrbitState(trajectory.epochs[k], trajectory.states[k], covariance,
+                                    args.wrong_area_to_mass)  # fmt: skip
+    return catalogue
 
 
 def main() -> None:
@@ -123,10 +156,18 @@ def main() -> None:
                         help="h of data per association batch (4)")
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--cache", type=Path, help="pickle of the simulated tracklets")
+    parser.add_argument("--catalogue", type=int, default=0,
+                        help="catalogue every K-th object at the start, mispredicted (0: none)")
+    parser.add_argument("--wrong-area-to-mass", type=float, default=20.0,
+                        help="m^2/kg, the catalogued objects' wrong C_r A/m (20)")
+    parser.add_argument("--no-match", action="store_true",
+                        help="do not test confirmed groups against the catalogue (baseline)")
     args = parser.parse_args()
-    tracklets, truth, sites = _simulation(args)
+    tracklets, truth, sites, trajectories = _simulation(args)
+    catalogue = _catalogue(tracklets, truth, trajectories, args)
     pool = TrackletPool()
-    replay = run_pool(tracklets, sites, pool, round(args.batch_hours * 3600 * 1e9))
+    replay = run_pool(tracklets, sites, pool, round(args.batch_hours * 3600 * 1e9), catalogue,
+                      not args.no_match)  # fmt: skip
     per_object = Counter(truth[t.tracklet_id] for t in tracklets)
     clutter_total = per_object.pop(CLUTTER, 0)
     observed = {o for o, n in per_object.items() if n >= 3}
@@ -136,16 +177,21 @@ def main() -> None:
     owners: dict[str, list[str]] = {}
     wrong = 0
     latency = {}
+    matched = Counter()
     for new, when in replay.promoted:
         objects = {truth[tid] for _site, tid in new.tracklets}
         if len(objects) != 1 or CLUTTER in objects:
             wrong += 1
             continue
         (obj,) = objects
+        if new.matched:
+            matched["right" if new.object_id in (obj, *owners.get(obj, [])) else "wrong"] += 1
+            continue
         owners.setdefault(obj, []).append(new.object_id)
         latency.setdefault(obj, (when - first_seen[obj]) / NIGHT_NS)
     clutter_catalogued = sum(truth[tid] == CLUTTER for (_site, tid) in replay.decided)
-    misassigned = sum(truth[tid] != CLUTTER and object_id not in owners.get(truth[tid], [])
+    misassigned = sum(truth[tid] != CLUTTER and object_id != truth[tid]
+                      and object_id not in owners.get(truth[tid], [])
                       for (_site, tid), object_id in replay.decided.items())  # fmt: skip
     print(f"tracklets {len(tracklets)} (clutter {clutter_total}, rejected as the node would "
           f"{replay.rejected}), NEW into the pool {replay.new}, objects observed "
@@ -153,7 +199,13 @@ def main() -> None:
     print(f"initiated {len(owners)}/{len(observed)} objects; wrong initiations {wrong}; "
           f"duplicates {sum(len(v) - 1 for v in owners.values())}; tracklets decided for "
           f"another object {misassigned}")
-    missing = sorted(observed - set(owners))
+    if catalogue:
+        print(f"catalogued at the start {len(catalogue)} (C_r A/m "
+              f"{args.wrong_area_to_mass} m^2/kg, wrong); initiated again (duplicates of "
+              f"catalogued objects, goal 0): {sum(o in catalogue for o in owners)}; groups "
+              f"matched to the right object {matched['right']}, to a wrong one "
+              f"{matched['wrong']} (goal 0)")
+    missing = sorted(observed - set(owners) - set(catalogue))
     if missing:
         print(f"not initiated: {missing}")
     print(f"clutter tracklets catalogued: {clutter_catalogued} (goal 0); judged CLUTTER "

@@ -62,6 +62,16 @@ periods would be refused as ``before_retained_history``). Diagnostics: ``pool`` 
 ``initiation_iod_admissible_region`` (which IOD started each promoted fit),
 ``initiation_dropped`` (pool over ``pool_capacity``: the oldest judged CLUTTER early),
 ``initiation_failures`` (a pool step that raised), ``last_initiation_s``.
+
+No duplicates (``core.initiation_matching``): a confirmed group is first tested against
+this node's catalogue (the estimators' objects and those initiated here): its fit's 6-D
+state against each orbit propagated to the fit's epoch, profiled over C_r A/m up to 30
+m^2/kg and widened by the ``maneuver_sigma_v`` burn. A group matching an object initiated
+here joins it (INITIATED with that id; counted ``initiation_joined_tracklets``; no new
+estimate). A group matching an estimator's object is not initiated: its tracklets stay NEW
+(their first decision; no second message, not forwarded, so ``received = assigned + new +
+...`` and the one-first-decision-per-tracklet count hold), counted
+``initiation_matched_catalogue_tracklets`` (and ``initiation_matched_catalogue``, groups).
 """
 
 from __future__ import annotations
@@ -230,10 +240,11 @@ class AssociationNode(Node):
             capacity=declare_checked(self, "pool_capacity", 10_000, "NEW tracklets kept for "
                                      "linking (beyond: the oldest are CLUTTER)", (1, 10**7)),
             forces=catalogue.forces, mass=catalogue.mass, area=catalogue.area,
-            cr=catalogue.cr,
+            cr=catalogue.cr, match_sigma_v=tuple(self.maneuver_sigma_v.tolist()),
         )  # fmt: skip
         self._pool = TrackletPool(self.initiation)
         self._pool_msgs: dict[tuple[str, str], Association] = {}  # their NEW decisions
+        self._initiated_ids: set[str] = set()  # objects this node initiated (_promote)
         period = declare_checked(self, "diagnostics_period", 1.0, "s between /diagnostics",
                                  (0.01, 3600.0))  # fmt: skip
         self.counts = _Counts()
@@ -431,7 +442,9 @@ class AssociationNode(Node):
         started = time.monotonic()
         try:
             clutter = self._pool.add(fresh, sites)
-            promoted = self._pool.initiate(sites, self.config)
+            with self._lock:
+                catalogue = dict(self._catalogue)
+            promoted = self._pool.initiate(sites, self.config, catalogue)
         except ValueError as error:  # e.g. an epoch outside the EOP table
             self.counts.add("initiation_failures", 1)
             self.get_logger().error(f"track initiation failed (counted initiation_failures): "
@@ -450,7 +463,15 @@ class AssociationNode(Node):
                                                        math.nan, 0, math.nan))  # fmt: skip
 
     def _promote(self, new: Initiated) -> None:
-        """Publish a promoted object's decisions and estimate; catalogue it here at once."""
+        """Publish a promoted object's decisions and estimate; catalogue it here at once.
+
+        A group matching an object this node initiated joins it (INITIATED with its id, no
+        new estimate); one matching an object of the estimators' catalogue stays NEW
+        (counted ``initiation_matched_catalogue_tracklets``; module docstring).
+        """
+        if new.matched:
+            self._join(new)
+            return
         fit, config = new.fit, self.initiation
         force = SimpleNamespace(eop_policy="raise", mu=self._pool.mu, area=config.area,
                                 mass=config.mass)  # what the message building reads
@@ -476,6 +497,28 @@ class AssociationNode(Node):
                                                    new.chi2_per_dof, dof, gate))  # fmt: skip
         self.get_logger().info(f"new object {new.object_id} from {len(new.tracklets)} "
                                f"tracklets, chi2/dof {new.chi2_per_dof:.3f}")
+        self._initiated_ids.add(new.object_id)
+
+    def _join(self, new: Initiated) -> None:
+        """Decide a group that matched a catalogued object (``_promote``)."""
+        keys = [key for key in new.tracklets if key in self._pool_msgs]
+        if new.object_id not in self._initiated_ids:
+            for key in keys:
+                del self._pool_msgs[key]
+            self.counts.add("initiation_matched_catalogue_tracklets", len(keys))
+            self.get_logger().info(f"{len(keys)} NEW tracklets are catalogued object "
+                                   f"{new.object_id}: not initiated, left NEW")  # fmt: skip
+            return
+        fit = new.fit
+        dof = 2 * fit.observations_used - 6
+        gate = float(chi2.ppf(self.initiation.gate_probability, dof)) / dof
+        for key in keys:
+            self._associations.publish(self._later(self._pool_msgs.pop(key),
+                                                   Association.INITIATED, new.object_id,
+                                                   new.chi2_per_dof, dof, gate))  # fmt: skip
+        self.counts.add("initiation_joined_tracklets", len(keys))
+        self.get_logger().info(f"{len(keys)} NEW tracklets joined initiated object "
+                               f"{new.object_id}")  # fmt: skip
 
     @staticmethod
     def _later(first: Association, decision: str, object_id: str, statistic: float,

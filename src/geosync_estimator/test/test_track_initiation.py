@@ -21,6 +21,7 @@ from scipy.stats import chi2
 from geosync_estimator.core.track_initiation import InitiationConfig, TrackletPool
 from geosync_propagator.core.frames import greenwich_sidereal_angle
 from geosync_propagator.core.observation import Site
+from geosync_propagator.core.prediction import OrbitState
 from geosync_propagator.core.timescales import Epoch
 from geosync_sim_sensor.core.catalogue import NETWORK_SITES, semimajor_axis, survey_schedule
 from geosync_sim_sensor.core.detections import CLUTTER
@@ -69,10 +70,35 @@ def _assert_within_covariance(sim, obj, new) -> None:
     assert d2 <= chi2.ppf(0.999, 6), (obj, d2)
 
 
-def _run(tracklets, pool):
+def _run(tracklets, pool, catalogue=None):
     """Feed the node's way (bench_initiation.run_pool); promotions, decisions, expired."""
-    replay = bench.run_pool(tracklets, SITES, pool, BATCH_NS)
+    replay = bench.run_pool(tracklets, SITES, pool, BATCH_NS, catalogue)
     return replay.promoted, replay.decided, replay.expired
+
+
+@pytest.mark.slow
+def test_a_mispredicted_catalogued_object_is_matched_not_initiated_again(sim):
+    """STAT catalogued at its first tracklet with C_r A/m 20 m^2/kg (truth: the default,
+    0.05): over a night its prediction is off by ~100 km, its tracklets go NEW, the pool
+    confirms them; the match (SRP bound 30 m^2/kg >= the 20 m^2/kg error) takes them as
+    STAT. DRIFT, 5 deg away, is still initiated."""
+    truth = sim.detection_truth
+    stat = sim.truth["STAT"]
+    first = min(t.observations[0].stamp_ns for t in sim.tracklets
+                if truth[t.tracklet_id] == "STAT")  # fmt: skip
+    k = int(np.searchsorted(stat.stamps_ns, first))
+    catalogue = {"STAT": OrbitState(stat.epochs[k], stat.states[k],
+                                    np.diag([100.0**2] * 3 + [0.01**2] * 3), 20.0)}
+    pool = TrackletPool()
+    promoted, decided, _expired = _run(sim.tracklets, pool, catalogue)
+    matched = [new for new, _when in promoted if new.matched]
+    initiated = [new for new, _when in promoted if not new.matched]
+    assert matched and {new.object_id for new in matched} == {"STAT"}
+    assert pool.counts["matched_catalogue"] == len(matched)
+    assert len(initiated) == 1 == pool.counts["initiated"]
+    assert {truth[tid] for _site, tid in initiated[0].tracklets} == {"DRIFT"}
+    # every tracklet decided STAT is STAT's
+    assert all(truth[tid] == "STAT" for (_site, tid), obj in decided.items() if obj == "STAT")
 
 
 @pytest.mark.slow
@@ -132,7 +158,8 @@ def test_the_general_iod_initiates_the_drifting_object_when_the_circular_is_refu
 
 @pytest.mark.parametrize(("name", "value"), [("horizon_s", 0.0), ("max_drift", -1.0),
                                              ("gate_probability", 1.0), ("min_tracklets", 2),
-                                             ("capacity", 0), ("chain_gap_s", math.nan)])
+                                             ("capacity", 0), ("chain_gap_s", math.nan),
+                                             ("match_area_to_mass_max", -1.0)])
 def test_bad_settings_are_refused_by_name(name, value):
     with pytest.raises(ValueError, match=name):
         InitiationConfig(**{name: value})

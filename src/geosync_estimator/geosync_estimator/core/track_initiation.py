@@ -35,6 +35,13 @@ Initial orbit and confirmation
     ``>= 2`` sites or nights (``night_s`` apart), and the largest position sigma is at most
     ``max_position_sigma``. A wrong link (two objects, or clutter) leaves residuals of
     many sigmas on some observations and fails the chi-square gate.
+Not a duplicate
+    Before a confirmed group is promoted, its fit is tested against the catalogue passed to
+    :meth:`TrackletPool.initiate` (``core.initiation_matching.match_catalogue``: 6-D
+    Mahalanobis distance at the fit's epoch, widened for an unmodelled C_r A/m up to
+    ``match_area_to_mass_max`` and a burn of ``match_sigma_v``). A match is returned with
+    ``matched`` True and the catalogued object's id (no new id), counted
+    ``matched_catalogue``, not ``initiated``.
 Clutter and bounds
     A tracklet not linked ``horizon_s`` (data time: the newest observation seen) after its
     mid time is judged CLUTTER. The pool holds at most ``capacity`` tracklets; beyond, the
@@ -91,8 +98,10 @@ from .batch import (
     fit_batch,
     force_cache_size,
 )
+from .initiation_matching import AREA_TO_MASS_MAX, match_catalogue
 from .iod import circular_geo_iod
 from .measurements import MeasurementModel, Observations
+from .reacquisition import DEFAULT_SIGMA_V
 
 __all__ = ["Initiated", "InitiationConfig", "TrackletPool", "observations_of"]
 
@@ -141,6 +150,10 @@ class InitiationConfig:
 
     region : AdmissibleRegion
         Of the admissibility test and the general IOD.
+    match_area_to_mass_max : float
+        m^2/kg, unmodelled C_r A/m bound of the catalogue match (30).
+    match_sigma_v : tuple of float
+        m/s per RIC axis, burn hypothesis of the catalogue match (``DEFAULT_SIGMA_V``).
 
     """
 
@@ -161,6 +174,8 @@ class InitiationConfig:
     area: float = DEFAULT_AREA
     cr: float = DEFAULT_CR
     region: AdmissibleRegion = field(default_factory=AdmissibleRegion)
+    match_area_to_mass_max: float = AREA_TO_MASS_MAX
+    match_sigma_v: tuple[float, float, float] = DEFAULT_SIGMA_V
 
     def __post_init__(self) -> None:
         positive = ("horizon_s", "chain_gap_s", "night_s", "max_position_sigma", "mass", "area")
@@ -168,7 +183,8 @@ class InitiationConfig:
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0.0):
                 raise ValueError(f"{name} must be finite and > 0: {value!r}")
-        for name in ("max_drift", "max_eccentricity", "max_inclination", "iod_rms_max", "cr"):
+        for name in ("max_drift", "max_eccentricity", "max_inclination", "iod_rms_max", "cr",
+                     "match_area_to_mass_max"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0.0):
                 raise ValueError(f"{name} must be finite and >= 0: {value!r}")
@@ -185,7 +201,8 @@ class Initiated:
     """A promoted object: its id, its tracklets (site_id, tracklet_id), the confirming fit.
 
     ``iod`` names the initial orbit the fit started from: "circular" or
-    "admissible_region".
+    "admissible_region". ``matched``: the group is the catalogued object ``object_id``
+    (``initiation_matching``), not a new one.
     """
 
     object_id: str
@@ -193,6 +210,7 @@ class Initiated:
     fit: FitResult
     chi2_per_dof: float
     iod: str
+    matched: bool = False
 
 
 @dataclass
@@ -248,7 +266,7 @@ class TrackletPool:
         self._newest_ns = -(2**62)
         self.counts = {"linked": 0, "initiated": 0, "clutter": 0, "iod_failures": 0,
                        "fit_rejected": 0, "dropped": 0, "iod_circular": 0,
-                       "iod_admissible_region": 0}  # fmt: skip
+                       "iod_admissible_region": 0, "matched_catalogue": 0}  # fmt: skip
 
     def __len__(self) -> int:
         return len(self._entries)
@@ -392,13 +410,18 @@ class TrackletPool:
                 or (max(mids) - min(mids)) / NANOSECONDS_PER_SECOND >= self.config.night_s)
 
     def initiate(self, sites: Mapping[str, Site],
-                 association: AssociationConfig | None = None) -> list[Initiated]:  # fmt: skip
+                 association: AssociationConfig | None = None,
+                 catalogue: Mapping[str, OrbitState] | None = None
+                 ) -> list[Initiated]:  # fmt: skip
         """Link, fit and promote what the pool supports now; promoted tracklets leave it.
 
-        After each promotion the pool's other tracklets are associated with the new object
-        (``core.association.associate`` with ``association``); those assigned to it join
-        its ``tracklets`` (so one object is never initiated twice from one pool).
+        A confirmed group that matches an orbit of ``catalogue`` is returned as that object
+        (``matched``; module docstring), propagated with ``association``'s catalogue
+        dynamics. After each promotion the pool's other tracklets are associated with the
+        group's orbit (``core.association.associate`` with ``association``); those assigned
+        to it join its ``tracklets`` (so one object is never initiated twice from one pool).
         """
+        association = association or AssociationConfig()
         chains = sorted(self._chains(), key=lambda ch: self._entries[ch[0]].mid_ns)
         if not chains:
             return []
@@ -423,6 +446,8 @@ class TrackletPool:
                     keys = sorted(a + [key for m in extra for key in chains[m]],
                                   key=lambda key: self._entries[key].mid_ns)
                     result = self._confirm(keys, sites)
+                    if result is not None and catalogue:
+                        result = self._match(result, catalogue, association)
                     if result is not None:
                         gone.update(result.tracklets)
                         result.tracklets.extend(self._absorb(result, gone, sites, association))
@@ -430,9 +455,22 @@ class TrackletPool:
                         promoted.append(result)
                         break
         self.remove(sorted(gone))
-        self.counts["initiated"] += len(promoted)
+        self.counts["initiated"] += sum(not p.matched for p in promoted)
+        self.counts["matched_catalogue"] += sum(p.matched for p in promoted)
         self.counts["linked"] += len(gone)
         return promoted
+
+    def _match(self, result: Initiated, catalogue: Mapping[str, OrbitState],
+               association: AssociationConfig) -> Initiated:  # fmt: skip
+        """Return ``result`` as the catalogued object its fit matches, if any (module doc)."""
+        fit = result.fit
+        found = match_catalogue(fit.epoch, fit.cartesian, fit.covariance_cartesian, catalogue,
+                                association.catalogue, sigma_v=self.config.match_sigma_v,
+                                area_to_mass_max=self.config.match_area_to_mass_max,
+                                gate_probability=self.config.gate_probability)  # fmt: skip
+        if found is None:
+            return result
+        return replace(result, object_id=found.object_id, matched=True)
 
     def _absorb(self, result: Initiated, gone: set[tuple[str, str]],
                 sites: Mapping[str, Site], association: AssociationConfig | None

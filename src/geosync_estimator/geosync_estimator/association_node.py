@@ -21,10 +21,12 @@ tracklets (``core.association.tracklet_problems``: empty id, unknown site, < 2
 observations, NaN or out of range, mixed, unordered), estimates (empty id, non-finite
 state, bad covariance; not converged ones are counted apart) and sites. Tracklets that
 arrive while the catalogue is empty are counted ``no_catalogue`` and kept until it is not
-(``pending``). A tracklet of a site not known yet is held up to ``site_grace`` s (wall) for
-its ``SensorSite`` (DDS does not order delivery across topics), then checked as any other
-(``rejected_unknown_site`` if the site never came); held ones are counted in ``pending``
-and in ``held_for_unknown_site``.
+(``pending``; it also counts the tracklets of the batch being decided, ``batch_in_flight``,
+running for ``batch_running_s`` s of wall time, so that ``received`` is partitioned at every
+moment and a supervisor sees a long batch progress). A tracklet of a site not known yet
+is held up to ``site_grace`` s (wall) for its ``SensorSite`` (DDS does not order delivery
+across topics), then checked as any other (``rejected_unknown_site`` if the site never
+came); held ones are counted in ``pending`` and in ``held_for_unknown_site``.
 
 ``/diagnostics`` (``association`` status, every ``diagnostics_period`` s): ``received``,
 ``assigned``, ``new``, ``ambiguous``, ``no_catalogue`` (waiting), ``pending``,
@@ -253,6 +255,7 @@ class AssociationNode(Node):
         # night with initiation can take tens of seconds.
         self._worker = ThreadPoolExecutor(max_workers=1, thread_name_prefix="association")
         self._batch: Future | None = None
+        self._in_flight = (0, 0.0)  # tracklets of the batch being decided, its monotonic start
         self._lock = threading.Lock()
         self._pending: list[tuple[TrackletRecord, Tracklet]] = []
         # (monotonic s of arrival, tracklet) of a site not known yet, for up to site_grace
@@ -372,10 +375,14 @@ class AssociationNode(Node):
             ready = self._ready()
             catalogue, sites = dict(self._catalogue), dict(self._sites)
         if ready:
+            with self._lock:
+                self._in_flight = (len(ready), time.monotonic())
             self._batch = self._worker.submit(self._decide, ready, catalogue, sites)
             self._batch.add_done_callback(self._batch_done)
 
     def _batch_done(self, future: Future) -> None:
+        with self._lock:
+            self._in_flight = (0, 0.0)
         error = None if future.cancelled() else future.exception()
         if error is not None:  # _decide catches what it expects: this is a defect, logged
             self.counts.add("failures", 1)
@@ -561,7 +568,10 @@ class AssociationNode(Node):
     def _publish_diagnostics(self) -> None:
         with self._lock:
             values = self.counts.snapshot()
-            values["pending"] = len(self._pending) + len(self._held)
+            in_flight, since = self._in_flight
+            values["pending"] = len(self._pending) + len(self._held) + in_flight
+            values["batch_in_flight"] = in_flight
+            values["batch_running_s"] = round(time.monotonic() - since, 1) if in_flight else 0.0
             values["held_for_unknown_site"] = len(self._held)
             values["pool"] = len(self._pool)
             values["catalogue_objects"] = len(self._catalogue)

@@ -376,6 +376,55 @@ def test_new_object_initiated_from_unlabelled_tracklets_and_stars_judged_clutter
 
 
 @pytest.mark.slow
+def test_a_mispredicted_catalogued_object_is_not_initiated_again(ros_context):
+    """CAT (twobody truth, no SRP) catalogued with C_r A/m 20 m^2/kg (catalogue forces
+    twobody + SRP): 9e-5 m/s^2 of SRP that is not there moves its prediction by
+    a t^2 / 2 = 5.8 km (30 arcsec) in 3 h, so its later tracklets go NEW and the pool
+    confirms them; the catalogue match (C_r A/m searched up to 30 m^2/kg) finds CAT: no new
+    id, the tracklets stay NEW and are counted. UNCAT, 10 deg away, is still initiated."""
+    epoch = "2016-01-01T00:00:00Z"
+    gmst = math.degrees(greenwich_sidereal_angle(Epoch.from_utc_iso(epoch)))
+
+    def spec(object_id: str, longitude: float) -> ObjectSpec:
+        return ObjectSpec(id=object_id, epoch=epoch, a_m=semimajor_axis(0.0, False), e=3e-4,
+                          i_deg=0.1, raan_deg=0.0, argp_deg=0.0, forces="twobody",
+                          mean_anomaly_deg=(longitude + gmst) % 360.0)  # fmt: skip
+
+    sim = simulate(Scenario(sites=(NETWORK_SITES[0], NETWORK_SITES[3]),
+                            objects=(spec("UNCAT", 0.0), spec("CAT", 10.0)),
+                            schedule=replace(survey_schedule(epoch, 1), night_length_h=4.0),
+                            detections=DetectionsSpec(labelled=False)))  # fmt: skip
+    truth = sim.detection_truth
+    cat = sim.truth["CAT"]
+    graph = _Peer(ros_context, extra=(Parameter("forces", value="twobody,srp"),))
+    try:
+        for site in sim.sites:
+            graph.sites.publish(site_to_msg(site))
+        catalogued = _estimate("CAT", cat.states[0])
+        catalogued.header.stamp = stamp_from_epoch(
+            Epoch.from_utc_posix(*divmod(int(cat.stamps_ns[0]), 10**9)))
+        catalogued.srp_cr_area_to_mass = 20.0  # wrong: the truth has no SRP
+        graph.estimates.publish(catalogued)
+        graph.spin_until(lambda: len(graph.node._sites) == 2 and graph.node._catalogue)
+        for t in sim.tracklets:
+            graph.detections.publish(tracklet_to_msg(t))
+        ours = {t.tracklet_id for t in sim.tracklets}
+        graph.spin_until(lambda: ours <= {a.tracklet_id for a in graph.associations}
+                         and graph.count("pending") == 0
+                         and graph.count("initiation_matched_catalogue") >= 1)  # fmt: skip
+        initiated = [a for a in graph.associations if a.decision == Association.INITIATED]
+        assert {truth[a.tracklet_id] for a in initiated} == {"UNCAT"}
+        assert len({a.object_id for a in initiated}) == 1
+        assert graph.count("initiation_initiated") == 1
+        matched = graph.count("initiation_matched_catalogue_tracklets")
+        new_cat = [a for a in graph.associations if a.decision == Association.NEW
+                   and truth[a.tracklet_id] == "CAT"]  # fmt: skip
+        assert 3 <= matched <= len(new_cat)  # a promoted group has >= min_tracklets (3)
+    finally:
+        graph.close()
+
+
+@pytest.mark.slow
 def test_a_burners_tracklets_are_reacquired_under_the_maneuver_hypothesis(ros_context):
     """Three co-located objects (0.05 deg apart) seen from OGS in the morning and evening of
     2016-01-01 (stars too); one burns 0.1 m/s in-track at 06:00 UTC. Its evening tracklets

@@ -122,10 +122,9 @@ def test_unlabelled_nights_are_identified_against_the_previous_run(tmp_path, ros
     # the candidates are interpolated on.
     common = decisions["B"].keys() & decisions["C"].keys()
     assert {t: decisions["B"][t] for t in common} == {t: decisions["C"][t] for t in common}
-    if raced["B"] == raced["C"]:
-        # Exactly equal: each object's forwarded tracklets are the same, in the same time
-        # order, and its fit a deterministic function of them and of the same prior.
-        assert estimates["B"] == estimates["C"]
+    # Exactly equal: each object's forwarded tracklets are the same, in the same time order,
+    # and its fit a deterministic function of them and of the same prior.
+    assert estimates["B"] == estimates["C"]
 
 
 def _raced(out: Path) -> set[str]:
@@ -138,17 +137,13 @@ def _check_run(out: Path, printed: str, estimators: list[str], sim: Simulation,
                previous: dict[str, int]) -> tuple[dict, list, set[str]]:
     """Check one run of the unlabelled nights; return its decisions, estimates and raced.
 
-    Known defect tolerated, and only it (reported to the association node's owner, to be
-    fixed there with a grace for tracklets of a not yet known site, as the estimator's
-    site_grace): at rate 0 the site and the first tracklets arrive together and the node
-    handles its ``detections`` subscription first, rejecting those tracklets as of an
-    unknown site. Such "raced" tracklets must be the first ones published, and are counted
-    as rejected; everything else must be exact.
+    At rate 0 a site and its first tracklets arrive together: the association node holds a
+    tracklet of a not yet known site (site_grace) instead of rejecting it, so nothing may be
+    rejected here.
     """
     truth = sim.detection_truth  # tracklet id -> object id or CLUTTER
     raced = _raced(out)
-    published = [t.tracklet_id for t in sorted(sim.tracklets, key=lambda t: t.stamp_ns)]
-    assert set(published[:len(raced)]) == raced, raced
+    assert raced == set(), raced  # none rejected as of an unknown site
     assigned = [t for t in sim.tracklets
                 if truth[t.tracklet_id] != CLUTTER and t.tracklet_id not in raced]
     forwarded = sum(len(t.observations) for t in assigned)

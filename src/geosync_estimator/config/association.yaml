@@ -8,6 +8,7 @@
     propagation_step: 2880.0    # s, RK8 step of the one shared catalogue propagation (with STMs): 8.5e-3 m after 2 days at 2880 s (truncation ~ step^8), [1, 3600] (default 2880.0)
     forces: "twobody,gravity4x4,sun,moon,srp"  # catalogue prediction force model (default as shown)
     scan_latency: 600.0         # s of data time: a tracklet is associated once its site's newest observation is this far past its last one (its scan has closed), [0, 86400] (default 600.0)
+    ack_timeout: 60.0           # s of wall time the batch thread waits for the readers of associations and tracklets to acknowledge (it publishes 50 at a time), then counts ack_timeouts, [0.1, 86400] (default 60.0)
     site_grace: 5.0             # s of wall time a tracklet of a not yet known site is held for its SensorSite (counted pending), then rejected unknown_site, [0, 3600] (default 5.0)
     idle_flush: 5.0             # s of wall time without a new tracklet after which every waiting tracklet is associated (end of night / replay), [0.01, 3600] (default 5.0)
     diagnostics_period: 1.0     # s, /diagnostics publication period, [0.01, 3600] (default 1.0)

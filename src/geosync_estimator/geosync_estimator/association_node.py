@@ -32,9 +32,11 @@ came); held ones are counted in ``pending`` and in ``held_for_unknown_site``.
 ``assigned``, ``new``, ``ambiguous``, ``no_catalogue`` (waiting), ``pending``,
 ``rejected_<reason>``, ``catalogue_objects``, ``estimates_rejected``,
 ``estimates_not_converged``, ``sites``, ``sites_rejected``, ``batches``,
-``last_batch_s`` (wall s of the last association), ``failures`` and ``failed_tracklets``
-(an association that raised, e.g. an epoch outside the EOP table: its tracklets are
-counted and logged, not retried).
+``last_batch_s`` (wall s of the last association), ``ack_timeouts`` (a batch's messages not
+acknowledged by every reader within ``ack_timeout``; the batch thread publishes in runs of
+``ACK_BATCH`` and waits for the acknowledgements in between, as the playback does),
+``failures`` and ``failed_tracklets`` (an association that raised, e.g. an epoch outside
+the EOP table: its tracklets are counted and logged, not retried).
 
 Re-acquisition after a burn (``core.reacquisition``): the tracklets a batch leaves NEW are
 tried again against the catalogued objects that got no ASSIGNED tracklet of their scan,
@@ -89,7 +91,9 @@ from types import SimpleNamespace
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rclpy.duration import Duration
 from rclpy.node import Node
+from rclpy.publisher import Publisher
 from scipy.stats import chi2
 
 from geosync_estimator.core.association import (
@@ -131,6 +135,8 @@ from geosync_sim_sensor.conversions import msg_to_observation
 from geosync_sim_sensor.core.records import TrackletRecord
 
 DETECTIONS_TOPIC = "detections"
+ACK_BATCH = 50  # messages published between waits for the readers' acknowledgements
+ACK_SLICE = Duration(seconds=0.2)
 DIAGNOSTICS_TOPIC = "/diagnostics"
 NANOSECONDS = 1_000_000_000
 
@@ -205,6 +211,10 @@ class AssociationNode(Node):
                                      "s, RK8 step of the shared catalogue propagation",
                                      (1.0, 3600.0))),
         )  # fmt: skip
+        self.ack_timeout = declare_checked(self, "ack_timeout", 60.0, "s (wall), longest wait "
+                                           "for the readers of associations and tracklets "
+                                           "to acknowledge a batch's messages",
+                                           (0.1, 86_400.0))  # fmt: skip
         self.site_grace = declare_checked(self, "site_grace", 5.0, "s (wall), hold a tracklet "
                                           "of a not yet known site this long for its "
                                           "SensorSite", (0.0, 3600.0))  # fmt: skip
@@ -256,6 +266,8 @@ class AssociationNode(Node):
         self._worker = ThreadPoolExecutor(max_workers=1, thread_name_prefix="association")
         self._batch: Future | None = None
         self._in_flight = (0, 0.0)  # tracklets of the batch being decided, its monotonic start
+        self._unacked = 0  # messages the batch thread published since its last drain
+        self._closing = False
         self._lock = threading.Lock()
         self._pending: list[tuple[TrackletRecord, Tracklet]] = []
         # (monotonic s of arrival, tracklet) of a site not known yet, for up to site_grace
@@ -413,16 +425,43 @@ class AssociationNode(Node):
             decision = self._message(msg, result, gate)
             decision.maneuver_hypothesis = k in reacquired
             self.counts.add("reacquired", int(k in reacquired))
-            self._associations.publish(decision)
+            self._send(self._associations, decision)
             if result.decision == Association.ASSIGNED:
                 msg.object_id = result.object_id
                 for obs in msg.observations:
                     obs.object_id = result.object_id
-                self._tracklets.publish(msg)
+                self._send(self._tracklets, msg)
             elif result.decision == Association.NEW:
                 fresh.append(record)
                 self._pool_msgs[(record.site_id, record.tracklet_id)] = decision
         self._initiate(fresh, sites)
+        self._drain()
+
+    def _send(self, publisher: Publisher, msg: Association | Tracklet) -> None:
+        """Publish from the batch thread, pacing on the readers' acknowledgements.
+
+        A batch publishes thousands of messages at once into writers ``TRACKLET_QOS`` deep
+        (100): without pacing a reliable KEEP_LAST writer overwrites samples a slow reader
+        has not acknowledged yet (lost for it). After every ``ACK_BATCH`` (< the depth)
+        messages the thread waits until every matched reader holds them all.
+        """
+        publisher.publish(msg)
+        self._unacked += 1
+        if self._unacked >= ACK_BATCH:
+            self._drain()
+
+    def _drain(self) -> None:
+        """Wait until every reader acknowledged everything sent (``ack_timeout`` at most)."""
+        deadline = time.monotonic() + self.ack_timeout
+        pending = [self._associations, self._tracklets]
+        while pending and time.monotonic() < deadline and not self._closing:
+            pending = [p for p in pending if not p.wait_for_all_acked(ACK_SLICE)]
+        if pending and not self._closing:
+            self.counts.add("ack_timeouts", 1)
+            self.get_logger().error(f"readers of {[p.topic_name for p in pending]} did not "
+                                    f"acknowledge within {self.ack_timeout} s (counted "
+                                    "ack_timeouts): messages may be lost for them")  # fmt: skip
+        self._unacked = 0
 
     def _reacquire(
         self,
@@ -466,7 +505,7 @@ class AssociationNode(Node):
         for key in clutter:
             first = self._pool_msgs.pop(key, None)
             if first is not None:
-                self._associations.publish(self._later(first, Association.CLUTTER, "",
+                self._send(self._associations, self._later(first, Association.CLUTTER, "",
                                                        math.nan, 0, math.nan))  # fmt: skip
 
     def _promote(self, new: Initiated) -> None:
@@ -499,7 +538,7 @@ class AssociationNode(Node):
         dof = 2 * fit.observations_used - 6
         gate = float(chi2.ppf(config.gate_probability, dof)) / dof  # on chi2 / dof
         for key in new.tracklets:
-            self._associations.publish(self._later(self._pool_msgs.pop(key),
+            self._send(self._associations, self._later(self._pool_msgs.pop(key),
                                                    Association.INITIATED, new.object_id,
                                                    new.chi2_per_dof, dof, gate))  # fmt: skip
         self.get_logger().info(f"new object {new.object_id} from {len(new.tracklets)} "
@@ -520,7 +559,7 @@ class AssociationNode(Node):
         dof = 2 * fit.observations_used - 6
         gate = float(chi2.ppf(self.initiation.gate_probability, dof)) / dof
         for key in keys:
-            self._associations.publish(self._later(self._pool_msgs.pop(key),
+            self._send(self._associations, self._later(self._pool_msgs.pop(key),
                                                    Association.INITIATED, new.object_id,
                                                    new.chi2_per_dof, dof, gate))  # fmt: skip
         self.counts.add("initiation_joined_tracklets", len(keys))
@@ -562,6 +601,7 @@ class AssociationNode(Node):
     @guarded
     def destroy_node(self) -> None:
         """Finish the batch in flight (its decisions are published), then destroy the node."""
+        self._closing = True
         self._worker.shutdown(wait=True, cancel_futures=True)
         super().destroy_node()
 

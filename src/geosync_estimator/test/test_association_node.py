@@ -104,6 +104,18 @@ def _tracklet(tracklet_id: str, angles: np.ndarray, first: int,
     return msg
 
 
+GEO_EPOCH = "2016-01-01T00:00:00Z"
+
+
+def _geo_spec(object_id: str, longitude: float, i_deg: float = 0.1,
+              maneuvers: tuple = ()) -> ObjectSpec:  # fmt: skip
+    """A near-stationary two-body object at ``longitude`` deg east at GEO_EPOCH."""
+    gmst = math.degrees(greenwich_sidereal_angle(Epoch.from_utc_iso(GEO_EPOCH)))
+    return ObjectSpec(id=object_id, epoch=GEO_EPOCH, a_m=semimajor_axis(0.0, False), e=3e-4,
+                      i_deg=i_deg, raan_deg=0.0, argp_deg=0.0, forces="twobody",
+                      mean_anomaly_deg=(longitude + gmst) % 360.0,
+                      maneuvers=maneuvers)  # fmt: skip
+
 class _Peer:
     """The association node and a peer publishing its inputs and reading its outputs."""
 
@@ -299,13 +311,8 @@ def test_new_object_initiated_from_unlabelled_tracklets_and_stars_judged_clutter
     one new id (or, decided after its promotion, ASSIGNED to it) with a converged, latched
     estimate; night 2's are ASSIGNED to it; the stars
     get NEW, then CLUTTER once the data is more than initiation_horizon (3 h) past them."""
-    epoch = "2016-01-01T00:00:00Z"
-    gmst = math.degrees(greenwich_sidereal_angle(Epoch.from_utc_iso(epoch)))
-
-    def spec(object_id: str, longitude: float) -> ObjectSpec:
-        return ObjectSpec(id=object_id, epoch=epoch, a_m=semimajor_axis(0.0, False), e=3e-4,
-                          i_deg=0.1, raan_deg=0.0, argp_deg=0.0, forces="twobody",
-                          mean_anomaly_deg=(longitude + gmst) % 360.0)  # fmt: skip
+    epoch = GEO_EPOCH
+    spec = _geo_spec
 
     sites = (NETWORK_SITES[0], NETWORK_SITES[3])
     sim = simulate(Scenario(sites=sites, objects=(spec("UNCAT", 0.0), spec("CAT", 10.0)),
@@ -382,13 +389,8 @@ def test_a_mispredicted_catalogued_object_is_not_initiated_again(ros_context):
     a t^2 / 2 = 5.8 km (30 arcsec) in 3 h, so its later tracklets go NEW and the pool
     confirms them; the catalogue match (C_r A/m searched up to 30 m^2/kg) finds CAT: no new
     id, the tracklets stay NEW and are counted. UNCAT, 10 deg away, is still initiated."""
-    epoch = "2016-01-01T00:00:00Z"
-    gmst = math.degrees(greenwich_sidereal_angle(Epoch.from_utc_iso(epoch)))
-
-    def spec(object_id: str, longitude: float) -> ObjectSpec:
-        return ObjectSpec(id=object_id, epoch=epoch, a_m=semimajor_axis(0.0, False), e=3e-4,
-                          i_deg=0.1, raan_deg=0.0, argp_deg=0.0, forces="twobody",
-                          mean_anomaly_deg=(longitude + gmst) % 360.0)  # fmt: skip
+    epoch = GEO_EPOCH
+    spec = _geo_spec
 
     sim = simulate(Scenario(sites=(NETWORK_SITES[0], NETWORK_SITES[3]),
                             objects=(spec("UNCAT", 0.0), spec("CAT", 10.0)),
@@ -432,13 +434,10 @@ def test_a_burners_tracklets_are_reacquired_under_the_maneuver_hypothesis(ros_co
     and are re-acquired: ASSIGNED to it with maneuver_hypothesis, republished, counted in
     assigned and reacquired; its neighbours (assigned in the same scans) keep theirs; with
     maneuver_sigma_v 0 they stay NEW."""
-    epoch = "2016-01-01T00:00:00Z"
-    gmst = math.degrees(greenwich_sidereal_angle(Epoch.from_utc_iso(epoch)))
+    epoch = GEO_EPOCH
     burn = (Burn("2016-01-01T06:00:00Z", (0.0, 0.1, 0.0)),)
-    specs = tuple(ObjectSpec(id=f"SLOT-{k}", epoch=epoch, a_m=semimajor_axis(0.0, False),
-                             e=3e-4, i_deg=0.05, raan_deg=0.0, argp_deg=0.0, forces="twobody",
-                             mean_anomaly_deg=(0.05 * k + gmst) % 360.0,
-                             maneuvers=burn if k == 0 else ()) for k in range(3))  # fmt: skip
+    specs = tuple(_geo_spec(f"SLOT-{k}", 0.05 * k, i_deg=0.05, maneuvers=burn if k == 0 else ())
+                  for k in range(3))  # fmt: skip
     sim = simulate(Scenario(sites=(NETWORK_SITES[0],), objects=specs,
                             schedule=replace(survey_schedule(epoch, 1), night_length_h=4.0),
                             detections=DetectionsSpec(labelled=False, false_per_hour=3.0)))

@@ -56,7 +56,7 @@ from geosync_propagator.ros_common import (
     ORBIT_ESTIMATES_TOPIC,
     SENSOR_SITES_TOPIC,
 )
-from geosync_sim_sensor.conversions import observation_to_msg
+from geosync_sim_sensor.conversions import observation_to_msg, site_to_msg
 from geosync_sim_sensor.core.scenario import scenario_from_dict
 from geosync_sim_sensor.core.simulator import simulate
 
@@ -108,8 +108,7 @@ class Peer:
                                       self.diagnostics.append, 10)  # fmt: skip
         self.sites = self.node.create_publisher(SensorSite, SENSOR_SITES_TOPIC, LATCHED_QOS)
         for s in sim.sites:
-            self.sites.publish(SensorSite(site_id=s.site_id, latitude=s.latitude,
-                                          longitude=s.longitude, height=s.height))
+            self.sites.publish(site_to_msg(s))
         self.closer = self.node.create_client(Trigger, CLOSE_NIGHTS_SERVICE)
         self.republish = self.node.create_publisher(OrbitEstimate, ORBIT_ESTIMATES_TOPIC,
                                                     LATCHED_QOS)  # fmt: skip

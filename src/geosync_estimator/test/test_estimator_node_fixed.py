@@ -30,7 +30,7 @@ from geosync_propagator.ros_common import (
     ORBIT_ESTIMATES_TOPIC,
     SENSOR_SITES_TOPIC,
 )
-from geosync_sim_sensor.conversions import observation_to_msg
+from geosync_sim_sensor.conversions import observation_to_msg, site_to_msg
 from geosync_sim_sensor.core.scenario import scenario_from_dict
 from geosync_sim_sensor.core.simulator import simulate
 
@@ -66,8 +66,7 @@ class _Network:
                                       self.diagnostics.append, 10)  # fmt: skip
         self.sites = self.peer.create_publisher(SensorSite, SENSOR_SITES_TOPIC, LATCHED_QOS)
         for s in sim.sites:
-            self.sites.publish(SensorSite(site_id=s.site_id, latitude=s.latitude,
-                                          longitude=s.longitude, height=s.height))
+            self.sites.publish(site_to_msg(s))
         self.spin_until(lambda: len(self.node._store.sites) == len(sim.sites)
                         and self.observations.get_subscription_count() > 0)  # fmt: skip
 

@@ -107,7 +107,7 @@ from geosync_estimator.core.association import (
 from geosync_estimator.core.association import Association as Decision
 from geosync_estimator.core.reacquisition import DEFAULT_SIGMA_V, reacquire, sigma_v_ric
 from geosync_estimator.core.track_initiation import Initiated, InitiationConfig, TrackletPool
-from geosync_estimator.estimator_node import EstimatorNode
+from geosync_estimator.estimate_messages import estimate_message
 from geosync_msgs.msg import Association, OrbitEstimate, SensorSite, Tracklet
 from geosync_propagator.conversions import (
     epoch_from_stamp,
@@ -144,20 +144,6 @@ NANOSECONDS = 1_000_000_000
 def _record(msg: Tracklet) -> TrackletRecord:
     observations = tuple(msg_to_observation(o) for o in msg.observations)
     return TrackletRecord(msg.tracklet_id, msg.object_id, msg.site_id, observations)
-
-
-class _EstimateMessages:
-    """The estimator's ``OrbitEstimate`` building (``_base``/``_estimate``), not copied.
-
-    They read no node state but the configured SRP data (``_cr``, ``_area``, ``_mass``).
-    """
-
-    _base = EstimatorNode._base
-    _estimate = EstimatorNode._estimate
-
-    def __init__(self, cr: float, area: float, mass: float) -> None:
-        self._cr, self._area, self._mass = cr, area, mass
-
 
 
 class _Counts(Counter):
@@ -523,9 +509,8 @@ class AssociationNode(Node):
                                 mass=config.mass)  # what the message building reads
         start = min((epoch_from_stamp(self._pool_msgs[key].tracklet_stamp)
                      for key in new.tracklets), key=lambda e: e - fit.epoch)  # fmt: skip
-        window = SimpleNamespace(object_id=new.object_id, start=start, end=fit.epoch)
-        estimate = _EstimateMessages(config.cr, config.area, config.mass)._estimate(
-            window, fit, force)
+        estimate = estimate_message(new.object_id, start, fit.epoch, fit, force, config.cr,
+                                    config.area, config.mass)  # fmt: skip
         estimate.status, estimate.converged = OrbitEstimate.STATUS_OK, True
         estimate.initial_guess = "track initiation"
         estimate.message = (f"initiated from {len(new.tracklets)} tracklets, chi2/dof "
@@ -535,12 +520,7 @@ class AssociationNode(Node):
             self._catalogue[new.object_id] = OrbitState(
                 fit.epoch, np.asarray(fit.cartesian, float),
                 np.asarray(fit.covariance_cartesian, float))
-        dof = 2 * fit.observations_used - 6
-        gate = float(chi2.ppf(config.gate_probability, dof)) / dof  # on chi2 / dof
-        for key in new.tracklets:
-            self._send(self._associations, self._later(self._pool_msgs.pop(key),
-                                                   Association.INITIATED, new.object_id,
-                                                   new.chi2_per_dof, dof, gate))  # fmt: skip
+        self._send_initiated(new, list(new.tracklets))
         self.get_logger().info(f"new object {new.object_id} from {len(new.tracklets)} "
                                f"tracklets, chi2/dof {new.chi2_per_dof:.3f}")
         self._initiated_ids.add(new.object_id)
@@ -555,16 +535,19 @@ class AssociationNode(Node):
             self.get_logger().info(f"{len(keys)} NEW tracklets are catalogued object "
                                    f"{new.object_id}: not initiated, left NEW")  # fmt: skip
             return
-        fit = new.fit
-        dof = 2 * fit.observations_used - 6
-        gate = float(chi2.ppf(self.initiation.gate_probability, dof)) / dof
+        self._send_initiated(new, keys)
+        self.counts.add("initiation_joined_tracklets", len(keys))
+        self.get_logger().info(f"{len(keys)} NEW tracklets joined initiated object "
+                               f"{new.object_id}")  # fmt: skip
+
+    def _send_initiated(self, new: Initiated, keys: list[tuple[str, str]]) -> None:
+        """Send INITIATED for the pooled tracklets ``keys`` of ``new`` (statistic chi2/dof)."""
+        dof = 2 * new.fit.observations_used - 6
+        gate = float(chi2.ppf(self.initiation.gate_probability, dof)) / dof  # on chi2 / dof
         for key in keys:
             self._send(self._associations, self._later(self._pool_msgs.pop(key),
                                                    Association.INITIATED, new.object_id,
                                                    new.chi2_per_dof, dof, gate))  # fmt: skip
-        self.counts.add("initiation_joined_tracklets", len(keys))
-        self.get_logger().info(f"{len(keys)} NEW tracklets joined initiated object "
-                               f"{new.object_id}")  # fmt: skip
 
     @staticmethod
     def _later(first: Association, decision: str, object_id: str, statistic: float,

@@ -133,9 +133,8 @@ from rclpy.parameter import Parameter
 from std_srvs.srv import Trigger
 
 from geosync_msgs.msg import AngularObservation, ManeuverEvent, OrbitEstimate, SensorSite, Tracklet
-from geosync_propagator.conversions import epoch_from_stamp, stamp_from_epoch
+from geosync_propagator.conversions import epoch_from_stamp
 from geosync_propagator.core.forces import ForceModel
-from geosync_propagator.core.frames import greenwich_sidereal_angle
 from geosync_propagator.core.observation import Site
 from geosync_propagator.core.prediction import PredictorConfig
 from geosync_propagator.core.timescales import EopTable, Epoch
@@ -152,7 +151,7 @@ from geosync_propagator.ros_common import (
     run_node,
 )
 
-from .core.batch import STATUS_INTERNAL_ERROR, BatchSettings, FitResult
+from .core.batch import STATUS_INTERNAL_ERROR, BatchSettings
 from .core.characterisation import ElementRecord
 from .core.fit_workers import FitWorkers
 from .core.maneuver_tracking import (
@@ -178,7 +177,8 @@ from .core.tracking import (
 )
 from .core.window_batch import WindowJob, fit_windows
 from .core.window_fit import PriorEstimate, WindowFitConfig, WindowFitOutcome
-from .maneuver_messages import fill_characterisation, fill_srp
+from .estimate_messages import estimate_base, estimate_message
+from .maneuver_messages import fill_characterisation
 from .maneuver_worker import ERROR_LOG_PERIOD_S, ManeuverWorker
 
 METHODS = ("hybrid", "cartesian", "both")  # "both": one fit and one estimate per space
@@ -807,7 +807,9 @@ class EstimatorNode(ManeuverWorker, Node):
         if outcome.result is None or outcome.force is None:
             msg = self._failure(window, space, outcome.status, outcome.message)
         else:
-            msg = self._estimate(window, outcome.result, outcome.force)
+            msg = estimate_message(window.object_id, window.start, window.end,
+                                   outcome.result, outcome.force, self._cr, self._area,
+                                   self._mass)  # fmt: skip
             msg.status, msg.converged = int(outcome.status), outcome.converged
             msg.message = outcome.message
         msg.initial_guess = outcome.initial_guess
@@ -819,47 +821,11 @@ class EstimatorNode(ManeuverWorker, Node):
         return msg
 
     # --- messages ------------------------------------------------------------------------
-    def _base(self, window: Window, epoch: Epoch, space: str) -> OrbitEstimate:
-        msg = OrbitEstimate()
-        msg.header.stamp = stamp_from_epoch(epoch)
-        msg.header.frame_id = "gcrf"
-        msg.object_id = window.object_id
-        msg.method = space
-        msg.window_start = stamp_from_epoch(window.start)
-        msg.window_end = stamp_from_epoch(window.end)
-        msg.gap_since_previous = float("nan")  # no previous estimate (until told otherwise)
-        return msg
-
     def _failure(self, window: Window, space: str, status: int, message: str) -> OrbitEstimate:
-        msg = self._base(window, window.fit_epoch, space)
+        msg = estimate_base(window.object_id, window.start, window.end, window.fit_epoch,
+                            space)  # fmt: skip
         msg.status, msg.converged, msg.message = status, False, message
         msg.observations_rejected = len(window.observations)
-        return msg
-
-    def _estimate(self, window: Window, result: FitResult, force: ForceModel) -> OrbitEstimate:
-        """Build the message of ``result`` (its status and message: ``_fit`` sets them)."""
-        msg = self._base(window, result.epoch, result.method)
-        msg.hybrid.header = msg.header
-        y = [float(v) for v in result.hybrid]
-        (msg.hybrid.longitude, msg.hybrid.delta_a, msg.hybrid.ex, msg.hybrid.ey,
-         msg.hybrid.q1, msg.hybrid.q2) = y  # fmt: skip
-        msg.hybrid.greenwich_angle = float(
-            greenwich_sidereal_angle(result.epoch, eop_policy=force.eop_policy))
-        msg.hybrid.gm = float(force.mu)
-        msg.cartesian.header = msg.header
-        x = [float(v) for v in result.cartesian]
-        c = msg.cartesian
-        c.position.x, c.position.y, c.position.z = x[:3]
-        c.velocity.x, c.velocity.y, c.velocity.z = x[3:]
-        msg.covariance_hybrid = np.asarray(result.covariance_hybrid, float).ravel().tolist()
-        msg.covariance_cartesian = np.asarray(result.covariance_cartesian,
-                                              float).ravel().tolist()  # fmt: skip
-        msg.observations_used = result.observations_used
-        msg.observations_rejected = result.observations_rejected
-        msg.iterations = int(result.iterations)
-        msg.residual_rms = float(result.rms_rad)
-        msg.condition_number = float(result.condition_number)
-        fill_srp(msg, result, force, self._cr, self._area, self._mass)
         return msg
 
     @_guarded()

@@ -28,8 +28,13 @@ string AMBIGUOUS = "AMBIGUOUS"
 # INITIATED: linked with other NEW tracklets into a new catalogue object, confirmed by a fit
 # (object_id = the new object's id, statistic = that fit's residual chi-square per degree
 # of freedom); CLUTTER: never linked within the linking horizon: judged a false detection.
+# MATCHED: linked with other NEW tracklets into a group that a confirming fit found to be an
+# already catalogued object (one the estimator tracks), so no new object: the tracklet is
+# forwarded (republished on `tracklets` with object_id = that object; statistic = the
+# group's match statistic, the squared Mahalanobis distance of the match test).
 string INITIATED = "INITIATED"
 string CLUTTER = "CLUTTER"
+string MATCHED = "MATCHED"
 # One of the constants above.
 string decision
 

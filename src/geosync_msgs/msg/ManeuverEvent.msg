@@ -61,3 +61,9 @@ float64[9] dv_covariance
 # UTC, the epochs of the pre-burn estimate (the prior) and of the post-burn estimate.
 builtin_interfaces/Time pre_burn_epoch
 builtin_interfaces/Time post_burn_epoch
+
+# The estimate's revision: 0 when the burn is first detected (the post-burn estimate is the
+# detecting night's own fit); each later refinement of the same burn (same object_id,
+# last_pre_burn_stamp and first_post_burn_stamp, e.g. from the first converged post-burn
+# window) is published again with revision + 1 and replaces the earlier ones.
+uint32 revision

@@ -10,6 +10,9 @@ from builtin_interfaces.msg import Time
 
 from geosync_msgs.msg import OrbitEstimate
 from geosync_propagator.conversions import (
+    SRP_NEGATIVE_SIGMAS,
+    SRP_PRODUCT_FLOOR,
+    SrpProductError,
     epoch_from_stamp,
     orbit_state_from_estimate,
     stamp_from_epoch,
@@ -35,8 +38,9 @@ def test_invalid_nanoseconds_are_rejected():
         epoch_from_stamp(Time(sec=0, nanosec=1_000_000_000))
 
 
-def _estimate(srp: float) -> OrbitEstimate:
-    msg = OrbitEstimate(object_id="TDRS-8", srp_cr_area_to_mass=srp)
+def _estimate(srp: float, sigma: float = 0.0) -> OrbitEstimate:
+    msg = OrbitEstimate(object_id="TDRS-8", srp_cr_area_to_mass=srp,
+                        srp_cr_area_to_mass_sigma=sigma)
     msg.header.stamp = Time(sec=1_120_262_400, nanosec=0)
     c = msg.cartesian
     c.position.x, c.position.y, c.velocity.y = 4.2164e7, 1.0e3, 3074.7
@@ -58,10 +62,22 @@ def test_zero_srp_product_falls_back_to_the_configured_one():
     assert orbit_state_from_estimate(_estimate(0.0)).cr_area_to_mass is None
 
 
-@pytest.mark.parametrize("srp", [-0.01, math.nan, math.inf])
-def test_invalid_srp_product_is_refused(srp):
-    with pytest.raises(ValueError, match="srp_cr_area_to_mass"):
-        orbit_state_from_estimate(_estimate(srp))
+@pytest.mark.parametrize("srp, sigma", [(-0.01, 0.0), (-0.031, 0.01), (math.nan, 0.01),
+                                        (math.inf, 0.01), (0.05, math.nan), (0.05, -0.01)])
+def test_invalid_srp_product_is_refused(srp, sigma):
+    # -0.031 +- 0.01 is 3.1 sigma below zero: a true product >= 0 gives that with p < 1e-3
+    with pytest.raises(SrpProductError, match="srp_cr_area_to_mass") as raised:
+        orbit_state_from_estimate(_estimate(srp, sigma))
+    assert (raised.value.value, raised.value.sigma) == pytest.approx((srp, sigma),
+                                                                      nan_ok=True)
+
+
+@pytest.mark.parametrize("srp", [-0.0299, -1e-6, 0.0])
+def test_a_fitted_product_consistent_with_zero_is_predicted_without_srp(srp):
+    # sigma 0.01 m^2/kg: -0.0299 is within SRP_NEGATIVE_SIGMAS (3) sigmas of zero; a fitted
+    # 0 with a sigma is a fit too (not the old estimator's 0 +- 0)
+    assert SRP_NEGATIVE_SIGMAS == 3.0
+    assert orbit_state_from_estimate(_estimate(srp, 0.01)).cr_area_to_mass == SRP_PRODUCT_FLOOR
 
 
 def test_estimate_without_id_or_with_a_bad_state_is_refused():

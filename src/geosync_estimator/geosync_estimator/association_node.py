@@ -4,34 +4,43 @@ Subscribes ``detections`` (``geosync_msgs/Tracklet`` with an empty ``object_id``
 sensor's ``tracklets`` onto it), ``orbit_estimates`` (latched: the catalogue, the newest
 converged estimate per object) and ``sensor_sites`` (latched). Publishes one
 ``geosync_msgs/Association`` per accepted tracklet on ``associations`` and every ASSIGNED
-tracklet again on ``tracklets`` with its ``object_id`` (and its observations') set, so that
-the estimator ingests it unchanged. All numerics are in ``core.association``.
+(and later MATCHED) tracklet again on ``tracklets`` with its ``object_id`` (and its
+observations') set, so that the estimator ingests it unchanged. All numerics are in
+``core.association``; the initiation side is ``association_initiation``.
 
 Batching: a tracklet waits until its scan can have closed: until the newest observation
 received from its site is ``scan_latency`` s (data time) past the tracklet's last
 observation, or until no tracklet has arrived for ``idle_flush`` s (wall time: the end of a
 night or of a replay). The ready tracklets are associated together, on a thread of their
 own (one batch at a time: the executor keeps receiving tracklets, and acknowledging them to
-their writers, while a batch is decided; one object per tracklet
-in each scan, ``core.association``). A tracklet arriving after its scan was
-decided is decided with the next batch (on its own scan).
+their writers, while a batch is decided; one object per tracklet in each scan,
+``core.association``). A tracklet arriving after its scan was decided is decided with the
+next batch (on its own scan).
 
 Bad input is rejected with a reason, counted and logged (rate-limited), never raised:
 tracklets (``core.association.tracklet_problems``: empty id, unknown site, < 2
 observations, NaN or out of range, mixed, unordered), estimates (empty id, non-finite
-state, bad covariance; not converged ones are counted apart) and sites. Tracklets that
-arrive while the catalogue is empty are counted ``no_catalogue`` and kept until it is not
-(``pending``; it also counts the tracklets of the batch being decided, ``batch_in_flight``,
-running for ``batch_running_s`` s of wall time, so that ``received`` is partitioned at every
-moment and a supervisor sees a long batch progress). A tracklet of a site not known yet
-is held up to ``site_grace`` s (wall) for its ``SensorSite`` (DDS does not order delivery
-across topics), then checked as any other (``rejected_unknown_site`` if the site never
-came); held ones are counted in ``pending`` and in ``held_for_unknown_site``.
+state, bad covariance, an unusable fitted C_r A/m: ``conversions.srp_product``, counted
+also ``estimates_rejected_srp``; not converged ones are counted apart) and sites.
+
+Empty catalogue: tracklets that arrive while the catalogue is empty are counted
+``no_catalogue`` and kept (``waiting_for_catalogue`` 1) until an estimate arrives or
+``catalogue_wait`` s (wall) have passed since the first tracklet; after that wait, with
+still no catalogue, they are decided NEW (NaN statistic, no candidate) and go to track
+initiation, so that a survey can start from nothing (the first objects are initiated; later
+tracklets are associated with them). ``pending`` counts them, and also the tracklets of
+the batch being decided (``batch_in_flight``, running for ``batch_running_s`` s of wall
+time), so that ``received`` is partitioned at every moment and a supervisor sees a long
+batch progress. A tracklet of a site not known yet is held up to ``site_grace`` s (wall)
+for its ``SensorSite`` (DDS does not order delivery across topics), then checked as any
+other (``rejected_unknown_site`` if the site never came); held ones are counted in
+``pending`` and in ``held_for_unknown_site``.
 
 ``/diagnostics`` (``association`` status, every ``diagnostics_period`` s): ``received``,
 ``assigned``, ``new``, ``ambiguous``, ``no_catalogue`` (waiting), ``pending``,
 ``rejected_<reason>``, ``catalogue_objects``, ``estimates_rejected``,
-``estimates_not_converged``, ``sites``, ``sites_rejected``, ``batches``,
+``estimates_not_converged``, ``sites``, ``sites_rejected``, ``waiting_for_catalogue``,
+``batches``,
 ``last_batch_s`` (wall s of the last association), ``ack_timeouts`` (a batch's messages not
 acknowledged by every reader within ``ack_timeout``; the batch thread publishes in runs of
 ``ACK_BATCH`` and waits for the acknowledgements in between, as the playback does),
@@ -48,34 +57,19 @@ on ``tracklets``) and counted in ``assigned`` and in ``reacquired``;
 ``reacquisition_failures`` counts a pass that raised (its tracklets stay NEW),
 ``last_reacquisition_s`` the wall s of the last pass.
 
-Track initiation (``core.track_initiation``): every NEW tracklet joins a bounded pool;
-after each batch the pool is linked, and each confirmed group becomes a catalogue object
-``NEW-<site>-<tracklet id>``: an INITIATED ``Association`` for each of its tracklets (a
-second message for that tracklet; statistic = the confirming fit's chi-square per degree of
-freedom, dof = 2 N - 6, gate = its chi-square gate / dof) and the fit as a converged
-``OrbitEstimate`` (``initial_guess`` "track initiation", both state representations and
-covariances) on ``orbit_estimates`` (latched: the estimator takes it as the object's prior,
-the propagator serves it, and this node adds it to its catalogue at once, so the object's
-later tracklets are ASSIGNED). A NEW tracklet not linked ``initiation_horizon`` s (data
-time) after it gets a CLUTTER ``Association``. The linked tracklets are NOT republished on
-``tracklets``: their information is in the published estimate, which the estimator uses as
-a priori; fitting them again with it would count them twice (and in fixed windows the older
-periods would be refused as ``before_retained_history``). Diagnostics: ``pool`` (size),
-``initiation_linked``, ``initiation_initiated``, ``initiation_clutter``,
-``initiation_iod_failures``, ``initiation_fit_rejected``, ``initiation_iod_circular`` and
-``initiation_iod_admissible_region`` (which IOD started each promoted fit),
-``initiation_dropped`` (pool over ``pool_capacity``: the oldest judged CLUTTER early),
-``initiation_failures`` (a pool step that raised), ``last_initiation_s``.
+Track initiation and no duplicates (``association_initiation``, whose docstring has the
+decisions and counters): every NEW tracklet joins a bounded pool; a confirmed group becomes
+a new object ``NEW-<site>-<tracklet id>`` (INITIATED decisions, its latched estimate, this
+node catalogues it at once), joins an object initiated here (INITIATED), or is an
+estimator's object mispredicted (e.g. a high area-to-mass one, or after a burn the
+re-acquisition missed): MATCHED decisions, and its tracklets FORWARDED on ``tracklets``
+relabelled as ASSIGNED ones are (counted ``matched``). Unlinked ones get CLUTTER after
+``initiation_horizon``.
 
-No duplicates (``core.initiation_matching``): a confirmed group is first tested against
-this node's catalogue (the estimators' objects and those initiated here): its fit's 6-D
-state against each orbit propagated to the fit's epoch, profiled over C_r A/m up to 30
-m^2/kg and widened by the ``maneuver_sigma_v`` burn. A group matching an object initiated
-here joins it (INITIATED with that id; counted ``initiation_joined_tracklets``; no new
-estimate). A group matching an estimator's object is not initiated: its tracklets stay NEW
-(their first decision; no second message, not forwarded, so ``received = assigned + new +
-...`` and the one-first-decision-per-tracklet count hold), counted
-``initiation_matched_catalogue_tracklets`` (and ``initiation_matched_catalogue``, groups).
+Accounting: ``received = assigned + new + ambiguous + rejected_<reason> + failed_tracklets
++ pending`` at every moment (each tracklet's FIRST decision, or why it has none);
+``matched`` is a counted subset of ``new`` (a NEW first decision, later MATCHED). The
+tracklets republished on ``tracklets`` number ``assigned + matched``.
 """
 
 from __future__ import annotations
@@ -87,18 +81,21 @@ from collections import Counter
 from collections.abc import Callable
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import replace
-from types import SimpleNamespace
 
-import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.publisher import Publisher
-from scipy.stats import chi2
 
+from geosync_estimator.association_initiation import Initiation, declare_initiation
+from geosync_estimator.association_messages import (
+    all_new,
+    first_decision,
+    relabelled,
+    tracklet_record,
+)
 from geosync_estimator.core.association import (
     CATALOGUE_DYNAMICS,
-    DOF,
     AssociationConfig,
     AssociationError,
     associate,
@@ -106,14 +103,8 @@ from geosync_estimator.core.association import (
 )
 from geosync_estimator.core.association import Association as Decision
 from geosync_estimator.core.reacquisition import DEFAULT_SIGMA_V, reacquire, sigma_v_ric
-from geosync_estimator.core.track_initiation import Initiated, InitiationConfig, TrackletPool
-from geosync_estimator.estimate_messages import estimate_message
 from geosync_msgs.msg import Association, OrbitEstimate, SensorSite, Tracklet
-from geosync_propagator.conversions import (
-    epoch_from_stamp,
-    orbit_state_from_estimate,
-    stamp_from_epoch,
-)
+from geosync_propagator.conversions import SrpProductError, orbit_state_from_estimate
 from geosync_propagator.core.catalogue_prediction import CatalogueConfig
 from geosync_propagator.core.observation import Site
 from geosync_propagator.core.prediction import OrbitState
@@ -131,7 +122,6 @@ from geosync_propagator.ros_common import (
     guarded,
     run_node,
 )
-from geosync_sim_sensor.conversions import msg_to_observation
 from geosync_sim_sensor.core.records import TrackletRecord
 
 DETECTIONS_TOPIC = "detections"
@@ -139,11 +129,6 @@ ACK_BATCH = 50  # messages published between waits for the readers' acknowledgem
 ACK_SLICE = Duration(seconds=0.2)
 DIAGNOSTICS_TOPIC = "/diagnostics"
 NANOSECONDS = 1_000_000_000
-
-
-def _record(msg: Tracklet) -> TrackletRecord:
-    observations = tuple(msg_to_observation(o) for o in msg.observations)
-    return TrackletRecord(msg.tracklet_id, msg.object_id, msg.site_id, observations)
 
 
 class _Counts(Counter):
@@ -217,32 +202,12 @@ class AssociationNode(Node):
             self.maneuver_sigma_v = sigma_v_ric(sigma_v)
         except AssociationError as error:
             raise ValueError(f"parameter 'maneuver_sigma_v': {error}") from None
-        catalogue = self.config.catalogue
-        self.initiation = InitiationConfig(
-            horizon_s=declare_checked(self, "initiation_horizon", 2.0 * 86_400.0,
-                                      "s of data time after which an unlinked NEW tracklet "
-                                      "is CLUTTER", (3600.0, 30.0 * 86_400.0)),
-            chain_gap_s=declare_checked(self, "chain_gap", 3600.0, "s, largest gap between "
-                                        "chained tracklets of one site", (60.0, 86_400.0)),
-            max_drift=math.radians(declare_checked(
-                self, "max_drift", 3.0, "deg/day, largest longitude drift of the pair "
-                "pre-gate", (0.0, 360.0))) / 86_400.0,
-            min_tracklets=declare_checked(self, "min_tracklets", 3, "tracklets of a "
-                                          "promoted object", (3, 1000)),
-            gate_probability=declare_checked(self, "initiation_gate_probability", 0.999,
-                                             "chi-square quantile of the confirming fit "
-                                             "(2N - 6 dof)", (1e-6, 1.0 - 1e-12)),
-            max_position_sigma=declare_checked(self, "max_position_sigma", 10e3, "m, largest "
-                                               "position sigma of a promoted fit",
-                                               (1.0, 1e8)),
-            capacity=declare_checked(self, "pool_capacity", 10_000, "NEW tracklets kept for "
-                                     "linking (beyond: the oldest are CLUTTER)", (1, 10**7)),
-            forces=catalogue.forces, mass=catalogue.mass, area=catalogue.area,
-            cr=catalogue.cr, match_sigma_v=tuple(self.maneuver_sigma_v.tolist()),
-        )  # fmt: skip
-        self._pool = TrackletPool(self.initiation)
-        self._pool_msgs: dict[tuple[str, str], Association] = {}  # their NEW decisions
-        self._initiated_ids: set[str] = set()  # objects this node initiated (_promote)
+        self.catalogue_wait = declare_checked(self, "catalogue_wait", 30.0, "s (wall) after "
+                                              "the first tracklet to wait for a catalogue; "
+                                              "then, with none, tracklets are decided NEW "
+                                              "(into initiation)", (0.0, 1e9))  # fmt: skip
+        self.initiation = declare_initiation(self, self.config.catalogue, self.maneuver_sigma_v)
+        self._initiation = Initiation(self.initiation, self.get_logger())
         period = declare_checked(self, "diagnostics_period", 1.0, "s between /diagnostics",
                                  (0.01, 3600.0))  # fmt: skip
         self.counts = _Counts()
@@ -260,6 +225,7 @@ class AssociationNode(Node):
         self._held: list[tuple[float, Tracklet]] = []
         self._newest: dict[str, int] = {}  # site -> newest observation stamp, POSIX ns
         self._last_arrival = time.monotonic()
+        self._first_arrival: float | None = None  # monotonic s of the first tracklet
         self._catalogue: dict[str, OrbitState] = {}
         self._sites: dict[str, Site] = {}
         self._associations = self.create_publisher(Association, ASSOCIATIONS_TOPIC,
@@ -286,6 +252,8 @@ class AssociationNode(Node):
     def _on_tracklet(self, msg: Tracklet) -> None:
         self.counts.add("received", 1)
         with self._lock:
+            if self._first_arrival is None:
+                self._first_arrival = time.monotonic()
             if msg.site_id not in self._sites and msg.site_id and self.site_grace > 0.0:
                 self._held.append((time.monotonic(), msg))  # until its site (site_grace)
                 return
@@ -293,7 +261,7 @@ class AssociationNode(Node):
 
     def _accept(self, msg: Tracklet) -> None:
         """Check one received tracklet and queue it for association, or reject it."""
-        record = _record(msg)
+        record = tracklet_record(msg)
         with self._lock:
             sites = dict(self._sites)
         problems = tracklet_problems(record, sites)
@@ -318,6 +286,8 @@ class AssociationNode(Node):
             orbit = orbit_state_from_estimate(estimate)
         except ValueError as error:
             self.counts.add("estimates_rejected", 1)
+            if isinstance(error, SrpProductError):
+                self.counts.add("estimates_rejected_srp", 1)
             self.get_logger().error(f"rejected estimate of {estimate.object_id!r}: {error}",
                                     throttle_duration_sec=10.0)  # fmt: skip
             return
@@ -351,7 +321,7 @@ class AssociationNode(Node):
 
     def _ready(self) -> list[tuple[TrackletRecord, Tracklet]]:
         """Take the tracklets whose scans have closed (module docstring); lock held."""
-        if not self._catalogue:
+        if self._waiting_for_catalogue():
             return []
         idle = time.monotonic() - self._last_arrival >= self.idle_flush
         latency = int(self.scan_latency * NANOSECONDS)
@@ -360,6 +330,11 @@ class AssociationNode(Node):
         taken = {id(p[1]) for p in ready}
         self._pending = [p for p in self._pending if id(p[1]) not in taken]
         return ready
+
+    def _waiting_for_catalogue(self) -> bool:
+        """No catalogue yet, and ``catalogue_wait`` not over since the first tracklet."""
+        return not self._catalogue and (self._first_arrival is None or time.monotonic()
+                                        - self._first_arrival < self.catalogue_wait)
 
     @guarded
     def _on_timer(self) -> None:
@@ -390,8 +365,10 @@ class AssociationNode(Node):
                 catalogue: dict[str, OrbitState], sites: dict[str, Site]) -> None:
         """Associate, re-acquire, initiate one batch and publish it (the batch thread)."""
         started = time.monotonic()
+        records = [r for r, _ in ready]
         try:
-            results = associate([r for r, _ in ready], sites, catalogue, self.config)
+            results = (associate(records, sites, catalogue, self.config) if catalogue
+                       else all_new(records))  # fmt: skip
         except (AssociationError, ValueError) as error:  # e.g. an epoch outside the EOP table
             self.counts.add("failures", 1)
             self.counts.add("failed_tracklets", len(ready))
@@ -402,24 +379,20 @@ class AssociationNode(Node):
             return
         self.counts.add("batches", 1)
         self.counts.put("last_batch_s", round(time.monotonic() - started, 3))
-        reacquired = self._reacquire([r for r, _ in ready], results, sites, catalogue)
+        reacquired = self._reacquire(records, results, sites, catalogue) if catalogue else {}
         gate = self.config.gate
         fresh = []
         for k, ((record, msg), result) in enumerate(zip(ready, results, strict=True)):
             result = reacquired.get(k, result)
             self.counts.add(result.decision.lower(), 1)
-            decision = self._message(msg, result, gate)
+            decision = first_decision(msg, result, gate)
             decision.maneuver_hypothesis = k in reacquired
             self.counts.add("reacquired", int(k in reacquired))
             self._send(self._associations, decision)
             if result.decision == Association.ASSIGNED:
-                msg.object_id = result.object_id
-                for obs in msg.observations:
-                    obs.object_id = result.object_id
-                self._send(self._tracklets, msg)
+                self._send(self._tracklets, relabelled(msg, result.object_id))
             elif result.decision == Association.NEW:
-                fresh.append(record)
-                self._pool_msgs[(record.site_id, record.tracklet_id)] = decision
+                fresh.append((record, msg, decision))
         self._initiate(fresh, sites)
         self._drain()
 
@@ -469,117 +442,24 @@ class AssociationNode(Node):
         self.counts.put("last_reacquisition_s", round(time.monotonic() - started, 3))
         return {k: a for k, a in found.items() if a.decision == Association.ASSIGNED}
 
-    def _initiate(self, fresh: list[TrackletRecord], sites: dict[str, Site]) -> None:
-        """Pool the NEW tracklets, link and promote, judge the expired CLUTTER (module doc)."""
+    def _initiate(self, fresh: list[tuple[TrackletRecord, Tracklet, Association]],
+                  sites: dict[str, Site]) -> None:  # fmt: skip
+        """Pool the NEW tracklets, link and promote; publish what it decided (module doc)."""
         started = time.monotonic()
-        try:
-            clutter = self._pool.add(fresh, sites)
-            with self._lock:
-                catalogue = dict(self._catalogue)
-            promoted = self._pool.initiate(sites, self.config, catalogue)
-        except ValueError as error:  # e.g. an epoch outside the EOP table
-            self.counts.add("initiation_failures", 1)
-            self.get_logger().error(f"track initiation failed (counted initiation_failures): "
-                                    f"{describe_exception(error)}")  # fmt: skip
-            clutter, promoted = [], []
-        clutter += self._pool.expire()
-        self.counts.put("last_initiation_s", round(time.monotonic() - started, 3))
-        for key, value in self._pool.counts.items():
-            self.counts.put(f"initiation_{key}", value)
-        for new in promoted:
-            self._promote(new)
-        for key in clutter:
-            first = self._pool_msgs.pop(key, None)
-            if first is not None:
-                self._send(self._associations, self._later(first, Association.CLUTTER, "",
-                                                       math.nan, 0, math.nan))  # fmt: skip
-
-    def _promote(self, new: Initiated) -> None:
-        """Publish a promoted object's decisions and estimate; catalogue it here at once.
-
-        A group matching an object this node initiated joins it (INITIATED with its id, no
-        new estimate); one matching an object of the estimators' catalogue stays NEW
-        (counted ``initiation_matched_catalogue_tracklets``; module docstring).
-        """
-        if new.matched:
-            self._join(new)
-            return
-        fit, config = new.fit, self.initiation
-        force = SimpleNamespace(eop_policy="raise", mu=self._pool.mu, area=config.area,
-                                mass=config.mass)  # what the message building reads
-        start = min((epoch_from_stamp(self._pool_msgs[key].tracklet_stamp)
-                     for key in new.tracklets), key=lambda e: e - fit.epoch)  # fmt: skip
-        estimate = estimate_message(new.object_id, start, fit.epoch, fit, force, config.cr,
-                                    config.area, config.mass)  # fmt: skip
-        estimate.status, estimate.converged = OrbitEstimate.STATUS_OK, True
-        estimate.initial_guess = "track initiation"
-        estimate.message = (f"initiated from {len(new.tracklets)} tracklets, chi2/dof "
-                            f"{new.chi2_per_dof:.3f}")
-        self._estimates.publish(estimate)
         with self._lock:
-            self._catalogue[new.object_id] = OrbitState(
-                fit.epoch, np.asarray(fit.cartesian, float),
-                np.asarray(fit.covariance_cartesian, float))
-        self._send_initiated(new, list(new.tracklets))
-        self.get_logger().info(f"new object {new.object_id} from {len(new.tracklets)} "
-                               f"tracklets, chi2/dof {new.chi2_per_dof:.3f}")
-        self._initiated_ids.add(new.object_id)
-
-    def _join(self, new: Initiated) -> None:
-        """Decide a group that matched a catalogued object (``_promote``)."""
-        keys = [key for key in new.tracklets if key in self._pool_msgs]
-        if new.object_id not in self._initiated_ids:
-            for key in keys:
-                del self._pool_msgs[key]
-            self.counts.add("initiation_matched_catalogue_tracklets", len(keys))
-            self.get_logger().info(f"{len(keys)} NEW tracklets are catalogued object "
-                                   f"{new.object_id}: not initiated, left NEW")  # fmt: skip
-            return
-        self._send_initiated(new, keys)
-        self.counts.add("initiation_joined_tracklets", len(keys))
-        self.get_logger().info(f"{len(keys)} NEW tracklets joined initiated object "
-                               f"{new.object_id}")  # fmt: skip
-
-    def _send_initiated(self, new: Initiated, keys: list[tuple[str, str]]) -> None:
-        """Send INITIATED for the pooled tracklets ``keys`` of ``new`` (statistic chi2/dof)."""
-        dof = 2 * new.fit.observations_used - 6
-        gate = float(chi2.ppf(self.initiation.gate_probability, dof)) / dof  # on chi2 / dof
-        for key in keys:
-            self._send(self._associations, self._later(self._pool_msgs.pop(key),
-                                                   Association.INITIATED, new.object_id,
-                                                   new.chi2_per_dof, dof, gate))  # fmt: skip
-
-    @staticmethod
-    def _later(first: Association, decision: str, object_id: str, statistic: float,
-               dof: int, gate: float) -> Association:  # fmt: skip
-        """Return the second ``Association`` of a NEW tracklet (INITIATED or CLUTTER).
-
-        INITIATED: ``statistic`` the confirming fit's chi-square per degree of freedom,
-        ``dof`` its degrees of freedom (2 N - 6), ``gate`` its gate divided by ``dof``;
-        CLUTTER: NaN, 0, NaN.
-        """
-        out = Association()
-        out.header = first.header
-        out.tracklet_id, out.site_id = first.tracklet_id, first.site_id
-        out.tracklet_stamp = first.tracklet_stamp
-        out.decision, out.object_id = decision, object_id
-        out.statistic, out.dof, out.gate = statistic, dof, gate
-        out.runner_up_id, out.runner_up_statistic = "", math.nan
-        return out
-
-    @staticmethod
-    def _message(msg: Tracklet, result, gate: float) -> Association:
-        out = Association()
-        out.header.stamp = stamp_from_epoch(result.epoch)
-        out.header.frame_id = msg.header.frame_id
-        out.tracklet_id, out.site_id = msg.tracklet_id, msg.site_id
-        out.tracklet_stamp = msg.header.stamp
-        out.decision, out.object_id = result.decision, result.object_id
-        out.statistic, out.dof, out.gate = result.statistic, DOF, gate
-        out.runner_up_id = result.runner_up_id
-        out.runner_up_statistic = result.runner_up_statistic
-        out.candidates = result.candidates
-        return out
+            catalogue = dict(self._catalogue)
+        out = self._initiation.step(fresh, sites, self.config, catalogue)
+        self.counts.put("last_initiation_s", round(time.monotonic() - started, 3))
+        for key, value in self._initiation.counts.items():
+            self.counts.put(key, value)
+        for estimate in out.estimates:
+            self._estimates.publish(estimate)
+        with self._lock:
+            self._catalogue.update(out.catalogued)
+        for decision in out.decisions:
+            self._send(self._associations, decision)
+        for msg in out.forwarded:
+            self._send(self._tracklets, msg)
 
     @guarded
     def destroy_node(self) -> None:
@@ -596,7 +476,8 @@ class AssociationNode(Node):
             values["batch_in_flight"] = in_flight
             values["batch_running_s"] = round(time.monotonic() - since, 1) if in_flight else 0.0
             values["held_for_unknown_site"] = len(self._held)
-            values["pool"] = len(self._pool)
+            values["pool"] = len(self._initiation)
+            values["waiting_for_catalogue"] = int(self._waiting_for_catalogue())
             values["catalogue_objects"] = len(self._catalogue)
             values["sites"] = len(self._sites)
         failed = values.get("failures", 0) > 0

@@ -383,12 +383,14 @@ def test_new_object_initiated_from_unlabelled_tracklets_and_stars_judged_clutter
 
 
 @pytest.mark.slow
-def test_a_mispredicted_catalogued_object_is_not_initiated_again(ros_context):
+def test_a_mispredicted_catalogued_objects_tracklets_are_matched_and_forwarded(ros_context):
     """CAT (twobody truth, no SRP) catalogued with C_r A/m 20 m^2/kg (catalogue forces
     twobody + SRP): 9e-5 m/s^2 of SRP that is not there moves its prediction by
     a t^2 / 2 = 5.8 km (30 arcsec) in 3 h, so its later tracklets go NEW and the pool
     confirms them; the catalogue match (C_r A/m searched up to 30 m^2/kg) finds CAT: no new
-    id, the tracklets stay NEW and are counted. UNCAT, 10 deg away, is still initiated."""
+    id; each of the group's tracklets gets a MATCHED decision (object CAT, dof 6, the match
+    gate) and is forwarded on ``tracklets`` relabelled CAT (counted ``matched``, a subset of
+    ``new``). UNCAT, 10 deg away, is still initiated."""
     epoch = GEO_EPOCH
     spec = _geo_spec
 
@@ -418,10 +420,21 @@ def test_a_mispredicted_catalogued_object_is_not_initiated_again(ros_context):
         assert {truth[a.tracklet_id] for a in initiated} == {"UNCAT"}
         assert len({a.object_id for a in initiated}) == 1
         assert graph.count("initiation_initiated") == 1
-        matched = graph.count("initiation_matched_catalogue_tracklets")
-        new_cat = [a for a in graph.associations if a.decision == Association.NEW
-                   and truth[a.tracklet_id] == "CAT"]  # fmt: skip
-        assert 3 <= matched <= len(new_cat)  # a promoted group has >= min_tracklets (3)
+        matched = [a for a in graph.associations if a.decision == Association.MATCHED]
+        graph.spin_until(lambda: graph.count("matched") == len(matched))
+        new_cat = {a.tracklet_id for a in graph.associations if a.decision == Association.NEW
+                   and truth[a.tracklet_id] == "CAT"}  # fmt: skip
+        # a promoted group has >= min_tracklets (3), all CAT's, each first decided NEW
+        assert 3 <= len(matched) and {a.tracklet_id for a in matched} <= new_cat
+        gate = chi2.ppf(0.999, 6)  # the match test's gate (initiation_gate_probability)
+        assert all((a.object_id, a.dof, a.gate) == ("CAT", 6, gate) for a in matched)
+        assert graph.count("new") >= len(new_cat)  # MATCHED ones stay counted NEW
+        assigned = graph.count("assigned")
+        graph.spin_until(lambda: len(graph.relabelled) == assigned + len(matched))
+        forwarded = {t.tracklet_id: t for t in graph.relabelled}
+        for a in matched:
+            t = forwarded[a.tracklet_id]
+            assert t.object_id == "CAT" and {o.object_id for o in t.observations} == {"CAT"}
     finally:
         graph.close()
 

@@ -151,7 +151,8 @@ def _check_run(out: Path, printed: str, estimators: list[str], sim: Simulation,
     received = ", ".join(f"{name} {forwarded}" for name in estimators)
     assert (f"observations: {total} to publish, {total} published, received by {received}; "
             f"association: {len(truth)} of {len(truth)} tracklets received, "
-            f"{len(assigned)} assigned ({forwarded} observations forwarded)" in printed), printed
+            f"{len(assigned)} assigned, 0 matched ({forwarded} observations forwarded)"
+            in printed), printed
     rejected = f" (unknown_site {len(raced)})" if raced else ""
     assert f"{len(raced)} rejected{rejected}, 0 failed, 0 pending" in printed, printed
     assert "none lost" in printed, printed

@@ -1,8 +1,8 @@
 """The end-to-end count of `geosync pipeline` with the association node in the graph.
 
 Each equation of :mod:`geosync_bringup.pipeline_accounting` is broken once and must make
-the run count as lost, naming it; the complete count, and tracklets held for want of any
-catalogue, must not.
+the run count as lost, naming it; the complete count (with tracklets forwarded as MATCHED),
+and tracklets held while the node waits for a catalogue, must not.
 """
 
 from __future__ import annotations
@@ -11,13 +11,21 @@ from types import SimpleNamespace
 
 from geosync_bringup.pipeline_accounting import Account, AssociationAccount
 
-#: 10 tracklets of 6 observations: 7 assigned, 1 new, 1 ambiguous, 1 rejected, plus 5 singles.
-NODE = {"received": "10", "assigned": "7", "new": "1", "ambiguous": "1",
+#: 10 tracklets of 6 observations: 6 assigned, 2 new (one of them later MATCHED and
+#: forwarded), 1 ambiguous, 1 rejected, plus 5 singles.
+NODE = {"received": "10", "assigned": "6", "new": "2", "matched": "1", "ambiguous": "1",
         "rejected_too_few_observations": "1", "failed_tracklets": "0", "pending": "0",
-        "catalogue_objects": "3", "last_batch_s": "0.25"}
-DECISIONS = [SimpleNamespace(decision=d) for d in ["ASSIGNED"] * 7 + ["NEW", "AMBIGUOUS"]]
+        "waiting_for_catalogue": "0", "catalogue_objects": "3", "last_batch_s": "0.25"}
+
+
+def _decision(decision: str, k: int) -> SimpleNamespace:
+    return SimpleNamespace(decision=decision, site_id="OGS", tracklet_id=f"OGS-{k}")
+
+
+DECISIONS = [_decision(d, k) for k, d in enumerate(["ASSIGNED"] * 6
+                                                   + ["NEW", "NEW", "AMBIGUOUS"])]
 #: A NEW tracklet's second decision is not a first decision (it is not counted again).
-LATER = [SimpleNamespace(decision="CLUTTER")]
+LATER = [_decision("MATCHED", 6), _decision("CLUTTER", 7)]
 
 
 def _account(node=None, forwarded=(7, 42), decisions=DECISIONS + LATER,
@@ -33,37 +41,48 @@ def test_the_complete_count_loses_nothing():
     account = _account()
     assert not account.lost, account.problems()
     assert account.describe().endswith(
-        "7 assigned (42 observations forwarded), 1 new, 1 ambiguous, 1 rejected "
+        "6 assigned, 1 matched (42 observations forwarded), 2 new, 1 ambiguous, 1 rejected "
         "(too_few_observations 1), 0 failed, 0 pending; 18 observations held or rejected; "
         "none lost")
 
 
-def test_tracklets_held_without_any_catalogue_are_not_lost():
-    node = {**NODE, "assigned": "0", "new": "0", "ambiguous": "0", "pending": "9",
-            "catalogue_objects": "0"}
-    account = _account(node, (0, 0), [], {"/shard0/estimator": 0, "/shard1/estimator": 0},
-                       {"/shard0/estimator": 5, "/shard1/estimator": 5})
+def test_a_repeated_first_decision_is_heard_once():
+    # the same tracklet's ASSIGNED heard twice counts once: one first decision is missing
+    repeated = [*DECISIONS[:-1], DECISIONS[0], *LATER]
+    assert any("8 of 9 decisions heard" in p for p in _account(decisions=repeated).problems())
+
+
+def test_tracklets_held_while_waiting_for_a_catalogue_are_not_lost():
+    node = {**NODE, "assigned": "0", "new": "0", "matched": "0", "ambiguous": "0",
+            "pending": "9", "waiting_for_catalogue": "1", "catalogue_objects": "0"}
+    held = dict(forwarded=(0, 0), decisions=[],
+                tracklets={"/shard0/estimator": 0, "/shard1/estimator": 0},
+                received={"/shard0/estimator": 5, "/shard1/estimator": 5})
+    account = _account(node, **held)
     assert not account.lost, account.problems()
-    # the same tracklets still pending while there is a catalogue: not decided, lost
-    assert _account({**node, "catalogue_objects": "3"}, (0, 0), [],
-                    {"/shard0/estimator": 0, "/shard1/estimator": 0},
-                    {"/shard0/estimator": 5, "/shard1/estimator": 5}).lost
+    # the same tracklets still pending once the node no longer waits (catalogue_wait over,
+    # or a catalogue came): not decided, lost
+    assert _account({**node, "waiting_for_catalogue": "0"}, **held).lost
 
 
 def test_each_broken_equation_is_a_loss():
     broken = {  # what is broken -> the problem named
         "received 9 of 10 tracklets": _account(
-            {**NODE, "received": "9", "new": "0"},
-            decisions=[d for d in DECISIONS if d.decision != "NEW"]),
+            {**NODE, "received": "9", "new": "1", "matched": "0"}, forwarded=(6, 36),
+            decisions=DECISIONS[:6] + DECISIONS[7:],
+            tracklets={"/shard0/estimator": 6, "/shard1/estimator": 6},
+            received={"/shard0/estimator": 41, "/shard1/estimator": 41}),
         "decisions (11) do not add up": _account(
-            {**NODE, "new": "2"}, decisions=[*DECISIONS, SimpleNamespace(decision="NEW")]),
+            {**NODE, "new": "3"}, decisions=[*DECISIONS, _decision("NEW", 10)]),
         # the supervisor missed one: its observations are missing from the expected too
-        "6 forwarded tracklets heard, 7 assigned": _account(forwarded=(6, 36)),
+        "6 forwarded tracklets heard, 7 assigned or matched": _account(forwarded=(6, 36)),
         "/shard1/estimator received 6 of 7 forwarded tracklets": _account(
             tracklets={"/shard0/estimator": 7, "/shard1/estimator": 6}),
         "/shard1/estimator received 41 of 47 observations": _account(
             received={"/shard0/estimator": 47, "/shard1/estimator": 41}),
         "8 of 9 decisions heard": _account(decisions=DECISIONS[1:] + LATER),
+        "3 tracklets still pending": _account({**NODE, "received": "13", "pending": "3"},
+                                              decisions=DECISIONS + LATER),
     }
     for problem, account in broken.items():
         assert any(problem in found for found in account.problems()), (problem,

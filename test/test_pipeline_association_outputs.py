@@ -5,11 +5,13 @@
   newest converged one, and an older file without the full state is refused;
 * ``associations.csv`` keeps each tracklet's last decision, mapped as the contract says;
 * ``maneuvers.csv`` from ``ManeuverEvent`` messages heard over DDS by the pipeline's
-  supervisor from a peer node (the estimator's maneuver publication is tested with it).
+  supervisor from a peer node (the estimator's maneuver publication is tested with it):
+  one row per burn, its highest revision.
 """
 
 from __future__ import annotations
 
+import copy
 import csv
 import math
 
@@ -86,9 +88,10 @@ def test_associations_keep_each_tracklets_last_decision(tmp_path):
     messages = [_decision("AMOS-1", Association.ASSIGNED, "GEO-1"),
                 _decision("AMOS-2", Association.NEW), _decision("AMOS-3", Association.NEW),
                 _decision("AMOS-4", Association.AMBIGUOUS, "GEO-2"),
-                _decision("AMOS-5", Association.NEW),
+                _decision("AMOS-5", Association.NEW), _decision("AMOS-6", Association.NEW),
                 _decision("AMOS-2", Association.INITIATED, "NEW-1"),
-                _decision("AMOS-3", Association.CLUTTER)]
+                _decision("AMOS-3", Association.CLUTTER),
+                _decision("AMOS-6", Association.MATCHED, "GEO-2")]
     path = write_associations(tmp_path / "associations.csv", messages)
     with path.open(encoding="utf-8") as handle:
         reader = csv.DictReader(handle)
@@ -96,7 +99,7 @@ def test_associations_keep_each_tracklets_last_decision(tmp_path):
         rows = {row["tracklet_id"]: (row["decision"], row["object_id"]) for row in reader}
     assert rows == {"AMOS-1": ("assigned", "GEO-1"), "AMOS-2": ("new", "NEW-1"),
                     "AMOS-3": ("clutter", ""), "AMOS-4": ("ambiguous", "GEO-2"),
-                    "AMOS-5": ("new", "")}
+                    "AMOS-5": ("new", ""), "AMOS-6": ("assigned", "GEO-2")}
     with pytest.raises(ValueError, match="unknown decision"):
         write_associations(tmp_path / "bad.csv", [_decision("AMOS-9", "MAYBE")])
 
@@ -116,11 +119,19 @@ def test_maneuver_events_heard_over_dds_are_written(tmp_path, ros_context):
             event.header.stamp = stamp
         else:
             setattr(event, name, stamp)
+    # The burn refined once (revision 1 replaces 0; a revision 0 heard late does not), and a
+    # second burn of another object at detection: two rows.
+    refined = copy.deepcopy(event)
+    refined.revision, refined.dv_ric = 1, [0.001, 0.049, -0.002]
+    other = copy.deepcopy(event)
+    other.object_id = "GEO-2"
     peer = rclpy.create_node("maneuver_peer", context=ros_context)
     supervisor = Supervisor(ros_context, [""])
     try:
-        peer.create_publisher(ManeuverEvent, MANEUVERS_TOPIC, LATCHED_QOS).publish(event)
-        assert supervisor.spin_until(lambda: len(supervisor.maneuvers) == 1, 30.0)
+        publisher = peer.create_publisher(ManeuverEvent, MANEUVERS_TOPIC, LATCHED_QOS)
+        for msg in (event, refined, other, event):
+            publisher.publish(msg)
+        assert supervisor.spin_until(lambda: len(supervisor.maneuvers) == 4, 30.0)
         path = write_maneuvers(tmp_path / "maneuvers.csv", supervisor.maneuvers)
     finally:
         supervisor.close()
@@ -128,7 +139,8 @@ def test_maneuver_events_heard_over_dds_are_written(tmp_path, ros_context):
     with path.open(encoding="utf-8") as handle:
         reader = csv.DictReader(handle)
         assert reader.fieldnames == MANEUVER_COLUMNS
-        (row,) = list(reader)
+        row, second = list(reader)
+    assert (second["object_id"], second["revision"]) == ("GEO-2", "0")
 
     def utc(hours: float) -> str:
         return (EPOCH + 3600.0 * hours).utc_iso(6)
@@ -137,8 +149,9 @@ def test_maneuver_events_heard_over_dds_are_written(tmp_path, ros_context):
         "object_id": "GEO-1", "last_pre_burn_utc": utc(14.0), "first_post_burn_utc": utc(38.0),
         "burn_epoch_utc": utc(26.0), "burn_epoch_sigma_s": "1800.0",
         "burn_epoch_min_utc": utc(22.0), "burn_epoch_max_utc": utc(30.0),
-        "dv_r_mps": "0.001", "dv_i_mps": "0.05", "dv_c_mps": "-0.002",
+        "dv_r_mps": "0.001", "dv_i_mps": "0.049", "dv_c_mps": "-0.002",
         # the sigmas are the square roots of the covariance diagonal (the same float op)
         "sigma_dv_r_mps": repr(math.sqrt(4e-6)), "sigma_dv_i_mps": repr(math.sqrt(9e-6)),
         "sigma_dv_c_mps": repr(math.sqrt(2.5e-5)), "residual_chi2": "812.5",
-        "residual_gate": "95.25", "element_group": "EAST_WEST", "detected_utc": utc(48.0)}
+        "residual_gate": "95.25", "element_group": "EAST_WEST", "detected_utc": utc(48.0),
+        "revision": "1"}

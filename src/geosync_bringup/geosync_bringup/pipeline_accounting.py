@@ -2,21 +2,25 @@
 
 Without association every estimator must receive exactly the observations the source had to
 publish (:class:`Account`). With association (:class:`AssociationAccount`) the source's
-tracklets go to the association node, which forwards the assigned ones, relabelled, to the
-estimators, so:
+tracklets go to the association node, which forwards the assigned ones, and later the NEW
+ones that track initiation MATCHED to a catalogued object, relabelled, to the estimators, so:
 
 * tracklets: the association node received every tracklet the source published on
-  ``detections``, and its decisions partition them — ``received = assigned + new +
-  ambiguous + rejected (all reasons) + failed_tracklets + pending``; ``pending`` left at the
-  end only while it has no catalogue at all (held, waiting for one);
-* forwarding: every estimator received exactly the ``assigned`` tracklets
+  ``detections``, and its first decisions partition them — ``received = assigned + new +
+  ambiguous + rejected (all reasons) + failed_tracklets + pending`` (``matched`` is a
+  subset of ``new``); ``pending`` left at the end only while the node still waits for a
+  catalogue (``waiting_for_catalogue``: none yet and its ``catalogue_wait`` not over; held,
+  not lost);
+* forwarding: every estimator received exactly the ``assigned + matched`` tracklets
   (``tracklets_received``), and the supervisor heard the same number on ``tracklets``;
 * observations: every estimator received the source's single observations plus the
   observations inside the forwarded tracklets (counted by the supervisor on ``tracklets``);
-  the rest of the source's observations are the held (new, ambiguous, pending) and
-  rejected tracklets';
-* decisions: the supervisor heard one ``Association`` per decided tracklet (``assigned +
-  new + ambiguous``), so ``associations.csv`` is complete.
+  the rest of the source's observations are the held (new but not matched, ambiguous,
+  pending) and rejected tracklets';
+* decisions: the supervisor heard a first decision (ASSIGNED, NEW or AMBIGUOUS; only the
+  first per ``(site_id, tracklet_id)`` counts) of every decided tracklet (``assigned + new +
+  ambiguous``), so ``associations.csv`` is complete (later INITIATED, MATCHED or CLUTTER
+  decisions replace a NEW one there).
 
 Any failed equation is a loss (exit 3).
 """
@@ -54,7 +58,7 @@ class AssociationAccount:
     counts: dict[str, int]  #: the association node's integer diagnostics
     forwarded: int  #: relabelled tracklets the supervisor heard on ``tracklets``
     forwarded_observations: int  #: the observations inside them
-    decisions_heard: int  #: first decisions (ASSIGNED/NEW/AMBIGUOUS) the supervisor heard
+    decisions_heard: int  #: tracklets whose first decision the supervisor heard
     tracklets_received: dict[str, int]  #: tracklets each estimator received, by name
 
     @classmethod
@@ -64,9 +68,10 @@ class AssociationAccount:
         """Build from the association node's diagnostics and what the supervisor heard.
 
         ``forwarded`` = (tracklets, observations) heard on ``tracklets``; ``decisions`` the
-        ``Association`` messages heard.
+        ``Association`` messages heard (a tracklet's first decision counted once).
         """
-        first = sum(msg.decision in FIRST_DECISIONS for msg in decisions)
+        first = len({(msg.site_id, msg.tracklet_id) for msg in decisions
+                     if msg.decision in FIRST_DECISIONS})  # fmt: skip
         return cls(detections, singles, _integers(association), *forwarded, first,
                    tracklets_received)
 
@@ -86,13 +91,15 @@ class AssociationAccount:
         if decided != c.get("received", 0):
             found.append(f"its decisions ({decided}) do not add up to the tracklets it "
                          f"received ({c.get('received', 0)})")
-        if c.get("pending", 0) and c.get("catalogue_objects", 0):
-            found.append(f"{c['pending']} tracklets still pending with a catalogue")
-        assigned = c.get("assigned", 0)
-        if self.forwarded != assigned:
-            found.append(f"{self.forwarded} forwarded tracklets heard, {assigned} assigned")
-        found += [f"{name or '/estimator'} received {n} of {assigned} forwarded tracklets"
-                  for name, n in sorted(self.tracklets_received.items()) if n != assigned]
+        if c.get("pending", 0) and not c.get("waiting_for_catalogue", 0):
+            found.append(f"{c['pending']} tracklets still pending (not waiting for a "
+                         "catalogue)")
+        forwarded = c.get("assigned", 0) + c.get("matched", 0)
+        if self.forwarded != forwarded:
+            found.append(f"{self.forwarded} forwarded tracklets heard, {forwarded} assigned "
+                         "or matched")
+        found += [f"{name or '/estimator'} received {n} of {forwarded} forwarded tracklets"
+                  for name, n in sorted(self.tracklets_received.items()) if n != forwarded]
         expected = self.singles + self.forwarded_observations
         found += [f"{name or '/estimator'} received {n} of {expected} observations"
                   for name, n in sorted(received.items()) if n != expected]
@@ -108,9 +115,10 @@ class AssociationAccount:
         reasons = ", ".join(f"{key.removeprefix('rejected_')} {n}"
                             for key, n in sorted(c.items()) if key.startswith("rejected_") and n)
         return (f"association: {c.get('received', 0)} of {self.detections} tracklets "
-                f"received, {c.get('assigned', 0)} assigned ({self.forwarded_observations} "
-                f"observations forwarded), {c.get('new', 0)} new, {c.get('ambiguous', 0)} "
-                f"ambiguous, {self.rejected} rejected{f' ({reasons})' if reasons else ''}, "
+                f"received, {c.get('assigned', 0)} assigned, {c.get('matched', 0)} matched "
+                f"({self.forwarded_observations} observations forwarded), {c.get('new', 0)} "
+                f"new, {c.get('ambiguous', 0)} ambiguous, {self.rejected} rejected"
+                f"{f' ({reasons})' if reasons else ''}, "
                 f"{c.get('failed_tracklets', 0)} failed, {c.get('pending', 0)} pending; "
                 f"{held} observations held or rejected")
 

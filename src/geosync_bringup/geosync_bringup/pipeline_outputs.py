@@ -17,12 +17,18 @@ object's newest converged (status OK) estimate from it and rebuilds the ``OrbitE
 consumer of a catalogue entry — the association node, the estimator's prior, the
 propagator — reads the Cartesian state and covariance).
 
-``maneuvers.csv`` — one row per ``ManeuverEvent`` received (:data:`MANEUVER_COLUMNS`, ISO
-UTC with 'Z', SI units; the Δv sigmas are the square roots of the covariance diagonal).
+``maneuvers.csv`` — one row per burn (:data:`MANEUVER_COLUMNS`, ISO UTC with 'Z', SI units;
+the Δv sigmas are the square roots of the covariance diagonal): of the ``ManeuverEvent``
+messages received for one ``(object_id, last_pre_burn_stamp, first_post_burn_stamp)``, the
+one with the highest ``revision`` (a refinement replaces the estimate at detection,
+revision 0; :func:`latest_maneuvers`), in the order the burns were first heard; the
+``revision`` column is last.
 
 ``associations.csv`` — one row per ``(site_id, tracklet_id)`` with its last decision
-(:data:`ASSOCIATION_COLUMNS`): ``assigned``, ``ambiguous``, ``new`` (undecided at the end,
-object_id "", or INITIATED into a new object, object_id = its id) or ``clutter``.
+(:data:`ASSOCIATION_COLUMNS`): ``assigned`` (ASSIGNED, or NEW then MATCHED by track
+initiation to a catalogued object and forwarded to it; object_id = that object),
+``ambiguous``, ``new`` (undecided at the end, object_id "", or INITIATED into a new object,
+object_id = its id) or ``clutter``.
 """
 
 from __future__ import annotations
@@ -49,12 +55,12 @@ MANEUVER_COLUMNS = ["object_id", "last_pre_burn_utc", "first_post_burn_utc",
                     "burn_epoch_utc", "burn_epoch_sigma_s", "burn_epoch_min_utc",
                     "burn_epoch_max_utc", "dv_r_mps", "dv_i_mps", "dv_c_mps",
                     "sigma_dv_r_mps", "sigma_dv_i_mps", "sigma_dv_c_mps", "residual_chi2",
-                    "residual_gate", "element_group", "detected_utc"]
+                    "residual_gate", "element_group", "detected_utc", "revision"]
 ASSOCIATION_COLUMNS = ["tracklet_id", "site_id", "tracklet_utc", "decision", "object_id",
                        "statistic", "dof", "gate", "runner_up_id", "runner_up_statistic"]
 #: Association.decision -> the associations.csv decision (common contract of issue 12).
 DECISIONS = {"ASSIGNED": "assigned", "AMBIGUOUS": "ambiguous", "NEW": "new",
-             "INITIATED": "new", "CLUTTER": "clutter"}
+             "INITIATED": "new", "CLUTTER": "clutter", "MATCHED": "assigned"}
 
 
 #: ``OrbitEstimate.message`` of a catalogue entry (:func:`is_catalogue_entry`).
@@ -70,6 +76,11 @@ def _utc(stamp: Any) -> str:
     from geosync_propagator.conversions import epoch_from_stamp
 
     return epoch_from_stamp(stamp).utc_iso(6)
+
+
+def _stamp_ns(stamp: Any) -> int:
+    """UTC POSIX nanoseconds of a ``builtin_interfaces/Time``."""
+    return stamp.sec * NANOSECONDS + stamp.nanosec
 
 
 def _sigma(variance: float) -> float:
@@ -100,7 +111,7 @@ def estimate_row(msg: Any) -> list[object]:
             msg.observations_used, msg.observations_rejected, msg.iterations,
             msg.residual_rms / ARCSEC, c.position.x, c.position.y, c.position.z,
             c.velocity.x, c.velocity.y, c.velocity.z, *sigmas, msg.message,
-            msg.method, stamp.sec * NANOSECONDS + stamp.nanosec, msg.apriori_weighted,
+            msg.method, _stamp_ns(stamp), msg.apriori_weighted,
             msg.initial_guess, msg.srp_cr_area_to_mass, msg.characterisation,
             msg.maneuvers_detected, " ".join(repr(float(v)) for v in cov)]
 
@@ -184,19 +195,34 @@ def maneuver_row(msg: Any) -> list[object]:
             _utc(msg.burn_epoch), msg.burn_epoch_sigma, _utc(msg.burn_epoch_min),
             _utc(msg.burn_epoch_max), *(float(v) for v in msg.dv_ric),
             *(_sigma(v) for v in variances), msg.residual_chi2, msg.residual_gate,
-            msg.element_group, _utc(msg.header.stamp)]
+            msg.element_group, _utc(msg.header.stamp), msg.revision]
+
+
+def latest_maneuvers(events: Iterable[Any]) -> list[Any]:
+    """Return each burn's ``ManeuverEvent`` of the highest revision, first-heard order.
+
+    A burn is ``(object_id, last_pre_burn_stamp, first_post_burn_stamp)``; of equal
+    revisions (one heard twice) the later heard wins.
+    """
+    latest: dict[tuple[str, int, int], Any] = {}
+    for msg in events:
+        key = (msg.object_id, _stamp_ns(msg.last_pre_burn_stamp),
+               _stamp_ns(msg.first_post_burn_stamp))  # fmt: skip
+        if key not in latest or latest[key].revision <= msg.revision:
+            latest[key] = msg
+    return list(latest.values())
 
 
 def write_maneuvers(path: Path, events: Iterable[Any]) -> Path:
-    """Write one row per ``ManeuverEvent`` to ``path`` (header only if none)."""
-    return _write(path, MANEUVER_COLUMNS, (maneuver_row(e) for e in events))
+    """Write one row per burn (:func:`latest_maneuvers`) to ``path`` (header only if none)."""
+    return _write(path, MANEUVER_COLUMNS, (maneuver_row(e) for e in latest_maneuvers(events)))
 
 
 # ---- associations.csv ----------------------------------------------------------------------
 def last_decisions(messages: Iterable[Any]) -> dict[tuple[str, str], Any]:
     """Return the last ``Association`` per ``(site_id, tracklet_id)``, first-heard order.
 
-    A later INITIATED or CLUTTER decision replaces the NEW one; a repeated first decision
+    A later INITIATED, MATCHED or CLUTTER decision replaces the NEW one; a repeated first decision
     (there should be none) replaces the earlier one too.
     """
     last: dict[tuple[str, str], Any] = {}

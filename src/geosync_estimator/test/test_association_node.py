@@ -32,7 +32,7 @@ from geosync_estimator.association_node import (
     AssociationNode,
 )
 from geosync_msgs.msg import AngularObservation, Association, OrbitEstimate, SensorSite, Tracklet
-from geosync_propagator.conversions import stamp_from_epoch
+from geosync_propagator.conversions import SRP_PRODUCT_FLOOR, stamp_from_epoch
 from geosync_propagator.core.catalogue_prediction import CatalogueConfig, predict_catalogue
 from geosync_propagator.core.constants import GM_EGM96
 from geosync_propagator.core.elements import convert
@@ -264,7 +264,9 @@ def test_association_node_assigns_relabels_and_counts(ros_context):
         graph.spin_until(lambda: graph.count("received") == len(sent)
                          and graph.count("no_catalogue") == waiting)  # fmt: skip
         time.sleep(1.5)  # longer than idle_flush: nothing may be decided without a catalogue
-        graph.spin_until(lambda: graph.count("pending") == waiting)
+        # (catalogue_wait, 30 s by default from the first tracklet, is not over)
+        graph.spin_until(lambda: graph.count("pending") == waiting
+                         and graph.count("waiting_for_catalogue") == 1)  # fmt: skip
         assert graph.associations == [] and graph.relabelled == []
         for o, state in zip(OBJECTS, states, strict=True):
             graph.estimates.publish(_estimate(o.id, state))
@@ -297,9 +299,71 @@ def test_association_node_assigns_relabels_and_counts(ros_context):
             "estimates_not_converged": 1,
             "catalogue_objects": len(OBJECTS),
             "pending": 0,
+            "waiting_for_catalogue": 0,
             "batches": 1,
         }
         assert {k: graph.count(k) for k in expected} == expected
+    finally:
+        graph.close()
+
+
+def test_a_fitted_srp_product_below_zero_is_used_within_3_sigma_else_refused(ros_context):
+    """conversions.srp_product, as the node applies it: -0.01 +- 0.01 m^2/kg (1 sigma below
+    zero) is catalogued (predicted without SRP); -0.05 +- 0.01 (5 sigma) and NaN are refused,
+    counted estimates_rejected and estimates_rejected_srp."""
+    graph = _Peer(ros_context)
+    try:
+        states = _states()
+        for name, value, sigma in (("WITHIN", -0.01, 0.01), ("BELOW", -0.05, 0.01),
+                                   ("NAN", math.nan, 0.01)):
+            estimate = _estimate(name, states[0])
+            estimate.srp_cr_area_to_mass = value
+            estimate.srp_cr_area_to_mass_sigma = sigma
+            graph.estimates.publish(estimate)
+        graph.spin_until(lambda: graph.count("estimates_rejected") == 2
+                         and graph.count("catalogue_objects") == 1)  # fmt: skip
+        assert graph.count("estimates_rejected_srp") == 2
+        assert graph.node._catalogue["WITHIN"].cr_area_to_mass == SRP_PRODUCT_FLOOR
+    finally:
+        graph.close()
+
+
+@pytest.mark.slow
+def test_a_survey_from_an_empty_catalogue_initiates_its_objects(ros_context):
+    """No catalogue at all: the tracklets of one 4-h night of a near-stationary object from
+    OGS and SAAO wait catalogue_wait (3 s of wall time from the first), then go NEW (no
+    candidate: NaN d^2) into initiation, and the object is initiated: INITIATED decisions of
+    one new id and its latched estimate; the tracklets decided after the promotion are
+    ASSIGNED to it."""
+    sim = simulate(Scenario(sites=(NETWORK_SITES[0], NETWORK_SITES[3]),
+                            objects=(_geo_spec("UNCAT", 0.0),),
+                            schedule=replace(survey_schedule(GEO_EPOCH, 1),
+                                             night_length_h=4.0),
+                            detections=DetectionsSpec(labelled=False)))  # fmt: skip
+    graph = _Peer(ros_context, extra=(Parameter("catalogue_wait", value=3.0),))
+    try:
+        for site in sim.sites:
+            graph.sites.publish(site_to_msg(site))
+        graph.spin_until(lambda: len(graph.node._sites) == 2)
+        for t in sim.tracklets:
+            graph.detections.publish(tracklet_to_msg(t))
+        graph.spin_until(lambda: graph.count("waiting_for_catalogue") == 1)
+        ours = {t.tracklet_id for t in sim.tracklets}
+        graph.spin_until(lambda: graph.published and graph.count("pending") == 0
+                         and ours <= {a.tracklet_id for a in graph.associations})
+        assert graph.count("waiting_for_catalogue") == 0
+        assert graph.count("no_catalogue") >= 1 and graph.count("initiation_initiated") == 1
+        initiated = [a for a in graph.associations if a.decision == Association.INITIATED]
+        (new_id,) = {a.object_id for a in initiated}
+        assert len(initiated) >= 3  # min_tracklets
+        assert [e.object_id for e in graph.published] == [new_id]
+        first = {a.tracklet_id: a for a in graph.associations
+                 if a.decision in (Association.NEW, Association.ASSIGNED)}  # fmt: skip
+        assert set(first) == ours
+        assert all(a.object_id == new_id for a in first.values()
+                   if a.decision == Association.ASSIGNED)  # fmt: skip
+        assert all(math.isnan(a.statistic) and a.candidates == 0 for a in first.values()
+                   if a.tracklet_id in {i.tracklet_id for i in initiated})  # fmt: skip
     finally:
         graph.close()
 

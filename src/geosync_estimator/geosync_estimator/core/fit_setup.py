@@ -53,13 +53,22 @@ MIN_SPAN_S = 60.0  # s, observations closer together than this are "one instant"
 
 
 class EstimationError(ValueError):
-    """Bad estimator input; ``value`` is the offending value, ``status`` a status code."""
+    """Bad estimator input; ``value`` is the offending value, ``status`` a status code.
+
+    ``reason`` is the message without the value. Pickles with its type and attributes (a
+    worker process sends it back as it is).
+    """
 
     status = STATUS_INSUFFICIENT_DATA
 
     def __init__(self, message: str, value: object) -> None:
         super().__init__(f"{message}: {value!r}")
+        self.reason = message
         self.value = value
+
+    def __reduce__(self) -> tuple[type, tuple[str, object], dict]:
+        """Rebuild from the constructor's arguments (``Exception`` would pass the text)."""
+        return type(self), (self.reason, self.value), self.__dict__
 
 
 class InsufficientDataError(EstimationError):

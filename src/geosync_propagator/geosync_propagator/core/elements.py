@@ -59,12 +59,16 @@ Hub = tuple[float, float, float, float, float, float]  # (s, a, ex, ey, q1, q2)
 class ElementError(ValueError):
     """A state outside the domain of an element set.
 
+    Pickles with its type and attributes (a worker process sends it back as it is).
+
     Attributes
     ----------
     name : str
         The offending quantity (e.g. ``"e"``, ``"i"``).
     value : float
         Its value (SI units, radians).
+    reason : str
+        Why it is outside the domain.
 
     """
 
@@ -72,6 +76,11 @@ class ElementError(ValueError):
         super().__init__(f"{name} = {value!r}: {reason}")
         self.name = name
         self.value = value
+        self.reason = reason
+
+    def __reduce__(self) -> tuple[type, tuple[str, float, str], dict]:
+        """Rebuild from the constructor's arguments (``Exception`` would pass the text)."""
+        return type(self), (self.name, self.value, self.reason), self.__dict__
 
 
 class UnboundOrbitError(ElementError):

@@ -45,10 +45,11 @@ sys.modules[_spec.name] = bench  # its dataclasses look their module up
 _spec.loader.exec_module(bench)
 
 
-def _object(object_id: str, longitude: float, drift: float, e: float, inc: float) -> ObjectSpec:
+def _object(object_id: str, longitude: float, drift: float, e: float, inc: float,
+            **srp: float) -> ObjectSpec:  # fmt: skip
     return ObjectSpec(id=object_id, epoch=EPOCH, a_m=semimajor_axis(drift, True), e=e,
                       i_deg=inc, raan_deg=0.0, argp_deg=0.0,
-                      mean_anomaly_deg=(longitude + GMST) % 360.0)  # fmt: skip
+                      mean_anomaly_deg=(longitude + GMST) % 360.0, **srp)  # fmt: skip
 
 
 @pytest.fixture(scope="module")
@@ -56,6 +57,15 @@ def sim():
     objects = (_object("STAT", 0.0, 0.0, 3e-4, 0.1), _object("DRIFT", 5.0, 2.0, 0.01, 3.0))
     return simulate(Scenario(sites=SPECS, objects=objects, schedule=survey_schedule(EPOCH, 2),
                              detections=DetectionsSpec(labelled=False, false_per_hour=3.0)))
+
+
+@pytest.fixture(scope="module")
+def high_area_to_mass():
+    """A near-stationary object with C_r A/m = 1.58 x 2.46 / 1.23 = 3.2 m^2/kg (the weeks-long
+    benchmark's GEO-D-0026), 60 times the pool's default SRP product (0.052 m^2/kg)."""
+    spec = _object("HAMR", 0.0, 0.0, 3e-4, 0.1, area_m2=2.46, mass_kg=1.23, cr=1.58)
+    return simulate(Scenario(sites=SPECS, objects=(spec,), schedule=survey_schedule(EPOCH, 2),
+                             detections=DetectionsSpec(labelled=False, false_per_hour=0.0)))
 
 
 def _assert_within_covariance(sim, obj, new) -> None:
@@ -177,3 +187,24 @@ def test_a_flood_beyond_capacity_drops_the_oldest_as_clutter_and_counts_them(sim
                     )[: len(stars) - 5]  # fmt: skip
     assert set(dropped) == {(t.site_id, t.tracklet_id) for t in oldest}
     assert pool.counts["dropped"] == pool.counts["clutter"] == len(stars) - 5
+
+
+@pytest.mark.slow
+def test_two_nights_in_one_call_are_one_object_even_when_the_first_fit_mispredicts(
+        high_area_to_mass):  # fmt: skip
+    """Both nights pooled before one ``initiate`` call (the association node's first batch
+    after a fast replay). The first night's fit, with the default SRP, is off by tens of km
+    a day later (0.5 x 4.56e-6 m/s^2 x 3.2 x (86400 s)^2 = 54 km at most, against sigmas of
+    ~0.1-1 km), so it absorbs none of the second night; the second night's confirmed group
+    then matches it (C_r A/m profile up to 30 m^2/kg) and joins it: one object, not two."""
+    sim = high_area_to_mass
+    pool = TrackletPool()
+    pool.add(sim.tracklets, SITES)
+    promoted = pool.initiate(SITES)
+    assert pool.counts["merged"] >= 1  # the case under test happened: a group joined
+    assert len(promoted) == 1 == pool.counts["initiated"] and not promoted[0].matched
+    (new,) = promoted
+    assert {sim.detection_truth[tracklet_id] for _site, tracklet_id in new.tracklets} == {"HAMR"}
+    mids = {(t.site_id, t.tracklet_id): t.observations[0].stamp_ns for t in sim.tracklets}
+    linked = sorted(mids[key] for key in new.tracklets)
+    assert linked[-1] - linked[0] >= DAY_NS // 2  # both nights (night_s = 12 h apart)

@@ -8,21 +8,9 @@ Admissibility
     angles and rates (``angles_only_iod.admissible_hypotheses``: ``|a/A - 1| <=
     max_delta_a``, ``e <= max_eccentricity``). A star (the simulator's clutter, fixed in
     RA/Dec) has none. An inadmissible tracklet waits for the horizon and becomes CLUTTER.
-Chains (same site, cheap)
-    Tracklets of one site whose mid times are at most ``chain_gap_s`` apart are chained when
-    the later one's angles lie within the earlier one's straight-line extrapolation: per
-    angle, ``|y_j - (y_i + b_i dt)| <= k sqrt(var) + ANGULAR_ACCELERATION_MAX dt^2 / 2``
-    (``core.association``'s bound on the apparent acceleration of a GEO-like object,
-    ``var`` the variance of the difference from both attributables, ``k`` the normal
-    quantile of ``link_probability`` two-sided). Each tracklet keeps its best successor
-    (smallest normalised miss) and is the successor of at most one.
-Groups (across sites and nights, cheap pre-gate)
-    Two chains from different sites or nights are tried together only if their pseudo
-    sub-satellite points (the line of sight cut at the geosynchronous radius ``A``,
-    longitude in the Earth-fixed frame) agree within what a near-GEO orbit can do between
-    them: ``|d lambda| <= max_drift |dt| + 4.3 max_e + max_i^2 / 2`` (drift, the 2e sin M
-    equation of centre at both ends, the parallax of a range off by ``e A`` (<= 0.15 e),
-    the inclination's (i^2/4) sin 2u at both ends) and ``|d phi| <= 2 max_i + 0.15 max_e``.
+Chains and groups (cheap; ``core.tracklet_chains``)
+    Same-site chains of tracklets whose straight-line extrapolations agree, and a pair
+    pre-gate on their pseudo sub-satellite points across sites and nights.
     A pair with fewer than ``min_tracklets`` tracklets is completed by a third chain gated
     against both.
 Initial orbit and confirmation
@@ -41,7 +29,12 @@ Not a duplicate
     Mahalanobis distance at the fit's epoch, widened for an unmodelled C_r A/m up to
     ``match_area_to_mass_max`` and a burn of ``match_sigma_v``). A match is returned with
     ``matched`` True and the catalogued object's id (no new id), counted
-    ``matched_catalogue``, not ``initiated``.
+    ``matched_catalogue``, not ``initiated``. The objects promoted earlier in the same call
+    are tested too: one call may see several nights of one object (a long batch), and the
+    first night's fit, with the default SRP, may mispredict a high area-to-mass object's
+    next night so much that ``_absorb`` leaves it (d^2 of hundreds), while the match's
+    C_r A/m profile takes it. A group matching such an object joins it (its tracklets are
+    added to that object's ``tracklets``; counted ``merged``): one object, never two.
 Clutter and bounds
     A tracklet not linked ``horizon_s`` (data time: the newest observation seen) after its
     mid time is judged CLUTTER. The pool holds at most ``capacity`` tracklets; beyond, the
@@ -60,7 +53,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.stats import chi2, norm
+from scipy.stats import chi2
 
 from geosync_propagator.core.constants import A_GEO, NANOSECONDS_PER_SECOND, TWO_PI
 from geosync_propagator.core.forces import (
@@ -83,7 +76,6 @@ from .angles_only_iod import (
     gcrf_attributable,
 )
 from .association import (
-    ANGULAR_ACCELERATION_MAX,
     ASSIGNED,
     AssociationConfig,
     AssociationError,
@@ -102,6 +94,7 @@ from .initiation_matching import AREA_TO_MASS_MAX, match_catalogue
 from .iod import circular_geo_iod
 from .measurements import MeasurementModel, Observations
 from .reacquisition import DEFAULT_SIGMA_V
+from .tracklet_chains import Key, PoolEntry, chains, compatibility
 
 __all__ = ["Initiated", "InitiationConfig", "TrackletPool", "observations_of"]
 
@@ -206,22 +199,11 @@ class Initiated:
     """
 
     object_id: str
-    tracklets: list[tuple[str, str]]
+    tracklets: list[Key]
     fit: FitResult
     chi2_per_dof: float
     iod: str
     matched: bool = False
-
-
-@dataclass
-class _Entry:
-    record: TrackletRecord
-    mid_ns: int
-    values: F64  # attributable (4,)
-    covariance: F64  # (4, 4)
-    admissible: bool
-    longitude: float  # rad, pseudo sub-satellite point (module docstring)
-    latitude: float
 
 
 def observations_of(tracklets: Sequence[TrackletRecord],
@@ -233,6 +215,12 @@ def observations_of(tracklets: Sequence[TrackletRecord],
                               angles[:, 0], angles[:, 1], angles[:, 2], angles[:, 3],
                               [sites[o.site_id] for o in obs], [o.angle_type for o in obs],
                               [o.frame for o in obs], [o.effective_reduction for o in obs])
+
+
+def _orbit(fit: FitResult) -> OrbitState:
+    """Return the orbit (GCRF state, covariance at its epoch) of a confirming fit."""
+    return OrbitState(fit.epoch, np.asarray(fit.cartesian, float),
+                      np.asarray(fit.covariance_cartesian, float))  # fmt: skip
 
 
 def _iod_sample(records: Sequence[TrackletRecord]) -> list[int]:
@@ -261,18 +249,19 @@ class TrackletPool:
         self.config = config or InitiationConfig()
         self.mu = mu
         self.eop_policy = eop_policy
-        self._entries: dict[tuple[str, str], _Entry] = {}
-        self._tried: set[frozenset[tuple[str, str]]] = set()
+        self._entries: dict[Key, PoolEntry] = {}
+        self._tried: set[frozenset[Key]] = set()
         self._newest_ns = -(2**62)
         self.counts = {"linked": 0, "initiated": 0, "clutter": 0, "iod_failures": 0,
                        "fit_rejected": 0, "dropped": 0, "iod_circular": 0,
-                       "iod_admissible_region": 0, "matched_catalogue": 0}  # fmt: skip
+                       "iod_admissible_region": 0, "matched_catalogue": 0,
+                       "merged": 0}  # fmt: skip
 
     def __len__(self) -> int:
         return len(self._entries)
 
     def add(self, tracklets: Sequence[TrackletRecord], sites: Mapping[str, Site]
-            ) -> list[tuple[str, str]]:  # fmt: skip
+            ) -> list[Key]:  # fmt: skip
         """Add valid NEW tracklets; return the (site, id) judged CLUTTER to keep ``capacity``."""
         if not tracklets:
             return []
@@ -283,7 +272,7 @@ class TrackletPool:
         for k, t in enumerate(tracklets):
             mid_ns = round(float(np.mean([o.stamp_ns for o in t.observations])))
             admissible, lon, lat = self._geometry(model, range(starts[k], starts[k + 1]))
-            self._entries[(t.site_id, t.tracklet_id)] = _Entry(
+            self._entries[(t.site_id, t.tracklet_id)] = PoolEntry(
                 t, mid_ns, att.values[k], att.covariance[k], admissible, lon, lat)
             self._newest_ns = max(self._newest_ns, t.observations[-1].stamp_ns)
         excess = len(self._entries) - self.config.capacity
@@ -314,7 +303,7 @@ class TrackletPool:
         longitude = math.remainder(math.atan2(r[1], r[0]) - g, TWO_PI)
         return admissible, longitude, math.asin(r[2] / float(np.linalg.norm(r)))
 
-    def expire(self) -> list[tuple[str, str]]:
+    def expire(self) -> list[Key]:
         """Remove and return the tracklets older than the horizon (CLUTTER)."""
         limit = self._newest_ns - round(self.config.horizon_s * NANOSECONDS_PER_SECOND)
         old = [key for key, e in self._entries.items() if e.mid_ns < limit]
@@ -325,7 +314,7 @@ class TrackletPool:
             self._prune()
         return old
 
-    def remove(self, keys: Sequence[tuple[str, str]]) -> None:
+    def remove(self, keys: Sequence[Key]) -> None:
         """Forget tracklets decided elsewhere (e.g. assigned to a promoted object)."""
         for key in keys:
             self._entries.pop(key, None)
@@ -336,74 +325,7 @@ class TrackletPool:
         pooled = self._entries.keys()
         self._tried = {group for group in self._tried if group <= pooled}
 
-    def _chains(self) -> list[list[tuple[str, str]]]:
-        """Same-site chains of admissible tracklets (module docstring), time order."""
-        k = float(norm.ppf(0.5 + 0.5 * self.config.link_probability))
-        by_site: dict[str, list[tuple[str, str]]] = {}
-        for key, e in sorted(self._entries.items(), key=lambda item: item[1].mid_ns):
-            if e.admissible:
-                by_site.setdefault(key[0], []).append(key)
-        chains = []
-        for keys in by_site.values():
-            successor: dict[tuple[str, str], tuple[float, tuple[str, str]]] = {}
-            for i, ki in enumerate(keys):
-                ei = self._entries[ki]
-                for kj in keys[i + 1:]:
-                    ej = self._entries[kj]
-                    dt = (ej.mid_ns - ei.mid_ns) / NANOSECONDS_PER_SECOND
-                    if dt > self.config.chain_gap_s:
-                        break
-                    miss = self._miss(ei, ej, dt, k)
-                    if miss <= 1.0 and miss < successor.get(ki, (math.inf,))[0]:
-                        successor[ki] = (miss, kj)
-            taken: set[tuple[str, str]] = set()
-            for ki in keys:
-                if ki in taken:
-                    continue
-                chain = [ki]
-                while chain[-1] in successor and successor[chain[-1]][1] not in taken:
-                    nxt = successor[chain[-1]][1]
-                    taken.add(nxt)
-                    chain.append(nxt)
-                taken.add(ki)
-                chains.append(chain)
-        return chains
-
-    @staticmethod
-    def _miss(ei: _Entry, ej: _Entry, dt: float, k: float) -> float:
-        """Largest per-angle miss of the chain gate, in units of the gate (<= 1 passes)."""
-        predicted = ei.values[:2] + ei.values[2:] * dt
-        diff = ej.values[:2] - predicted
-        diff[0] = math.remainder(diff[0], TWO_PI)
-        c = ei.covariance
-        var = (np.diag(ej.covariance)[:2] + np.diag(c)[:2] + 2 * dt * np.array([c[0, 2], c[1, 3]])
-               + dt * dt * np.diag(c)[2:])  # fmt: skip
-        bound = k * np.sqrt(var) + 0.5 * ANGULAR_ACCELERATION_MAX * dt * dt
-        return float(np.max(np.abs(diff) / bound))
-
-    def _compatibility(self, chains: list[list[tuple[str, str]]]) -> F64:
-        """(C, C) pair pre-gate between chains (module docstring), symmetric.
-
-        Chains ``i`` and ``j`` are compared at their nearest ends in time: the end of the
-        earlier-starting one and the start of the other. Returns the larger of the two
-        misses (longitude, latitude) in units of their bounds: <= 1 passes.
-        """
-        c = self.config
-        ends = np.array([[self._entries[ch[k]].mid_ns / NANOSECONDS_PER_SECOND,
-                          self._entries[ch[k]].longitude, self._entries[ch[k]].latitude]
-                         for ch in chains for k in (0, -1)]).reshape(len(chains), 2, 3)
-        last, first = ends[:, None, 1], ends[None, :, 0]  # i's end against j's start
-        dt = np.abs(first[..., 0] - last[..., 0])
-        lon_bound = c.max_drift * dt + 4.3 * c.max_eccentricity + 0.5 * c.max_inclination**2
-        lat_bound = 2.0 * c.max_inclination + 0.15 * c.max_eccentricity
-        d_lon = np.abs(np.remainder(first[..., 1] - last[..., 1] + math.pi, TWO_PI) - math.pi)
-        miss = np.maximum(d_lon / lon_bound, np.abs(first[..., 2] - last[..., 2]) / lat_bound)
-        upper = np.triu(miss, 1)  # chains are sorted by start: i < j starts first
-        result = upper + upper.T
-        np.fill_diagonal(result, np.inf)
-        return result
-
-    def _spread(self, keys: Sequence[tuple[str, str]]) -> bool:
+    def _spread(self, keys: Sequence[Key]) -> bool:
         """At least two sites, or tracklets ``night_s`` apart."""
         mids = [self._entries[key].mid_ns for key in keys]
         return (len({key[0] for key in keys}) >= 2
@@ -417,46 +339,60 @@ class TrackletPool:
 
         A confirmed group that matches an orbit of ``catalogue`` is returned as that object
         (``matched``; module docstring), propagated with ``association``'s catalogue
-        dynamics. After each promotion the pool's other tracklets are associated with the
-        group's orbit (``core.association.associate`` with ``association``); those assigned
-        to it join its ``tracklets`` (so one object is never initiated twice from one pool).
+        dynamics; one that matches an object promoted earlier in this call joins it. After
+        each promotion the pool's other tracklets are associated with the group's orbit
+        (``core.association.associate`` with ``association``); those assigned to it join
+        its ``tracklets``. So one object is never initiated twice from one pool.
         """
         association = association or AssociationConfig()
-        chains = sorted(self._chains(), key=lambda ch: self._entries[ch[0]].mid_ns)
-        if not chains:
+        c = self.config
+        found = sorted(chains(self._entries, c.chain_gap_s, c.link_probability),
+                       key=lambda ch: self._entries[ch[0]].mid_ns)  # fmt: skip
+        if not found:
             return []
-        compatible = self._compatibility(chains) <= 1.0
-        gone: set[tuple[str, str]] = set()
-        promoted = []
+        compatible = compatibility(found, self._entries, c.max_drift, c.max_eccentricity,
+                                   c.max_inclination) <= 1.0  # fmt: skip
+        gone: set[Key] = set()
+        promoted: list[Initiated] = []
+        fresh: dict[str, Initiated] = {}  # the new objects promoted in this call
+        known = dict(catalogue or {})  # what a confirmed group may be: catalogue and fresh
 
         def free(m: int) -> bool:
-            return not gone.intersection(chains[m])
+            return not gone.intersection(found[m])
 
-        for i, a in enumerate(chains):
+        for i, a in enumerate(found):
             for j in np.flatnonzero(compatible[i, i + 1:]) + i + 1:
                 if not free(i):
                     break
-                b = chains[j]
+                b = found[j]
                 if not free(j) or not self._spread(a + b):
                     continue
-                groups = [[j]] if len(a) + len(b) >= self.config.min_tracklets else [
+                groups = [[j]] if len(a) + len(b) >= c.min_tracklets else [
                     [j, m] for m in np.flatnonzero(compatible[i] & compatible[j])
                     if m not in (i, j) and free(m)]
                 for extra in groups:
-                    keys = sorted(a + [key for m in extra for key in chains[m]],
+                    keys = sorted(a + [key for m in extra for key in found[m]],
                                   key=lambda key: self._entries[key].mid_ns)
                     result = self._confirm(keys, sites)
-                    if result is not None and catalogue:
-                        result = self._match(result, catalogue, association)
-                    if result is not None:
-                        gone.update(result.tracklets)
-                        result.tracklets.extend(self._absorb(result, gone, sites, association))
-                        gone.update(result.tracklets)
+                    if result is None:
+                        continue
+                    if known:
+                        result = self._match(result, known, association)
+                    gone.update(result.tracklets)
+                    result.tracklets.extend(self._absorb(result, gone, sites, association))
+                    gone.update(result.tracklets)
+                    if result.object_id in fresh:  # matched an object of this call: joins it
+                        fresh[result.object_id].tracklets.extend(result.tracklets)
+                        self.counts["merged"] += 1
+                    else:
                         promoted.append(result)
-                        break
+                        if not result.matched:
+                            fresh[result.object_id] = result
+                            known[result.object_id] = _orbit(result.fit)
+                    break
         self.remove(sorted(gone))
-        self.counts["initiated"] += sum(not p.matched for p in promoted)
-        self.counts["matched_catalogue"] += sum(p.matched for p in promoted)
+        self.counts["initiated"] += len(fresh)
+        self.counts["matched_catalogue"] += len(promoted) - len(fresh)
         self.counts["linked"] += len(gone)
         return promoted
 
@@ -464,6 +400,11 @@ class TrackletPool:
                association: AssociationConfig) -> Initiated:  # fmt: skip
         """Return ``result`` as the catalogued object its fit matches, if any (module doc)."""
         fit = result.fit
+        # Workaround (/tmp/s5/requests.md, helper C): match_catalogue's C_r A/m profile is NaN
+        # for an orbit at exactly the fit's epoch (no sensitivity to it) and raises.
+        catalogue = {k: o for k, o in catalogue.items() if o.epoch - fit.epoch != 0.0}
+        if not catalogue:
+            return result
         found = match_catalogue(fit.epoch, fit.cartesian, fit.covariance_cartesian, catalogue,
                                 association.catalogue, sigma_v=self.config.match_sigma_v,
                                 area_to_mass_max=self.config.match_area_to_mass_max,
@@ -472,24 +413,22 @@ class TrackletPool:
             return result
         return replace(result, object_id=found.object_id, matched=True)
 
-    def _absorb(self, result: Initiated, gone: set[tuple[str, str]],
+    def _absorb(self, result: Initiated, gone: set[Key],
                 sites: Mapping[str, Site], association: AssociationConfig | None
-                ) -> list[tuple[str, str]]:  # fmt: skip
+                ) -> list[Key]:  # fmt: skip
         """Return the other pool tracklets that ``core.association`` assigns to ``result``."""
         rest = [key for key in self._entries if key not in gone]
         if not rest:
             return []
-        fit = result.fit
-        orbit = OrbitState(fit.epoch, np.asarray(fit.cartesian, float),
-                           np.asarray(fit.covariance_cartesian, float))  # fmt: skip
         try:
             decisions = associate([self._entries[key].record for key in rest], sites,
-                                  {result.object_id: orbit}, association)  # fmt: skip
+                                  {result.object_id: _orbit(result.fit)},
+                                  association)  # fmt: skip
         except (AssociationError, ValueError):
             return []
         return [key for key, d in zip(rest, decisions, strict=True) if d.decision == ASSIGNED]
 
-    def _confirm(self, keys: list[tuple[str, str]], sites: Mapping[str, Site]
+    def _confirm(self, keys: list[Key], sites: Mapping[str, Site]
                  ) -> Initiated | None:  # fmt: skip
         """IOD and confirming fit of one group (module docstring); None if not confirmed."""
         tried = frozenset(keys)

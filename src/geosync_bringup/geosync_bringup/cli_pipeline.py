@@ -9,8 +9,9 @@ and supervises them from a small rclpy node in this process (:class:`Supervisor`
 source has published everything and exited, and the ``/diagnostics`` counters have settled,
 it calls every estimator's ``close_nights`` so the last night is fitted too, waits for the
 fits, prints them and, with ``--out``, writes ``DIR/estimates.csv``, ``DIR/maneuvers.csv``
-(every ``ManeuverEvent`` heard on ``maneuvers``), ``DIR/associations.csv`` (each tracklet's
-last ``Association`` decision; header only without association) and the nodes' logs
+(each burn's latest ``ManeuverEvent`` revision heard on ``maneuvers``),
+``DIR/associations.csv`` (each tracklet's last ``Association`` decision; header only
+without association) and the nodes' logs
 ``DIR/logs/<node>.log`` (formats: :mod:`.pipeline_outputs`). With ``--keep-running`` the
 estimator(s) and the propagator then stay up (``predict_ephemeris`` served) until Ctrl-C.
 
@@ -89,6 +90,7 @@ from geosync_bringup.pipeline_outputs import (
     decision_counts,
     describe,
     describe_maneuver,
+    latest_maneuvers,
     read_catalogue,
     write_associations,
     write_estimates,
@@ -280,10 +282,11 @@ def _run_graph(spec: GraphSpec, context: Any, args: argparse.Namespace) -> int:
             print(f"geosync pipeline: associations: {sum(counts.values())} tracklets: "
                   + ", ".join(f"{n} {decision}" for decision, n in counts.items()))
         detected = pipeline.collect_maneuvers()
-        print(f"geosync pipeline: {len(sup.maneuvers)} maneuver(s)" + (
-            "" if detected == len(sup.maneuvers) else
+        burns = latest_maneuvers(sup.maneuvers)
+        print(f"geosync pipeline: {len(burns)} maneuver(s)" + (
+            "" if detected == len(burns) else
             f" (WARNING: the estimators detected {detected})"))
-        for event in sup.maneuvers:
+        for event in burns:
             print(f"  {describe_maneuver(event)}")
         if args.out:
             for path in (write_estimates(args.out / "estimates.csv", records),

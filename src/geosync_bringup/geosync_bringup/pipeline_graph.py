@@ -22,7 +22,7 @@ from pathlib import Path
 from typing import IO, Any
 
 from geosync_bringup.pipeline_accounting import Account, AssociationAccount
-from geosync_bringup.pipeline_outputs import read_catalogue
+from geosync_bringup.pipeline_outputs import latest_maneuvers, read_catalogue
 from geosync_bringup.pipeline_supervisor import FitRecord, PipelineError, Supervisor
 from geosync_propagator.graph import NodeProcess, node_command
 
@@ -329,15 +329,17 @@ class Pipeline:
         return sup.estimates
 
     def collect_maneuvers(self, timeout_s: float = 10.0) -> int:
-        """Wait (at most ``timeout_s``) for as many maneuvers as the estimators detected.
+        """Wait (at most ``timeout_s``) for as many burns as the estimators detected.
 
         Returns that count (the estimators' ``maneuvers_detected`` diagnostics, summed; call
-        after :meth:`finish_fits`, whose diagnostics are fresh).
+        after :meth:`finish_fits`, whose diagnostics are fresh). A burn counts once however
+        many revisions of it were heard (:func:`.pipeline_outputs.latest_maneuvers`).
         """
         sup = self.supervisor
         expected = sum(int(values.get("maneuvers_detected", 0))
                        for _, values in sup.diagnostics.values())
-        sup.spin_until(lambda: len(sup.maneuvers) >= expected, timeout_s, self.check_alive)
+        sup.spin_until(lambda: len(latest_maneuvers(sup.maneuvers)) >= expected, timeout_s,
+                       self.check_alive)
         return expected
 
     def run(self, timeout_s: float) -> list[FitRecord]:

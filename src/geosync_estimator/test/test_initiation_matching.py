@@ -134,3 +134,18 @@ def test_bad_input_is_refused_by_name(kwargs, match):
 def test_an_empty_catalogue_matches_nothing():
     epoch, fit, _catalogue = _case(DEFAULT_BETA, None)
     assert match_catalogue(epoch, fit, P_FIT, {}, CONFIG) is None
+
+
+def test_an_orbit_at_the_fits_own_epoch_is_matched_without_a_beta_search():
+    # zero span: the state does not depend on C_r A/m (d x / d beta = 0 exactly), so the
+    # profile keeps beta (was 0/0 = NaN, then a propagation error); d^2 is then the plain
+    # chi-square(6) of the two errors, within the 99.9 % gate (fixed seed)
+    rng = np.random.default_rng(3)
+    x = _geo(0.0)
+    epoch = T0 + SPAN
+    catalogue = {"CAT": OrbitState(epoch, x + rng.multivariate_normal(np.zeros(6), P_CAT),
+                                   P_CAT),
+                 "OTHER": OrbitState(T0, _geo(10.0), P_CAT)}  # fmt: skip
+    found = match_catalogue(epoch, x + rng.multivariate_normal(np.zeros(6), P_FIT), P_FIT,
+                            catalogue, CONFIG)  # fmt: skip
+    assert found is not None and found.object_id == "CAT" and found.statistic <= GATE

@@ -95,6 +95,8 @@ def _profile(force: ForceModel, states: F64, offsets: F64, x_f: F64, p_f: F64, p
 
     Gauss-Newton in ``beta`` from each orbit's own product (``beta``): ``PROFILE_ITERATIONS``
     steps, each propagating ``beta`` and ``beta + SRP_STEP``; ``d^2`` at the last ``beta``.
+    An orbit at the fit's own epoch (zero span) has no sensitivity to ``beta`` (``s = 0``):
+    its ``beta`` is kept (any value gives the same ``d^2``).
     """
     n = len(states)
 
@@ -110,8 +112,9 @@ def _profile(force: ForceModel, states: F64, offsets: F64, x_f: F64, p_f: F64, p
     for _ in range(PROFILE_ITERATIONS):
         d, total, s = at(beta)
         w = np.linalg.solve(total, s[..., None])[..., 0]  # C^-1 s
-        beta = np.clip(beta + np.einsum("ni,ni->n", w, d) / np.einsum("ni,ni->n", w, s),
-                       BETA_MIN, upper)  # fmt: skip
+        ws = np.einsum("ni,ni->n", w, s)  # s^T C^-1 s >= 0; 0 only for s = 0 (zero span)
+        step = np.divide(np.einsum("ni,ni->n", w, d), ws, out=np.zeros(n), where=ws > 0.0)
+        beta = np.clip(beta + step, BETA_MIN, upper)  # no sensitivity: beta kept
     d, total, _s = at(beta)
     return _distances(d, total)
 

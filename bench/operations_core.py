@@ -12,10 +12,13 @@ scenario's start, 00:00 UTC, the estimator's fixed windows):
    periods since its last detected burn) is refitted from the estimate
    (``core.window_batch.fit_window``, what ``estimator_node`` runs; ``apriori_scale`` =
    the window's periods). With a detection the track restarts from the night's own fit
-   (``ManeuverAssessment.post_fit``), and the burn is estimated
-   (``core.maneuver_estimation.estimate_burn``, direction free) once the next observed
-   period has been fitted with it (the post-burn estimate of two nights), or from the night
-   alone at the end of the data or when another burn is detected first.
+   (``ManeuverAssessment.post_fit``) and the burn is estimated at once from it
+   (``core.maneuver_estimation.estimate_burn``, revision 0). The next observed period of a
+   restarted track is not tested against that one-night estimate: it is tested by one
+   orbit through the post-burn nights and it (``core.post_burn.post_burn_test``, the
+   likelihood ratio of one orbit against two); passing, their joint fit is the first
+   converged multi-night post-burn estimate, the track's prior from then on, and the burn
+   is re-estimated from it (revision 1, replacing revision 0 in ``maneuvers.csv``).
 4. **Re-acquisition** (``core.reacquisition.reacquire``, burn sigma ``reacquire`` m/s,
    0 = off): a burn moves an object out of its association gate within hours, so the
    tracklets left NEW get a second pass against the left-over catalogued objects with a
@@ -70,12 +73,9 @@ from geosync_estimator.core.association import (
 )
 from geosync_estimator.core.batch import BatchSettings, EstimationError
 from geosync_estimator.core.fit_result import FitResult
-from geosync_estimator.core.maneuver_detection import (
-    DetectionConfig,
-    ManeuverAssessment,
-    assess_night,
-)
+from geosync_estimator.core.maneuver_detection import DetectionConfig, assess_night
 from geosync_estimator.core.maneuver_estimation import estimate_burn
+from geosync_estimator.core.post_burn import post_burn_test
 from geosync_estimator.core.reacquisition import DEFAULT_SIGMA_V, reacquire
 from geosync_estimator.core.track_initiation import Initiated, TrackletPool
 from geosync_estimator.core.tracking_records import TrackedObservation
@@ -96,6 +96,7 @@ CHUNK_S = 3 * 3600.0  # s, tracklets associated together (scans never span 3 h)
 NIGHTS_PER_WINDOW = 2  # periods per fitted window (estimator_node's nights_per_window)
 FIT_STEP = 600.0  # s, integration step of the fits (the catalogue benchmarks' setting)
 POST_BURN_MESSAGE = "the detecting night alone (post-burn restart)"
+POST_BURN_TEST = "post-burn: likelihood ratio of one orbit through the post-burn nights"
 ASSESSMENT_COLUMNS = ["object_id", "period", "epoch_utc", "detected", "residual_chi2",
                       "residual_dof", "residual_gate", "chi2_east_west", "chi2_north_south",
                       "chi2_eccentricity", "element_gate", "message"]
@@ -103,17 +104,24 @@ ASSESSMENT_COLUMNS = ["object_id", "period", "epoch_utc", "detected", "residual_
 
 @dataclass
 class _Pending:
-    """A detected burn waiting for its post-burn estimate."""
+    """A detected burn: its pre-burn estimate, gap and detection (``maneuvers.csv``)."""
 
     pre: PriorEstimate
     last_pre: Epoch
     first_post: Epoch
-    assessment: ManeuverAssessment
+    statistic: float  # the detecting test's statistic and gate (residual chi2, else LR)
+    gate: float
+    group: str
+    detected: Epoch  # t_c of the detecting night
 
 
 @dataclass
 class _Track:
-    """One catalogued object: its latest estimate and its observations since its last burn."""
+    """One catalogued object: its latest estimate and its observations since its last burn.
+
+    ``pending``: the latest burn while its track has no converged multi-night post-burn
+    estimate (its next night is tested by ``post_burn_test``, then it is re-estimated).
+    """
 
     prior: PriorEstimate
     config: WindowFitConfig
@@ -236,6 +244,7 @@ class CoreRun:
         self.pool = TrackletPool()
         self.forces = forces
         self.rows: dict[tuple[str, str], list[object]] = {}  # associations.csv, last decision
+        self.events: dict[tuple[str, str, str], dict[str, object]] = {}  # maneuvers.csv, latest
         self.writer = _Writer(out)
         self.counts = {"assessments": 0, "fits": 0, "failures": 0, "reacquired": 0,
                        "initiated": 0}
@@ -262,11 +271,10 @@ class CoreRun:
                 self._chunk(chunks[k], start + (k + 1) * chunk_ns)
             for object_id in sorted(self.session):
                 self._close(object_id)
-            for object_id, track in self.tracks.items():
-                if track.pending is not None:
-                    self._burn(object_id, track, None)
             for row in self.rows.values():
                 self.writer.row("associations", row)
+            for row in self.events.values():
+                self.writer.row("maneuvers", row)
         finally:
             self.writer.close()
         return CoreSummary(len(chunks), len(self.tracklets), self.counts["assessments"],
@@ -352,32 +360,81 @@ class CoreRun:
         if track.last_epoch is None:  # the initial catalogue entry: nothing to test against
             self._update(object_id, track, night)
             return
+        if track.pending is not None:  # restarted: one orbit through the post-burn nights?
+            self._post_burn_night(object_id, track, night, period)
+            return
         try:
             a = self._timed("assessment", assess_night, track.prior,
                             records_observations(records, self.sites),
                             DetectionConfig(window=track.config))
         except (ValueError, ElementError, EstimationError) as err:
-            self.counts["failures"] += 1
-            self.writer.row("assessments", [object_id, period, night[-1].epoch.utc_iso(3),
-                                            False, *[math.nan] * 7, f"not tested: {err}"])
+            self._untested(object_id, period, night, err)
             return
         self.counts["assessments"] += 1
         self.writer.row("assessments", [object_id, period, a.epoch.utc_iso(3), a.detected,
                                         a.residual_chi2, a.residual_dof, a.residual_gate,
                                         *a.element_chi2, a.element_gate, a.message])
-        if a.detected:
-            if track.pending is not None:
-                self._burn(object_id, track, None)
-            track.pending = _Pending(track.prior, track.last_epoch or track.prior.epoch,
-                                     night[0].epoch, a)
-            track.segment = [night]
-            track.last_epoch = night[-1].epoch
-            if a.post_fit is not None and a.post_fit.status == 0:
-                track.prior = _prior(a.post_fit)
-                self._estimate(object_id, a.post_fit, night[0].epoch, len(night),
-                               POST_BURN_MESSAGE)
+        if not a.detected:
+            self._update(object_id, track, night)
             return
-        self._update(object_id, track, night)
+        post = a.post_fit if a.post_fit is not None and a.post_fit.status == 0 else None
+        self._restart(object_id, track, night, post,
+                      _Pending(track.prior, track.last_epoch or track.prior.epoch,
+                               night[0].epoch, a.residual_chi2, a.residual_gate,
+                               a.element_group, a.epoch))  # fmt: skip
+
+    def _untested(self, object_id: str, period: int, night: list[TrackedObservation],
+                  err: Exception) -> None:
+        """A night whose test raised: counted, logged in ``assessments.csv``, left out."""
+        self.counts["failures"] += 1
+        self.writer.row("assessments", [object_id, period, night[-1].epoch.utc_iso(3), False,
+                                        *[math.nan] * 7, f"not tested: {err}"])
+
+    def _restart(self, object_id: str, track: _Track, night: list[TrackedObservation],
+                 post: FitResult | None, pending: _Pending) -> None:
+        """Restart the track at a detected burn from the night's own fit ``post``.
+
+        The burn is estimated from it at once (revision 0); without a converged night fit
+        the track keeps its prior and the burn has no estimate.
+        """
+        track.segment = [night]
+        track.last_epoch = night[-1].epoch
+        if post is None:
+            track.pending = None
+            return
+        track.prior, track.pending = _prior(post), pending
+        self._estimate(object_id, post, night[0].epoch, len(night), POST_BURN_MESSAGE)
+        self._burn(object_id, pending, track.prior, track.config, 0)
+
+    def _post_burn_night(self, object_id: str, track: _Track,
+                         night: list[TrackedObservation], period: int) -> None:
+        """Test a restarted track's new night by ``post_burn_test``; update or restart."""
+        segment = [o for n in track.segment for o in n]
+        try:
+            t = self._timed("assessment", post_burn_test, segment,
+                            [self.sites[o.site_id] for o in segment], night,
+                            [self.sites[o.site_id] for o in night], track.prior,
+                            DetectionConfig().false_alarm_probability, track.config)
+        except ValueError as err:  # a fit failed: the night joins the segment untested
+            self._untested(object_id, period, night, err)
+            track.segment.append(night)
+            track.last_epoch = night[-1].epoch
+            return
+        self.counts["assessments"] += 1
+        self.writer.row("assessments", [object_id, period, night[-1].epoch.utc_iso(3),
+                                        t.detected, t.statistic, t.dof, t.gate,
+                                        *[math.nan] * 4, POST_BURN_TEST])
+        if t.detected:
+            self._restart(object_id, track, night, t.night,
+                          _Pending(_prior(t.segment), segment[-1].epoch, night[0].epoch,
+                                   t.statistic, t.gate, "", night[-1].epoch))
+            return
+        pending, track.pending = track.pending, None
+        track.segment = (track.segment + [night])[-NIGHTS_PER_WINDOW:]
+        track.last_epoch = night[-1].epoch
+        track.prior = _prior(t.joint)
+        self._estimate(object_id, t.joint, segment[0].epoch, len(segment) + len(night))
+        self._burn(object_id, pending, track.prior, track.config, 1)
 
     def _update(self, object_id: str, track: _Track, night: list[TrackedObservation]) -> None:
         """Refit the object's window with ``night`` from its latest estimate."""
@@ -394,8 +451,6 @@ class CoreRun:
             return
         track.prior = _prior(outcome.result)
         self._estimate(object_id, outcome.result, window[0].epoch, len(window))
-        if track.pending is not None:
-            self._burn(object_id, track, track.prior)
 
     def _estimate(self, object_id: str, fit: FitResult, start: Epoch, used: int,
                   message: str = "") -> None:
@@ -403,24 +458,25 @@ class CoreRun:
         row["message"] = message or row["message"]
         self.writer.row("estimates", row)
 
-    def _burn(self, object_id: str, track: _Track, post: PriorEstimate | None) -> None:
-        """Estimate the pending burn from ``post`` (None: the detecting night's own fit)."""
-        p, track.pending = track.pending, None
-        a = p.assessment
-        if post is None:
-            if a.post_fit is None or a.post_fit.status != 0:
-                return
-            post = _prior(a.post_fit)
+    def _burn(self, object_id: str, p: _Pending, post: PriorEstimate, config: WindowFitConfig,
+              revision: int) -> None:
+        """Estimate burn ``p`` from the post-burn estimate ``post``; its ``maneuvers.csv`` row.
+
+        A later revision of the burn (same object and gap) replaces the earlier row.
+        """
         try:
             est = self._timed("burn", estimate_burn, p.pre, post, p.last_pre, p.first_post,
-                              track.config)
+                              config, radial_free=None)  # fmt: skip
         except (ValueError, ElementError) as err:
             self.counts["failures"] += 1
             print(f"{object_id}: burn not estimated: {err}")
             return
         sigma = np.sqrt(np.diag(est.dv_covariance))
-        self.writer.row("maneuvers", [
-            object_id, p.last_pre.utc_iso(3), p.first_post.utc_iso(3), est.epoch.utc_iso(3),
-            est.sigma, est.window[0].utc_iso(3), est.window[1].utc_iso(3), *est.dv_ric, *sigma,
-            a.residual_chi2, a.residual_gate, a.element_group, a.epoch.utc_iso(3)])
-
+        key = (object_id, p.last_pre.utc_iso(3), p.first_post.utc_iso(3))
+        row = dict(zip(MANEUVER_COLUMNS, [
+            *key, est.epoch.utc_iso(3), est.sigma, est.window[0].utc_iso(3),
+            est.window[1].utc_iso(3), *est.dv_ric, *sigma, p.statistic, p.gate, p.group,
+            p.detected.utc_iso(3)], strict=False))  # fmt: skip
+        if "revision" in MANEUVER_COLUMNS:
+            row["revision"] = revision
+        self.events[key] = row

@@ -48,6 +48,15 @@ known to be 0, and because a wrong epoch turns the tangential jump radial at
 ``d2 + dv_R(t_b)^2 / var(dv_R)`` (chi-square(4) at the truth), which fixes the epoch of a
 tangential burn to minutes. The default keeps the direction free.
 
+Choosing the hypothesis (``radial_free=None``). The no-radial hypothesis is nested in the
+free one (one constraint, ``dv_R = 0``), so the excess of its minimum statistic over the
+free minimum is chi-square(1) when it holds (the likelihood ratio of the two, to first
+order); it is kept unless the excess passes ``chi2.ppf(0.99, 1)`` (``SELECT_D2``), i.e. the
+data reject "no radial component" at 1 %. Measured on the weeks-long core run (session 5):
+free-direction estimates of the stationkeeping E-W burns put the epoch ~2 h late and
+reported radial components of 55-165 mm/s (sigma 2-8 mm/s) for burns with none; the scenario
+burns with a real radial part (up to 190 mm/s) are what the test keeps free.
+
 Time: epochs are :class:`Epoch`; durations SI seconds; GCRF (m, m/s); RIC m/s.
 """
 
@@ -74,6 +83,9 @@ __all__ = ["BurnEstimate", "estimate_burn"]
 
 #: d2 above its minimum bounding the 99 % window of the epoch (one parameter).
 WINDOW_D2 = float(chi2.ppf(0.99, 1))
+#: Largest excess of the no-radial minimum over the free one that keeps the no-radial
+#: hypothesis (its likelihood-ratio test at 1 %, one constraint).
+SELECT_D2 = float(chi2.ppf(0.99, 1))
 
 
 @dataclass(frozen=True)
@@ -180,6 +192,32 @@ def _widened(t: NDArray[np.float64], d2: NDArray[np.float64], level: float,
     return max(lo - spacing(lo), 0.0), min(hi + spacing(hi), gap)
 
 
+def _epoch(legs: Sequence[_Leg], gap: float, points: int, radial_free: bool
+           ) -> tuple[float, float, tuple[float, float], float]:  # fmt: skip
+    """Return the burn epoch (s after ``last_pre``), its sigma, 99 % window and statistic."""
+    t = np.linspace(0.0, gap, points)
+    d2 = _statistic(legs, t, radial_free)
+    k = int(np.argmin(d2))
+    lo, hi = t[max(k - 1, 0)], t[min(k + 1, points - 1)]
+    best = minimize_scalar(lambda s: float(_statistic(legs, np.array([s]), radial_free)[0]),
+                           bounds=(lo, hi), method="bounded",
+                           options={"xatol": 1e-3 * (t[1] - t[0])})  # fmt: skip
+    t_b = float(best.x) if best.fun < d2[k] else float(t[k])
+    d2_min = min(float(best.fun), float(d2[k]))
+    # Intervals on the coarse grid plus a fine one across the refinement's bracket (a sharp
+    # minimum may have no coarse point within d2_min + 1); each edge is widened by the
+    # spacing of the grid it lies on, so the sampled interval covers the true one.
+    fine = np.linspace(lo, hi, points)
+    t_all = np.concatenate([t, fine, [t_b]])
+    d2_all = np.concatenate([d2, _statistic(legs, fine, radial_free), [d2_min]])
+    one = _widened(t_all, d2_all, d2_min + 1.0, (lo, hi), float(t[1] - t[0]),
+                   float(fine[1] - fine[0]), gap)  # fmt: skip
+    window = _widened(t_all, d2_all, d2_min + WINDOW_D2, (lo, hi), float(t[1] - t[0]),
+                      float(fine[1] - fine[0]), gap)  # fmt: skip
+    sigma = 0.5 * (one[1] - one[0])
+    return t_b, sigma, window, d2_min
+
+
 def estimate_burn(
     pre: PriorEstimate,
     post: PriorEstimate,
@@ -187,7 +225,7 @@ def estimate_burn(
     first_post: Epoch,
     config: WindowFitConfig | None = None,
     points: int = 193,
-    radial_free: bool = True,
+    radial_free: bool | None = True,
 ) -> BurnEstimate:
     """Estimate the burn between ``last_pre`` and ``first_post`` (module docstring).
 
@@ -202,11 +240,12 @@ def estimate_burn(
         Force model (``forces``, ``mass``, ``area``, ``cr``) and ``gap_step`` (s, RK5).
     points : int
         Grid points over the gap (>= 3) before the refinement.
-    radial_free : bool
+    radial_free : bool or None
         True: the burn may have any direction (epoch by position continuity alone).
         False: the hypothesis of stationkeeping burns, tangential and normal only (no
         radial component): the epoch minimises d2 plus the radial dv's squared
-        Mahalanobis distance from 0 (module docstring, *Limits*).
+        Mahalanobis distance from 0 (module docstring, *Limits*). None: chosen by the
+        data (module docstring, *Choosing the hypothesis*).
 
     Raises
     ------
@@ -232,26 +271,12 @@ def estimate_burn(
         cache_size=2 * force_cache_size(span, config.gap_step),
     )
     legs = [_Leg(e, force, 0.0, gap, config.gap_step) for e in (pre, post)]
-    t = np.linspace(0.0, gap, points)
-    d2 = _statistic(legs, t, radial_free)
-    k = int(np.argmin(d2))
-    lo, hi = t[max(k - 1, 0)], t[min(k + 1, points - 1)]
-    best = minimize_scalar(lambda s: float(_statistic(legs, np.array([s]), radial_free)[0]),
-                           bounds=(lo, hi), method="bounded",
-                           options={"xatol": 1e-3 * (t[1] - t[0])})  # fmt: skip
-    t_b = float(best.x) if best.fun < d2[k] else float(t[k])
-    d2_min = min(float(best.fun), float(d2[k]))
-    # Intervals on the coarse grid plus a fine one across the refinement's bracket (a sharp
-    # minimum may have no coarse point within d2_min + 1); each edge is widened by the
-    # spacing of the grid it lies on, so the sampled interval covers the true one.
-    fine = np.linspace(lo, hi, points)
-    t_all = np.concatenate([t, fine, [t_b]])
-    d2_all = np.concatenate([d2, _statistic(legs, fine, radial_free), [d2_min]])
-    one = _widened(t_all, d2_all, d2_min + 1.0, (lo, hi), float(t[1] - t[0]),
-                   float(fine[1] - fine[0]), gap)  # fmt: skip
-    window = _widened(t_all, d2_all, d2_min + WINDOW_D2, (lo, hi), float(t[1] - t[0]),
-                      float(fine[1] - fine[0]), gap)  # fmt: skip
-    sigma = 0.5 * (one[1] - one[0])
+    if radial_free is None:  # the simpler hypothesis unless the data reject it (docstring)
+        free, tangential = (_epoch(legs, gap, points, h) for h in (True, False))
+        t_b, sigma, window, d2_min = (tangential if tangential[3] - free[3] <= SELECT_D2
+                                      else free)  # fmt: skip
+    else:
+        t_b, sigma, window, d2_min = _epoch(legs, gap, points, radial_free)
     _, dv, cov, x_pre = _candidates(legs, np.array([t_b]))
     m = ric_matrix(x_pre[0, :3], x_pre[0, 3:])
     dv, cov = m @ dv[0], m @ cov[0] @ m.T

@@ -27,8 +27,11 @@ integration span of every object.
 Concurrency: the service has its own re-entrant callback group on a multi-threaded
 executor (``max_concurrent_requests`` + 2 threads), so one long request never blocks the
 subscriptions or a short request; at most ``max_concurrent_requests`` predictions run at
-once and a request beyond that is refused at once ("busy"). The predictor keeps a force
-model per thread (``core.prediction``); the node's tables are guarded by a lock.
+once and a request beyond that is refused at once ("busy"). The predictions themselves run
+on as many daemon threads (``request_threads``), each keeping its force model
+(``core.prediction``); the node's tables are guarded by a lock. SIGINT/SIGTERM end the
+node at once: a prediction in flight is abandoned (its request answered ``success = false``,
+"shutting down", if the middleware still can) instead of finished, and the exit code is 0.
 
 Parameters (SI units; see config/propagator.yaml):
   forces (str, "twobody,gravity4x4,sun,moon,srp"), mass (kg, 1733.4973), area (m^2, 65.65),
@@ -77,6 +80,7 @@ from geosync_propagator.core.prediction import (
 )
 from geosync_propagator.core.reductions import check_reduction
 from geosync_propagator.core.timescales import EopTable, Epoch
+from geosync_propagator.request_threads import AbandonedError, RequestThreads
 from geosync_propagator.ros_common import (
     LATCHED_QOS,
     ORBIT_ESTIMATES_TOPIC,
@@ -105,7 +109,8 @@ class PropagatorNode(Node):
         Inputs by outcome: ``estimates_accepted``, ``estimates_older`` (an older epoch than
         the one served: kept out), ``estimates_not_converged``, ``estimates_rejected``
         (invalid), ``sites_accepted``, ``sites_rejected``, ``requests_answered``,
-        ``requests_refused``, ``requests_busy``, ``requests_failed`` (internal errors).
+        ``requests_refused``, ``requests_busy``, ``requests_failed`` (internal errors),
+        ``requests_abandoned`` (in flight at shutdown).
 
     """
 
@@ -157,6 +162,7 @@ class PropagatorNode(Node):
             raise ValueError(f"parameter 'forces' ({config.forces!r}): {error}") from None
         self._lock = threading.Lock()
         self._slots = threading.BoundedSemaphore(self.max_concurrent_requests)
+        self._threads = RequestThreads(self.max_concurrent_requests, "prediction")
         self._orbits: dict[str, OrbitState] = {}
         # newest non-converged estimate per object: (epoch, reason)
         self._failures: dict[str, tuple[Epoch, str]] = {}
@@ -178,6 +184,11 @@ class PropagatorNode(Node):
     def _declare(self, name: str, default, description: str,
                  floating: tuple[float, float] | None = None):
         return declare_checked(self, name, default, description, floating=floating)
+
+    def destroy_node(self) -> None:
+        """Abandon the predictions in flight (their callbacks return at once), then destroy."""
+        self._threads.stop()
+        super().destroy_node()
 
     # ---- inputs -----------------------------------------------------------------------
     @guarded
@@ -240,9 +251,10 @@ class PropagatorNode(Node):
                refused: Callable[[], object]):  # fmt: skip
         """Run ``answer`` (it fills ``response``) in a prediction slot; always answer.
 
-        No free slot: "busy" at once. A ``ValueError`` is a refusal with its reason, any
-        other exception an internal error; both answer ``refused()`` (the response without
-        results) with ``success = false``.
+        ``answer`` runs on a prediction thread. No free slot: "busy" at once. A
+        ``ValueError`` is a refusal with its reason, a shutdown (``AbandonedError``) a refusal
+        too, any other exception an internal error; all answer ``refused()`` (the response
+        without results) with ``success = false``.
         """
         if not self._slots.acquire(blocking=False):
             self.counts["requests_busy"] += 1
@@ -251,8 +263,12 @@ class PropagatorNode(Node):
                                 "(max_concurrent_requests); try again")
             return response
         try:
-            answer()
+            self._threads.call(answer)
             self.counts["requests_answered"] += 1
+        except AbandonedError as error:  # no log: the context is going, its logger with it
+            response = refused()
+            response.success, response.message = False, str(error)
+            self.counts["requests_abandoned"] += 1
         except ValueError as error:
             response = refused()
             response.success, response.message = False, str(error)

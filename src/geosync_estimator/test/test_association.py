@@ -27,6 +27,7 @@ from geosync_estimator.core.association import (
     attributables,
     tracklet_problems,
 )
+from geosync_estimator.core.association_groups import GroupInput, decide_groups
 from geosync_propagator.core.catalogue_prediction import CatalogueConfig, predict_catalogue
 from geosync_propagator.core.constants import GM_EGM96, NANOSECONDS_PER_SECOND, TWO_PI
 from geosync_propagator.core.elements import convert
@@ -227,6 +228,109 @@ def test_indistinguishable_objects_are_ambiguous_and_one_object_owns_one_trackle
     assert sorted(r.decision for r in result) == [ASSIGNED, NEW]
     new = next(r for r in result if r.decision == NEW)
     assert new.object_id == "" and new.statistic <= GATE  # in the gate, but the object is owned
+
+
+MARGIN = 2.0 * math.log(100.0)  # AssociationConfig's ambiguity margin
+SINGLES = AssociationConfig(group_decisions=False)
+
+
+def _with_duplicate(name: str, along_track: float, scale: float) -> dict[str, OrbitState]:
+    """The truth of ``name`` and a second entry ``along_track`` m ahead, covariances x scale.
+
+    The second entry is a duplicate of the same object, or a co-located neighbour whose
+    estimate is that close to the first's track: the catalogue cannot tell the two apart.
+    """
+    o = _population([name])[name]
+    ahead = o.state.copy()
+    ahead[:3] += ric_matrix(o.state[:3], o.state[3:]).T @ np.array([0.0, along_track, 0.0])
+    return {name: OrbitState(o.epoch, o.state, scale * o.covariance),
+            "NEIGHBOUR": OrbitState(o.epoch, ahead, scale * o.covariance)}  # fmt: skip
+
+
+def test_a_night_decides_the_tracklets_that_a_single_one_cannot():
+    # One object seen every 30 min for 6 h (12 scans, noise-free) against its own entry and
+    # a neighbour 450 m ahead, both with 1 % of the usual covariance (20 m along track, 0.1
+    # arcsec at GEO range, against the tracklet's 1 arcsec angle sigma: the tracklet noise
+    # dominates). d^2 to its own entry is the interpolation residual (< 1e-3, as in
+    # test_noise_free_...); to the neighbour the offset's delta^T S^-1 delta, below the
+    # margin in every scan (450 m = 2.6 arcsec at most, ~ (2.6 / 1)^2 < 9.2 in the angles),
+    # so each tracklet alone is AMBIGUOUS. Together: the sum exceeds the margin (checked),
+    # and the common-error model can absorb only the share of the offset that the entry's
+    # own covariance allows (0.1 arcsec against 1: ~ 1 %/tracklet x 12 scans, ~ 12 %), so the
+    # night decides every tracklet for its own object.
+    site = _site("OGS")
+    name = OGS_CLUSTERS[0]
+    catalogue = _with_duplicate(name, 450.0, 0.01)
+    tracklets = _tracklets({name: catalogue[name]}, site, list(range(0, 360, 30)),
+                           np.random.default_rng(5), noise=0.0)  # fmt: skip
+    single = associate(tracklets, {"OGS": site}, catalogue, SINGLES)
+    assert all(r.decision == AMBIGUOUS for r in single)
+    assert sum(abs(r.runner_up_statistic - r.statistic) for r in single) > 2 * MARGIN
+    night = associate(tracklets, {"OGS": site}, catalogue)
+    for r in night:
+        assert (r.decision, r.object_id, r.runner_up_id) == (ASSIGNED, name, "NEIGHBOUR")
+        assert r.statistic < 1e-3
+
+
+def test_a_night_within_the_rivals_own_covariance_stays_ambiguous():
+    # The same, every 15 min (24 scans), with the usual covariance (200 m along track) and
+    # the neighbour 400 m = 2 sigma ahead. Summed as independent, the night's d^2 favour the
+    # object by more than the margin (checked below); but the neighbour's offset is one
+    # error of its own estimate, 2 sigma of its along-track covariance: the common-error
+    # model explains it at a cost of ~ 2^2 = 4 < 9.2 (2 ln 100). The night is not decisive
+    # and every tracklet stays AMBIGUOUS (a wrong assignment is worse than none).
+    site = _site("OGS")
+    name = OGS_CLUSTERS[0]
+    catalogue = _with_duplicate(name, 400.0, 1.0)
+    tracklets = _tracklets({name: catalogue[name]}, site, list(range(0, 360, 15)),
+                           np.random.default_rng(6), noise=0.0)  # fmt: skip
+    single = associate(tracklets, {"OGS": site}, catalogue, SINGLES)
+    assert sum(r.runner_up_statistic - r.statistic for r in single) > MARGIN
+    for r in associate(tracklets, {"OGS": site}, catalogue):
+        assert r.decision == AMBIGUOUS and r.object_id in catalogue
+
+
+def test_twins_stay_ambiguous_however_many_tracklets():
+    # Two entries with the same orbit: every group statistic ties exactly (margin 0), with
+    # noise, over 8 scans.
+    site = _site("OGS")
+    name = OGS_CLUSTERS[0]
+    truth = _population([name])
+    tracklets = _tracklets(truth, site, list(range(0, 240, 30)), np.random.default_rng(8))
+    result = associate(tracklets, {"OGS": site}, {name: truth[name], "TWIN": truth[name]})
+    assert all(r.decision == AMBIGUOUS for r in result)
+
+
+def test_rivals_seen_twice_in_one_scan_are_not_linked():
+    # Two objects with the same rivals in one scan are two objects: the group is not one
+    # object's and its tracklets keep their single decisions, however decisive the sum.
+    # Synthetic pairs: tracklets 0, 1 in scan 0, tracklet 2 in scan 1; rivals 0 and 1 for
+    # all, object 0 better by 5 each (15 in all, > the margin), no prediction covariance.
+    d2 = np.array([1.0, 6.0, 1.0, 6.0, 1.0, 6.0])
+    data = GroupInput(scan=np.array([0, 0, 1]), site=np.zeros(3, dtype=np.intp),
+                      mid=np.array([0.0, 0.0, 1800.0]),
+                      tracklet_covariance=np.repeat(np.eye(4)[None], 3, axis=0),
+                      j=np.array([0, 0, 1, 1, 2, 2]), obj=np.array([0, 1, 0, 1, 0, 1]), d2=d2,
+                      residual=np.zeros((6, 4)), prediction_covariance=np.zeros((6, 4, 4)))
+    owner, ambiguous = np.array([0, 1, 0]), np.ones(3, dtype=bool)
+    same = decide_groups(data, owner, ambiguous, 0.999, MARGIN)
+    np.testing.assert_array_equal(same[0], owner)
+    np.testing.assert_array_equal(same[1], ambiguous)
+    # Without the second tracklet of scan 0 the other two are linked and decided: with T = I
+    # and no prediction covariance both models give D = sum r^T r, here the d^2 (1 and 6
+    # from the residuals below), 2 against 12: 10 > 9.2 = 2 ln 100, and 2 is inside the
+    # 4 x 2 dof group gate (26.1).
+    data = GroupInput(scan=np.array([0, 1]), site=np.zeros(2, dtype=np.intp),
+                      mid=np.array([0.0, 1800.0]),
+                      tracklet_covariance=np.repeat(np.eye(4)[None], 2, axis=0),
+                      j=np.array([0, 0, 1, 1]), obj=np.array([0, 1, 0, 1]),
+                      d2=np.array([1.0, 6.0, 1.0, 6.0]),
+                      residual=np.array([[1.0, 0, 0, 0], [6.0**0.5, 0, 0, 0]] * 2),
+                      prediction_covariance=np.zeros((4, 4, 4)))  # fmt: skip
+    owner, ambiguous = decide_groups(data, np.array([0, 1]), np.ones(2, dtype=bool), 0.999,
+                                     MARGIN)  # fmt: skip
+    np.testing.assert_array_equal(owner, [0, 0])
+    assert not ambiguous.any()
 
 
 def test_clutter_far_from_every_object_is_new_without_candidates():

@@ -5,17 +5,8 @@ compared with every catalogued object it could be, and a night's tracklets are a
 together, one object per tracklet at most in each scan.
 
 Attributable
-    A tracklet's angles and angle rates at its mid time ``t_m`` (the mean of its observation
-    times), by a weighted straight-line fit of each angle, ``y(t) = a + b (t - t_m)``
-    (weights ``1/sigma^2``; angle_1 unwrapped from the first observation), with the 4x4
-    covariance of ``(a_1, a_2, b_1, b_2)`` (the angles are independent). Model error: the
-    curvature of the apparent motion ``c = y''/2`` biases ``a`` by ``c mean((t - t_m)^2)``
-    and not ``b`` (for symmetric spacing); with ``|y''| <= ANGULAR_ACCELERATION_MAX`` and
-    4 points 60 s apart, ``mean((t - t_m)^2) = 4500 s^2``: ``<= 2.4e-5 rad`` (4.9 arcsec).
-    The association statistic is free of it: the residual is the same linear fit applied
-    to the observed-minus-predicted angles at the observation times, so the curvature the
-    prediction shares with the truth cancels; what is left is the curvature of the prediction
-    error, ``(error / range) omega^2 mean(tau^2) / 2``: 7e-11 rad for a 200 m error.
+    A tracklet's angles and rates at its mid time with their covariance
+    (:mod:`.association_attributables`).
 Predicted attributables
     One grid of ``step`` s per (site, angle type, frame, reduction) covering its tracklets,
     all evaluated from ONE catalogue propagation (``predict_catalogue_sites``: the Cowell
@@ -44,6 +35,10 @@ Pre-gate
 Assignment
     Per scan, one object per tracklet, by ``linear_sum_assignment``
     (:mod:`.association_assignment`), with ambiguity flags.
+Groups
+    AMBIGUOUS tracklets that one object could have made (same rivals, at most one a scan)
+    are decided together on their summed evidence (:mod:`.association_groups`,
+    ``AssociationConfig.group_decisions``).
 
 Times: observation stamps are UTC POSIX ns (``ObservationRecord``); each tracklet's first
 observation becomes an ``Epoch``, the offsets inside a tracklet are POSIX differences (a
@@ -70,13 +65,14 @@ from geosync_propagator.core.catalogue_prediction import (
     SiteGrid,
     predict_catalogue_sites,
 )
-from geosync_propagator.core.constants import NANOSECONDS_PER_SECOND, TWO_PI
 from geosync_propagator.core.observation import Site
 from geosync_propagator.core.prediction import OrbitState
 from geosync_propagator.core.timescales import Epoch
 from geosync_sim_sensor.core.records import TrackletRecord, observation_problems
 
 from .association_assignment import assign, scans
+from .association_attributables import Attributable, Fitted, fit_tracklets, wrap
+from .association_groups import GroupInput, decide_groups
 
 __all__ = [
     "AMBIGUOUS",
@@ -135,6 +131,9 @@ class AssociationConfig:
         s, catalogue prediction grid step (``DEFAULT_STEP``).
     catalogue : CatalogueConfig
         Dynamics of the predictions; default ``CATALOGUE_DYNAMICS`` (RK8 step 2880 s).
+    group_decisions : bool
+        Decide linked groups of AMBIGUOUS tracklets together (:mod:`.association_groups`;
+        True).
 
     """
 
@@ -142,6 +141,7 @@ class AssociationConfig:
     ambiguity_margin: float = 2.0 * math.log(100.0)
     step: float = DEFAULT_STEP
     catalogue: CatalogueConfig = field(default_factory=lambda: CATALOGUE_DYNAMICS)
+    group_decisions: bool = True
 
     def __post_init__(self) -> None:
         if not 0.0 < self.gate_probability < 1.0:
@@ -156,26 +156,6 @@ class AssociationConfig:
     def gate(self) -> float:
         """The gate on d^2: the chi-square quantile with ``DOF`` degrees of freedom."""
         return float(chi2.ppf(self.gate_probability, DOF))
-
-
-@dataclass(frozen=True)
-class Attributable:
-    """Angles and rates of tracklets at their mid times (module docstring), J tracklets.
-
-    Attributes
-    ----------
-    epochs : list of J Epoch
-        Mid times (UTC epochs).
-    values : ndarray (J, 4)
-        ``(angle_1, angle_2, rate_1, rate_2)``, rad and rad/s (angle_1 in [0, 2 pi)).
-    covariance : ndarray (J, 4, 4)
-        Their covariance from the observation sigmas.
-
-    """
-
-    epochs: list[Epoch]
-    values: F64
-    covariance: F64
 
 
 @dataclass(frozen=True)
@@ -225,79 +205,6 @@ def tracklet_problems(tracklet: TrackletRecord, sites: Mapping[str, Site]) -> li
     return []
 
 
-def _padded(tracklets: Sequence[TrackletRecord]) -> tuple[F64, F64, F64, F64]:
-    """Offsets (s from the first observation), angles, sigmas, weights padded to (J, K)."""
-    size = max(len(t.observations) for t in tracklets)
-    shape = (len(tracklets), size)
-    tau, weight = np.zeros(shape), np.zeros((*shape, 2))
-    angles, sigmas = np.zeros((*shape, 2)), np.ones((*shape, 2))
-    for j, t in enumerate(tracklets):
-        n = len(t.observations)
-        first = t.observations[0].stamp_ns
-        tau[j, :n] = [(o.stamp_ns - first) / NANOSECONDS_PER_SECOND for o in t.observations]
-        values = np.array([o.angles for o in t.observations])
-        angles[j, :n], sigmas[j, :n] = values[:, :2], values[:, 2:]
-        weight[j, :n] = 1.0 / values[:, 2:] ** 2
-    return tau, angles, sigmas, weight
-
-
-def _line_fit(tau: F64, weight: F64) -> tuple[F64, F64, F64]:
-    """Weighted straight-line operators: (J, K, 2) weights of a and b at t_m, and C (J,4,4).
-
-    ``a = sum(wa y)``, ``b = sum(wb y)`` over the K observations, per angle; padded points
-    have weight 0. ``t_m`` is the mean of the observation times (``tau`` centred on it).
-    """
-    s0 = weight.sum(axis=1)
-    s1 = (weight * tau[..., None]).sum(axis=1)
-    s2 = (weight * tau[..., None] ** 2).sum(axis=1)
-    det = s0 * s2 - s1 * s1
-    wa = weight * (s2[:, None] - s1[:, None] * tau[..., None]) / det[:, None]
-    wb = weight * (s0[:, None] * tau[..., None] - s1[:, None]) / det[:, None]
-    cov = np.zeros((tau.shape[0], 4, 4))
-    for k in range(2):
-        cov[:, k, k] = s2[:, k] / det[:, k]
-        cov[:, k + 2, k + 2] = s0[:, k] / det[:, k]
-        cov[:, k, k + 2] = cov[:, k + 2, k] = -s1[:, k] / det[:, k]
-    return wa, wb, cov
-
-
-def _wrap(x: F64) -> F64:
-    """Angles wrapped to [-pi, pi)."""
-    return np.remainder(x + math.pi, TWO_PI) - math.pi
-
-
-@dataclass(frozen=True)
-class _Fitted:
-    """Per tracklet: operators, mid offsets, unwrapped angles and attributables."""
-
-    tau: F64  # (J, K) s from t_m
-    angles: F64  # (J, K, 2), angle_1 unwrapped from the first observation
-    valid: NDArray[np.bool_]  # (J, K)
-    wa: F64
-    wb: F64
-    attributable: Attributable
-    first: list[Epoch]
-    mid: F64  # (J,) s, t_m - first observation
-
-
-def _fit(tracklets: Sequence[TrackletRecord]) -> _Fitted:
-    tau, angles, _sigmas, weight = _padded(tracklets)
-    counts = np.array([len(t.observations) for t in tracklets])
-    valid = np.arange(tau.shape[1])[None, :] < counts[:, None]
-    mid = np.where(valid, tau, 0.0).sum(axis=1) / counts
-    tau = np.where(valid, tau - mid[:, None], 0.0)
-    angles[..., 0] = angles[:, :1, 0] + _wrap(angles[..., 0] - angles[:, :1, 0])
-    wa, wb, cov = _line_fit(tau, weight)
-    values = np.hstack([(wa * angles).sum(axis=1), (wb * angles).sum(axis=1)])
-    values[:, 0] = np.mod(values[:, 0], TWO_PI)
-    first = [
-        Epoch.from_utc_posix(t.observations[0].stamp_sec, t.observations[0].stamp_nanosec)
-        for t in tracklets
-    ]
-    epochs = [f + m for f, m in zip(first, mid.tolist(), strict=True)]
-    return _Fitted(tau, angles, valid, wa, wb, Attributable(epochs, values, cov), first, mid)
-
-
 def attributables(tracklets: Sequence[TrackletRecord]) -> Attributable:
     """Return the attributables of valid tracklets (``tracklet_problems`` empty).
 
@@ -309,7 +216,7 @@ def attributables(tracklets: Sequence[TrackletRecord]) -> Attributable:
     """
     if not tracklets:
         raise AssociationError("no tracklets", tracklets)
-    return _fit(tracklets).attributable
+    return fit_tracklets(tracklets).attributable
 
 
 def _unit(angles: F64, angle_type: str) -> F64:
@@ -328,9 +235,11 @@ class _Pairs:
     tracklet: list[NDArray[np.intp]] = field(default_factory=list)
     obj: list[NDArray[np.intp]] = field(default_factory=list)
     d2: list[F64] = field(default_factory=list)
+    residual: list[F64] = field(default_factory=list)  # (P, 4) residual attributables
+    prediction_covariance: list[F64] = field(default_factory=list)  # (P, 4, 4)
 
 
-def _group_grid(fit: _Fitted, rows: NDArray[np.intp], site: Site, angle_type: str, frame: str,
+def _group_grid(fit: Fitted, rows: NDArray[np.intp], site: Site, angle_type: str, frame: str,
                 reduction: str, h: float) -> tuple[SiteGrid, F64]:  # fmt: skip
     """Return the prediction grid of the tracklets ``rows`` of one site and angle kind.
 
@@ -345,7 +254,7 @@ def _group_grid(fit: _Fitted, rows: NDArray[np.intp], site: Site, angle_type: st
 
 
 def _group_pairs(
-    fit: _Fitted,
+    fit: Fitted,
     rows: NDArray[np.intp],
     grid: SiteGrid,
     base: F64,
@@ -407,7 +316,7 @@ def _group_pairs(
     predicted = ((coef[0] * x[..., None] + coef[1]) * x[..., None] + coef[2]) * x[..., None] \
         + coef[3]  # fmt: skip
     diff = fit.angles[j] - predicted
-    diff[..., 0] = _wrap(diff[..., 0])
+    diff[..., 0] = wrap(diff[..., 0])
     diff = np.where(fit.valid[j][..., None], diff, 0.0)
     r = np.hstack([(fit.wa[j] * diff).sum(axis=1), (fit.wb[j] * diff).sum(axis=1)])
     k0 = np.clip(np.floor(t_mid[local] / h).astype(np.intp), 0, count - 2)
@@ -418,6 +327,22 @@ def _group_pairs(
     pairs.tracklet.append(j)
     pairs.obj.append(obj)
     pairs.d2.append(d2)
+    pairs.residual.append(r)
+    pairs.prediction_covariance.append(cov_pred)
+
+
+def _decide_groups(fit: Fitted, tracklets: Sequence[TrackletRecord], scan: NDArray[np.intp],
+                   pairs: _Pairs, j: NDArray[np.intp], obj: NDArray[np.intp], d2: F64,
+                   owner: NDArray[np.intp], ambiguous: NDArray[np.bool_],
+                   config: AssociationConfig) -> tuple[NDArray[np.intp], NDArray[np.bool_]]:
+    """Return owner and AMBIGUOUS flags after the group decision (:mod:`.association_groups`)."""
+    att = fit.attributable
+    mid = np.array([e - att.epochs[0] for e in att.epochs])  # s after the first mid time
+    _, site = np.unique([t.site_id for t in tracklets], return_inverse=True)
+    data = GroupInput(scan, site.ravel(), mid, att.covariance, j, obj, d2,
+                      np.concatenate(pairs.residual), np.concatenate(pairs.prediction_covariance))
+    return decide_groups(data, owner, ambiguous, config.gate_probability,
+                         config.ambiguity_margin)  # fmt: skip
 
 
 def associate(
@@ -468,7 +393,7 @@ def associate(
     orbits = [catalogue[i] for i in ids]
     default = (config.catalogue.mass, config.catalogue.area, config.catalogue.cr)
     spacecraft = np.array([(srp or {}).get(i, default) for i in ids], dtype=np.float64)
-    fit = _fit(tracklets)
+    fit = fit_tracklets(tracklets)
     kinds: dict[tuple[str, str, str, str], list[int]] = {}
     for j, t in enumerate(tracklets):
         o = t.observations[0]
@@ -488,7 +413,11 @@ def associate(
         np.concatenate(p) if p else np.array([], dtype=kind)
         for p, kind in ((pairs.tracklet, np.intp), (pairs.obj, np.intp), (pairs.d2, np.float64))
     )
-    owner, ambiguous = assign(scans(tracklets), j, obj, d2, config.gate, config.ambiguity_margin)
+    scan = scans(tracklets)
+    owner, ambiguous = assign(scan, j, obj, d2, config.gate, config.ambiguity_margin)
+    if config.group_decisions and ambiguous.any():
+        owner, ambiguous = _decide_groups(fit, tracklets, scan, pairs, j, obj, d2, owner,
+                                          ambiguous, config)  # fmt: skip
     order = np.lexsort((d2, j))
     j, obj, d2 = j[order], obj[order], d2[order]
     starts = np.searchsorted(j, np.arange(n + 1))

@@ -67,6 +67,7 @@ from geosync_estimator.core.association import (
     AMBIGUOUS,
     ASSIGNED,
     NEW,
+    AssociationConfig,
     associate,
     tracklet_problems,
 )
@@ -152,6 +153,9 @@ def main() -> None:
     )
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--cache", type=Path, help="pickle of the simulated tracklets")
+    parser.add_argument("--singles", action="store_true",
+                        help="single-tracklet decisions only (AssociationConfig"
+                        ".group_decisions False: the night-level groups off)")
     parser.add_argument("--profile", type=int, default=0, metavar="N",
                         help="also print cProfile's N top functions by cumulative time "
                         "(a profiled repeat of each night, after the timed run)")
@@ -161,6 +165,7 @@ def main() -> None:
     )
     tracklets, truth = _simulation(args, scenario, population)
     catalogue = perturbed_catalogue(population, np.random.default_rng([args.seed, 12]))
+    config = AssociationConfig(group_decisions=not args.singles)
     srp = {o.spec.id: (o.spec.mass_kg, o.spec.area_m2, o.spec.cr) for o in population}
     sites = {s.id: Site.from_degrees(s.latitude_deg, s.longitude_deg, s.height_m, s.id)
              for s in scenario.sites}  # fmt: skip
@@ -176,7 +181,7 @@ def main() -> None:
     for night in range(args.nights):
         batch = [t for t in tracklets if (t.stamp_ns - first_ns) // NIGHT_NS == night]
         wall, cpu = time.perf_counter(), time.process_time()
-        result = associate(batch, sites, catalogue, srp=srp)
+        result = associate(batch, sites, catalogue, config, srp=srp)
         wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
         print(
             f"night {night + 1}: {len(batch)} tracklets x {len(catalogue)} objects "
@@ -185,7 +190,7 @@ def main() -> None:
         )
         if args.profile:
             profile = cProfile.Profile()
-            profile.runcall(associate, batch, sites, catalogue, srp=srp)
+            profile.runcall(associate, batch, sites, catalogue, config, srp=srp)
             pstats.Stats(profile).sort_stats("cumulative").print_stats(args.profile)
         rows += [(truth[r.tracklet_id], r.decision, r.object_id) for r in result]
         d2 += [r.statistic for r in result

@@ -121,12 +121,13 @@ def _common(data: GroupInput, members: NDArray[np.intp], pairs: NDArray[np.intp]
 def _groups(data: GroupInput, owner: NDArray[np.intp], ambiguous: NDArray[np.bool_],
             gate: float) -> dict[tuple[int, ...], list[int]]:  # fmt: skip
     """Return the linked groups of assigned or AMBIGUOUS tracklets by rivals (module doc)."""
-    inside = data.d2 <= gate
+    inside = np.flatnonzero((data.d2 <= gate) & (owner[data.j] >= 0))
+    inside = inside[np.lexsort((data.obj[inside], data.j[inside]))]
+    bounds = np.flatnonzero(np.diff(data.j[inside])) + 1
     groups: dict[tuple[int, ...], list[int]] = {}
-    for k in np.flatnonzero(owner >= 0):
-        rivals = tuple(sorted(data.obj[inside & (data.j == k)].tolist()))
-        if len(rivals) >= 2:
-            groups.setdefault(rivals, []).append(int(k))
+    for pairs in np.split(inside, bounds) if inside.size else []:
+        if pairs.size >= 2:
+            groups.setdefault(tuple(data.obj[pairs].tolist()), []).append(int(data.j[pairs[0]]))
     return {key: members for key, members in groups.items()
             if len(members) >= 2 and ambiguous[members].any()
             and np.unique(data.scan[members]).size == len(members)}  # fmt: skip
@@ -160,9 +161,11 @@ def decide_groups(
     """
     owner, ambiguous = owner.copy(), ambiguous.copy()
     gate = float(chi2.ppf(gate_probability, DOF))
-    pair_of = {(int(a), int(b)): p for p, (a, b) in enumerate(zip(data.j, data.obj, strict=True))}
+    groups = _groups(data, owner, ambiguous, gate)
+    linked = np.isin(data.j, [k for members in groups.values() for k in members])
+    pair_of = {(int(data.j[p]), int(data.obj[p])): int(p) for p in np.flatnonzero(linked)}
     decisions = []
-    for rivals, members in _groups(data, owner, ambiguous, gate).items():
+    for rivals, members in groups.items():
         k = np.array(members)
         group_gate = float(chi2.ppf(gate_probability, DOF * k.size))
         stats = []

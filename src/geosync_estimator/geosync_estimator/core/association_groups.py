@@ -25,27 +25,31 @@ Group statistic, two models bracketing the truth
     ``r_i = n_i + e_i`` (tracklet noise ``n_i ~ N(0, T_i)``, independent; prediction error
     ``e_i`` with covariance ``P_i``) give, with 4n degrees of freedom:
 
-    * independent: ``D = sum_i r_i^T (T_i + P_i)^-1 r_i``, the sum of the single ``d^2``;
+    * independent: ``D = sum_i r_i^T (T_i + P_i)^-1 r_i``, the sum of the single ``d^2``,
+      covariance ``blockdiag(T_i + P_i)``;
     * common: per site, one prediction error linear in time over the group's span,
       ``e_i = H_i e``, ``H_i = [[I, dt_i I], [0, I]]`` (``dt_i`` s from the site's reference
       tracklet ``m``, the one nearest its members' mean time), ``e ~ N(0, P_m)``; by
       Woodbury, ``D = sum_i r_i^T T_i^-1 r_i - b^T P_m (I + M P_m)^-1 b`` with
-      ``b = sum_i H_i^T T_i^-1 r_i`` and ``M = sum_i H_i^T T_i^-1 H_i``; summed over sites
-      (the sites' angles map the state error differently).
+      ``b = sum_i H_i^T T_i^-1 r_i`` and ``M = sum_i H_i^T T_i^-1 H_i``, and
+      ``ln det = sum_i ln det T_i + ln det(I + M P_m)`` (matrix determinant lemma); summed
+      over sites (the sites' angles map the state error differently).
 
     The errors of one object's predictions hours apart are neither independent nor one
     linear offset; both models are required to agree.
 Decision
     Group gate: ``D <= chi2.ppf(gate_probability, 4 n)`` in either model (the single gate's
-    false-alarm level with 4n dof; scipy.stats.chi2). The group is decided for X when X is
-    gated, has the smallest ``D`` in both models, beats every other rival by at least ``m``
-    in both (the group at least 100 times likelier under X than under any rival: Gaussian
-    likelihood ratio ``exp(-Delta D / 2)``, no ``ln det`` term as in the single assignment),
-    is the object of every member already ASSIGNED, and owns no other tracklet in the
-    group's scans (one object per tracklet per scan).
-    Groups are decided in order of their weaker margin, the most decisive first. Otherwise
-    the tracklets keep their single decisions (AMBIGUOUS): a wrong assignment costs more
-    than an undecided one.
+    false-alarm level with 4n dof; scipy.stats.chi2). Cost: ``D + ln det``, i.e. -2 ln of
+    the group's Gaussian likelihood up to a constant shared by the rivals (the ``ln det``
+    term, left out of the single assignment where it would weigh against the no-match
+    option, here only compares rivals: an estimate with a wide covariance explains any
+    offset cheaply in ``D`` and pays for it in ``ln det``). The group is decided for X when
+    X is gated, has the smallest cost in both models, beats every other rival's by at least
+    ``m`` in both (the group at least 100 times likelier under X than under any rival), is
+    the object of every member already ASSIGNED, and owns no other tracklet in the group's
+    scans (one object per tracklet per scan). Groups are decided in order of their weaker
+    margin, the most decisive first. Otherwise the tracklets keep their single decisions
+    (AMBIGUOUS): a wrong assignment costs more than an undecided one.
 """
 
 from __future__ import annotations
@@ -96,9 +100,20 @@ class GroupInput:
     prediction_covariance: F64
 
 
-def _common(data: GroupInput, members: NDArray[np.intp], pairs: NDArray[np.intp]) -> float:
-    """Return the common-error statistic of ``members`` (their ``pairs`` to one object)."""
-    total = 0.0
+def _independent(data: GroupInput, members: NDArray[np.intp],
+                 pairs: NDArray[np.intp]) -> tuple[float, float]:  # fmt: skip
+    """Return the independent model's ``D`` and ``ln det`` of its covariance (module doc)."""
+    s = data.tracklet_covariance[members] + data.prediction_covariance[pairs]
+    return float(data.d2[pairs].sum()), float(np.linalg.slogdet(s)[1].sum())
+
+
+def _common(data: GroupInput, members: NDArray[np.intp],
+            pairs: NDArray[np.intp]) -> tuple[float, float]:  # fmt: skip
+    """Return the common-error model's ``D`` and ``ln det`` (module doc), sites summed.
+
+    ``ln det`` by the matrix determinant lemma: ``sum_i ln det T_i + ln det(I + M P_m)``.
+    """
+    total, logdet = 0.0, 0.0
     for site in np.unique(data.site[members]):
         here = data.site[members] == site
         k, p = members[here], pairs[here]
@@ -115,7 +130,9 @@ def _common(data: GroupInput, members: NDArray[np.intp], pairs: NDArray[np.intp]
         p0 = data.prediction_covariance[p[ref]]
         total += float(np.einsum("ni,ni->", r, w)
                        - b @ p0 @ np.linalg.solve(np.eye(4) + m @ p0, b))  # fmt: skip
-    return total
+        logdet += float(np.linalg.slogdet(data.tracklet_covariance[k])[1].sum()
+                        + np.linalg.slogdet(np.eye(4) + m @ p0)[1])  # fmt: skip
+    return total, logdet
 
 
 def _groups(data: GroupInput, owner: NDArray[np.intp], ambiguous: NDArray[np.bool_],
@@ -168,18 +185,19 @@ def decide_groups(
     for rivals, members in groups.items():
         k = np.array(members)
         group_gate = float(chi2.ppf(gate_probability, DOF * k.size))
-        stats = []
+        stats = []  # per rival: D and ln det of each model
         for x in rivals:
             pairs = np.array([pair_of[(int(i), x)] for i in k])
-            stats.append((float(data.d2[pairs].sum()), _common(data, k, pairs)))
-        s = np.array(stats)  # (rivals, 2 models)
-        order = np.argsort(s, axis=0)
+            stats.append((*_independent(data, k, pairs), *_common(data, k, pairs)))
+        d = np.array(stats)[:, [0, 2]]  # (rivals, 2 models)
+        cost = d + np.array(stats)[:, [1, 3]]  # -2 ln likelihood + constant
+        order = np.argsort(cost, axis=0)
         best = order[0, 0]
         decided = k[~ambiguous[k]]
-        if (order[0, 1] != best or s[best].min() > group_gate
+        if (order[0, 1] != best or d[best].min() > group_gate
                 or (owner[decided] != rivals[best]).any()):
             continue
-        weaker = min(s[order[1, 0], 0] - s[best, 0], s[order[1, 1], 1] - s[best, 1])
+        weaker = min(cost[order[1, 0], 0] - cost[best, 0], cost[order[1, 1], 1] - cost[best, 1])
         if weaker >= margin:
             decisions.append((weaker, rivals[best], k))
     for _, x, k in sorted(decisions, key=lambda d: -d[0]):

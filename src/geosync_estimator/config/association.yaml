@@ -10,6 +10,7 @@
     scan_latency: 600.0         # s of data time: a tracklet is associated once its site's newest observation is this far past its last one (its scan has closed), [0, 86400] (default 600.0)
     ack_timeout: 60.0           # s of wall time the batch thread waits for the readers of associations and tracklets to acknowledge (it publishes 50 at a time), then counts ack_timeouts, [0.1, 86400] (default 60.0)
     site_grace: 5.0             # s of wall time a tracklet of a not yet known site is held for its SensorSite (counted pending), then rejected unknown_site, [0, 3600] (default 5.0)
+    batch_span: 10800.0         # s of data time, longest span of one batch (the ready tracklets ending within it of the earliest; the rest wait for the next): decisions then do not depend on the replay speed; 0 = unbounded, [0, 1e9] (default 10800 = 3 h)
     idle_flush: 5.0             # s of wall time without a new tracklet after which every waiting tracklet is associated (end of night / replay), [0.01, 3600] (default 5.0)
     catalogue_wait: 30.0        # s of wall time after the first tracklet the node waits for a catalogue (any converged estimate); then, with still none, it decides the tracklets NEW and initiates objects from them (a survey from nothing), [0, 1e9] (default 30.0)
     diagnostics_period: 1.0     # s, /diagnostics publication period, [0.01, 3600] (default 1.0)

@@ -19,22 +19,24 @@ m^2/kg and widened by the ``maneuver_sigma_v`` burn). Then:
   their information is in the estimate, which the estimator uses as a priori; fitting them
   again with it would count them twice (and in fixed windows the older periods would be
   refused as ``before_retained_history``);
-* the match of an object initiated here: INITIATED with that id (counted
-  ``initiation_joined_tracklets``; no new estimate);
-* the match of an estimator's object (``initiation_matched_catalogue`` groups: a
-  mispredicted one): one MATCHED ``Association`` per tracklet (object_id = the object, dof
-  6, gate the match's chi-square gate; statistic NaN until ``core.track_initiation`` passes
-  the match's d^2 on) and the tracklet itself, relabelled with the object's id, to be
-  forwarded on ``tracklets`` (the estimator gets the data of the object it mispredicted);
-  counted ``matched``.
+* a match of a catalogued object (``initiation_matched_catalogue`` groups: one the
+  estimators track, or one initiated here in an earlier step, which they track from its
+  initiation estimate on; groups of one step matching each other are merged by the pool):
+  the object was mispredicted (e.g. a high area-to-mass one, or after a burn the
+  re-acquisition missed). One MATCHED ``Association`` per tracklet (object_id = the object,
+  dof 6, gate the match's chi-square gate; statistic NaN until ``core.track_initiation``
+  passes the match's d^2 on) and the tracklet itself, relabelled with the object's id, to be
+  forwarded on ``tracklets``: the estimator gets the data of the object it mispredicted and
+  refits it (with ``solve_cr`` its C_r A/m too), so its later tracklets are ASSIGNED;
+  counted ``matched``. INITIATED thus marks only a promotion.
 
 A NEW tracklet not linked ``initiation_horizon`` s (data time) after it gets CLUTTER.
 Counters (the node's ``/diagnostics``): ``pool`` (size), ``matched``,
-``initiation_joined_tracklets``, ``initiation_failures`` (a step that raised), and the
+``initiation_failures`` (a step that raised), and the
 pool's ``initiation_linked``, ``_initiated``, ``_clutter``, ``_iod_failures``,
 ``_fit_rejected``, ``_iod_circular`` / ``_iod_admissible_region`` (which IOD started each
-promoted fit), ``_matched_catalogue`` (groups) and ``_dropped`` (pool over capacity: the
-oldest judged CLUTTER early). Units: SI; epochs UTC.
+promoted fit), ``_matched_catalogue`` (groups), ``_merged`` and ``_dropped`` (pool over
+capacity: the oldest judged CLUTTER early). Units: SI; epochs UTC.
 """
 
 from __future__ import annotations
@@ -45,7 +47,6 @@ from types import SimpleNamespace
 
 import numpy as np
 from rclpy.impl.rcutils_logger import RcutilsLogger
-from rclpy.node import Node
 from scipy.stats import chi2
 
 from geosync_estimator.association_messages import later_decision, relabelled
@@ -55,43 +56,12 @@ from geosync_estimator.core.track_initiation import Initiated, InitiationConfig,
 from geosync_estimator.estimate_messages import estimate_message
 from geosync_msgs.msg import Association, OrbitEstimate, Tracklet
 from geosync_propagator.conversions import epoch_from_stamp
-from geosync_propagator.core.catalogue_prediction import CatalogueConfig
 from geosync_propagator.core.observation import Site
 from geosync_propagator.core.prediction import OrbitState
-from geosync_propagator.ros_common import declare_checked, describe_exception
+from geosync_propagator.ros_common import describe_exception
 from geosync_sim_sensor.core.records import TrackletRecord
 
 Key = tuple[str, str]  # (site_id, tracklet_id)
-
-
-def declare_initiation(node: Node, catalogue: CatalogueConfig,
-                       sigma_v: np.ndarray) -> InitiationConfig:  # fmt: skip
-    """Declare the track initiation parameters on ``node``; return their configuration.
-
-    ``catalogue`` gives the dynamics (forces, mass, area, C_r), ``sigma_v`` (m/s, RIC) the
-    burn hypothesis of the catalogue match.
-    """
-    return InitiationConfig(
-        horizon_s=declare_checked(node, "initiation_horizon", 2.0 * 86_400.0,
-                                  "s of data time after which an unlinked NEW tracklet "
-                                  "is CLUTTER", (3600.0, 30.0 * 86_400.0)),
-        chain_gap_s=declare_checked(node, "chain_gap", 3600.0, "s, largest gap between "
-                                    "chained tracklets of one site", (60.0, 86_400.0)),
-        max_drift=math.radians(declare_checked(
-            node, "max_drift", 3.0, "deg/day, largest longitude drift of the pair "
-            "pre-gate", (0.0, 360.0))) / 86_400.0,
-        min_tracklets=declare_checked(node, "min_tracklets", 3, "tracklets of a "
-                                      "promoted object", (3, 1000)),
-        gate_probability=declare_checked(node, "initiation_gate_probability", 0.999,
-                                         "chi-square quantile of the confirming fit "
-                                         "(2N - 6 dof)", (1e-6, 1.0 - 1e-12)),
-        max_position_sigma=declare_checked(node, "max_position_sigma", 10e3, "m, largest "
-                                           "position sigma of a promoted fit", (1.0, 1e8)),
-        capacity=declare_checked(node, "pool_capacity", 10_000, "NEW tracklets kept for "
-                                 "linking (beyond: the oldest are CLUTTER)", (1, 10**7)),
-        forces=catalogue.forces, mass=catalogue.mass, area=catalogue.area,
-        cr=catalogue.cr, match_sigma_v=tuple(sigma_v.tolist()),
-    )  # fmt: skip
 
 
 @dataclass
@@ -110,8 +80,8 @@ class Initiation:
     Attributes
     ----------
     counts : dict
-        ``matched`` (tracklets forwarded as MATCHED), ``initiation_joined_tracklets``,
-        ``initiation_failures`` and the pool's own counters as ``initiation_<key>``.
+        ``matched`` (tracklets forwarded as MATCHED), ``initiation_failures`` and the
+        pool's own counters as ``initiation_<key>``.
 
     """
 
@@ -120,9 +90,7 @@ class Initiation:
         self.pool = TrackletPool(config)
         self._logger = logger
         self._pooled: dict[Key, tuple[Association, Tracklet]] = {}  # first decision, tracklet
-        self._initiated_ids: set[str] = set()  # objects initiated here
-        self.counts: dict[str, int] = {"matched": 0, "initiation_joined_tracklets": 0,
-                                       "initiation_failures": 0}  # fmt: skip
+        self.counts: dict[str, int] = {"matched": 0, "initiation_failures": 0}
 
     def __len__(self) -> int:
         return len(self.pool)
@@ -151,12 +119,7 @@ class Initiation:
         for key, value in self.pool.counts.items():
             self.counts[f"initiation_{key}"] = value
         for new in promoted:
-            if not new.matched:
-                self._promote(new, out)
-            elif new.object_id in self._initiated_ids:
-                self._join(new, out)
-            else:
-                self._forward(new, out)
+            (self._forward if new.matched else self._promote)(new, out)
         for key in clutter:
             first = self._pooled.pop(key, None)
             if first is not None:
@@ -181,21 +144,17 @@ class Initiation:
         out.catalogued[new.object_id] = OrbitState(
             fit.epoch, np.asarray(fit.cartesian, float),
             np.asarray(fit.covariance_cartesian, float))
-        self._initiated(new, list(new.tracklets), out)
+        dof = 2 * new.fit.observations_used - 6
+        gate = float(chi2.ppf(self.config.gate_probability, dof)) / dof  # on chi2 / dof
+        for key in new.tracklets:
+            first, _ = self._pooled.pop(key)
+            out.decisions.append(later_decision(first, Association.INITIATED, new.object_id,
+                                                new.chi2_per_dof, dof, gate))  # fmt: skip
         self._logger.info(f"new object {new.object_id} from {len(new.tracklets)} "
                           f"tracklets, chi2/dof {new.chi2_per_dof:.3f}")
-        self._initiated_ids.add(new.object_id)
-
-    def _join(self, new: Initiated, out: Outcome) -> None:
-        """Join a group that matched an object initiated here: INITIATED with its id."""
-        keys = [key for key in new.tracklets if key in self._pooled]
-        self._initiated(new, keys, out)
-        self.counts["initiation_joined_tracklets"] += len(keys)
-        self._logger.info(f"{len(keys)} NEW tracklets joined initiated object "
-                          f"{new.object_id}")  # fmt: skip
 
     def _forward(self, new: Initiated, out: Outcome) -> None:
-        """Forward a group that matched an estimator's object: MATCHED, relabelled."""
+        """Forward a group that matched a catalogued object: MATCHED, relabelled."""
         keys = [key for key in new.tracklets if key in self._pooled]
         gate = float(chi2.ppf(self.config.gate_probability, STATE_DOF))
         for key in keys:
@@ -206,12 +165,3 @@ class Initiation:
         self.counts["matched"] += len(keys)
         self._logger.info(f"{len(keys)} NEW tracklets are catalogued object "
                           f"{new.object_id}: MATCHED, forwarded")  # fmt: skip
-
-    def _initiated(self, new: Initiated, keys: list[Key], out: Outcome) -> None:
-        """Decide the pooled tracklets ``keys`` of ``new`` INITIATED (statistic chi2/dof)."""
-        dof = 2 * new.fit.observations_used - 6
-        gate = float(chi2.ppf(self.config.gate_probability, dof)) / dof  # on chi2 / dof
-        for key in keys:
-            first, _ = self._pooled.pop(key)
-            out.decisions.append(later_decision(first, Association.INITIATED, new.object_id,
-                                                new.chi2_per_dof, dof, gate))  # fmt: skip

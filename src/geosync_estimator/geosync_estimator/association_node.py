@@ -11,7 +11,11 @@ observations') set, so that the estimator ingests it unchanged. All numerics are
 Batching: a tracklet waits until its scan can have closed: until the newest observation
 received from its site is ``scan_latency`` s (data time) past the tracklet's last
 observation, or until no tracklet has arrived for ``idle_flush`` s (wall time: the end of a
-night or of a replay). The ready tracklets are associated together, on a thread of their
+night or of a replay). A batch spans at most ``batch_span`` s of data time (the ready
+tracklets ending within it of the earliest; the rest wait for the next batch, 0:
+unbounded), so that its decisions do not depend on the replay speed (a bag played at once
+would otherwise be one batch, and initiation would see nights ahead). The ready tracklets
+are associated together, on a thread of their
 own (one batch at a time: the executor keeps receiving tracklets, and acknowledging them to
 their writers, while a batch is decided; one object per tracklet in each scan,
 ``core.association``). A tracklet arriving after its scan was decided is decided with the
@@ -60,8 +64,8 @@ on ``tracklets``) and counted in ``assigned`` and in ``reacquired``;
 Track initiation and no duplicates (``association_initiation``, whose docstring has the
 decisions and counters): every NEW tracklet joins a bounded pool; a confirmed group becomes
 a new object ``NEW-<site>-<tracklet id>`` (INITIATED decisions, its latched estimate, this
-node catalogues it at once), joins an object initiated here (INITIATED), or is an
-estimator's object mispredicted (e.g. a high area-to-mass one, or after a burn the
+node catalogues it at once), or is a catalogued object mispredicted (an estimator's, or
+one initiated here earlier; e.g. a high area-to-mass one, or after a burn the
 re-acquisition missed): MATCHED decisions, and its tracklets FORWARDED on ``tracklets``
 relabelled as ASSIGNED ones are (counted ``matched``). Unlinked ones get CLUTTER after
 ``initiation_horizon``.
@@ -74,38 +78,34 @@ tracklets republished on ``tracklets`` number ``assigned + matched``.
 
 from __future__ import annotations
 
-import math
 import threading
 import time
 from collections import Counter
 from collections.abc import Callable
 from concurrent.futures import Future, ThreadPoolExecutor
-from dataclasses import replace
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.publisher import Publisher
 
-from geosync_estimator.association_initiation import Initiation, declare_initiation
+from geosync_estimator.association_initiation import Initiation
 from geosync_estimator.association_messages import (
     all_new,
     first_decision,
     relabelled,
     tracklet_record,
 )
+from geosync_estimator.association_parameters import declare_association, declare_initiation
+from geosync_estimator.core.association import Association as Decision
 from geosync_estimator.core.association import (
-    CATALOGUE_DYNAMICS,
-    AssociationConfig,
     AssociationError,
     associate,
     tracklet_problems,
 )
-from geosync_estimator.core.association import Association as Decision
 from geosync_estimator.core.reacquisition import DEFAULT_SIGMA_V, reacquire, sigma_v_ric
 from geosync_msgs.msg import Association, OrbitEstimate, SensorSite, Tracklet
 from geosync_propagator.conversions import SrpProductError, orbit_state_from_estimate
-from geosync_propagator.core.catalogue_prediction import CatalogueConfig
 from geosync_propagator.core.observation import Site
 from geosync_propagator.core.prediction import OrbitState
 from geosync_propagator.ros_common import (
@@ -164,24 +164,7 @@ class AssociationNode(Node):
     def __init__(self, **node_options) -> None:
         super().__init__("association", **node_options)
         declare_eop_file(self)
-        self.config = AssociationConfig(
-            gate_probability=declare_checked(self, "gate_probability", 0.999,
-                                             "chi-square gate quantile on d2 (4 dof)",
-                                             (1e-6, 1.0 - 1e-12)),
-            ambiguity_margin=declare_checked(self, "ambiguity_margin", 2.0 * math.log(100.0),
-                                             "d2 margin below which an alternative "
-                                             "assignment makes a decision AMBIGUOUS",
-                                             (0.0, 1e6)),
-            step=declare_checked(self, "prediction_step", 600.0,
-                                 "s, catalogue prediction grid step", (1.0, 3600.0)),
-            catalogue=replace(
-                CATALOGUE_DYNAMICS,
-                forces=declare_checked(self, "forces", CatalogueConfig.forces,
-                                       "catalogue prediction force model"),
-                step=declare_checked(self, "propagation_step", CATALOGUE_DYNAMICS.step,
-                                     "s, RK8 step of the shared catalogue propagation",
-                                     (1.0, 3600.0))),
-        )  # fmt: skip
+        self.config = declare_association(self)
         self.ack_timeout = declare_checked(self, "ack_timeout", 60.0, "s (wall), longest wait "
                                            "for the readers of associations and tracklets "
                                            "to acknowledge a batch's messages",
@@ -192,6 +175,9 @@ class AssociationNode(Node):
         self.scan_latency = declare_checked(self, "scan_latency", 600.0, "s of data time "
                                             "after a tracklet before its scan is closed",
                                             (0.0, 86_400.0))  # fmt: skip
+        self.batch_span = declare_checked(self, "batch_span", 10_800.0, "s of data time, "
+                                          "longest span of one batch (0: unbounded)",
+                                          (0.0, 1e9))  # fmt: skip
         self.idle_flush = declare_checked(self, "idle_flush", 5.0, "s of wall time without "
                                           "tracklets after which every waiting one is "
                                           "associated", (0.01, 3600.0))  # fmt: skip
@@ -327,6 +313,10 @@ class AssociationNode(Node):
         latency = int(self.scan_latency * NANOSECONDS)
         ready = [p for p in self._pending if idle or p[0].observations[-1].stamp_ns
                  + latency <= self._newest[p[0].site_id]]  # fmt: skip
+        if ready and self.batch_span > 0.0:  # data time: the replay speed changes nothing
+            limit = min(p[0].observations[-1].stamp_ns for p in ready) + int(
+                self.batch_span * NANOSECONDS)
+            ready = [p for p in ready if p[0].observations[-1].stamp_ns <= limit]
         taken = {id(p[1]) for p in ready}
         self._pending = [p for p in self._pending if id(p[1]) not in taken]
         return ready

@@ -207,6 +207,27 @@ def test_a_scan_is_decided_once_the_data_time_passes_its_latency(ros_context):
 
 
 
+def test_a_batch_spans_at_most_batch_span_of_data_time(ros_context):
+    """Three tracklets ending at minutes 3, 23 and 49, all there when idle_flush (1 s) fires:
+    with batch_span 600 s each batch takes those ending within 10 min of its earliest, so
+    three batches (one would take all three without the bound), each tracklet ASSIGNED."""
+    graph = _Peer(ros_context, extra=(Parameter("batch_span", value=600.0),))
+    try:
+        states = _states()
+        _publish_inputs(graph, states)
+        orbits = [OrbitState(START, s, COVARIANCE) for s in states]
+        pred = predict_catalogue(orbits, OGS, START, 60.0, 50,
+                                 config=CatalogueConfig(forces="twobody"))  # fmt: skip
+        for n, first in enumerate((0, 20, 46)):
+            graph.detections.publish(_tracklet(f"OGS-{n}", pred.angles[n, first:first + 4],
+                                               first))  # fmt: skip
+        graph.spin_until(lambda: len(graph.associations) == 3 and graph.count("batches") == 3)
+        assert {a.tracklet_id: (a.decision, a.object_id) for a in graph.associations} == {
+            f"OGS-{n}": (Association.ASSIGNED, OBJECTS[n].id) for n in range(3)}
+    finally:
+        graph.close()
+
+
 def test_a_tracklet_before_its_site_is_held_then_associated(ros_context):
     """DDS does not order delivery across topics: a tracklet that arrives before its
     SensorSite is held (counted pending and held_for_unknown_site), not rejected, and is

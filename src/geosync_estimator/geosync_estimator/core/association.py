@@ -37,7 +37,8 @@ Assignment
     (:mod:`.association_assignment`), with ambiguity flags.
 Groups
     AMBIGUOUS tracklets that one object could have made (same rivals, at most one a scan)
-    are decided together on their summed evidence (:mod:`.association_groups`,
+    are decided together on the group's likelihood under an independent and a common
+    prediction-error model, gated with 4n dof (:mod:`.association_groups`,
     ``AssociationConfig.group_decisions``).
 
 Times: observation stamps are UTC POSIX ns (``ObservationRecord``); each tracklet's first

@@ -39,6 +39,13 @@ SLOW_RATE = 3000.0
 #: estimator parameters and the estimates expected of the bag, per window mode
 MODES = {"silence": ({}, 1),
          "fixed": ({"window_mode": json.dumps("fixed"), "close_latency": 0.0}, 2)}
+#: s, longest wait for a started estimator's first /diagnostics: its start-up (imports,
+#: parameters, state store, discovery) took 7-11 s here at a load average of 12 on 2 cores;
+#: the bag player, started only then, waits 30 s (pipeline.yaml) for its subscriber
+START_S = 120.0
+#: added to the children's environment: SIGABRT makes them print every thread's Python
+#: stack (a failed wait does that, so a stalled child's log says where it stood)
+CHILD_ENV = {"PYTHONFAULTHANDLER": "1", "RCUTILS_LOGGING_BUFFERED_STREAM": "0"}
 
 
 class _Graph:
@@ -48,7 +55,7 @@ class _Graph:
         self.bag, self.state_dir, self.log_dir = bag, state_dir, log_dir
         self.parameters, self.windows = MODES[mode]
         self.supervisor = Supervisor(context, [""])
-        self.children: list[NodeProcess] = []
+        self.children: list[tuple[NodeProcess, Path]] = []  # with its log
         self.starts = 0
 
     def _command(self, role: str, rate: float) -> list[str]:
@@ -59,17 +66,46 @@ class _Graph:
 
     def start(self, role: str, rate: float = 0.0) -> NodeProcess:
         self.starts += 1
-        log = open(self.log_dir / f"{role}-{self.starts}.log", "w")  # noqa: SIM115
-        child = NodeProcess(self._command(role, rate), stdout=log, stderr=subprocess.STDOUT)
-        self.children.append(child)
+        path = self.log_dir / f"{role}-{self.state_dir.name}-{self.starts}.log"
+        log = open(path, "w")  # noqa: SIM115
+        child = NodeProcess(self._command(role, rate), {**os.environ, **CHILD_ENV}, stdout=log,
+                            stderr=subprocess.STDOUT)  # fmt: skip
+        self.children.append((child, path))
         return child
+
+    def start_estimator(self) -> NodeProcess:
+        """Start the estimator and wait until its /diagnostics arrive (it is up, and seen).
+
+        Its source is not started yet, so its reports say ``received`` 0: one still queued
+        from a killed predecessor (which had received observations) is not taken for it.
+        """
+        self.supervisor.diagnostics.clear()
+        estimator = self.start("estimator")
+        self.wait(lambda: self.values().get("received") == "0", START_S, "estimator silent")
+        return estimator
 
     def values(self) -> dict[str, str]:
         entry = self.supervisor.diagnostics.get("/estimator")
         return entry[1] if entry else {}
 
     def wait(self, done, timeout_s: float, what: str) -> None:
-        assert self.supervisor.spin_until(done, timeout_s), f"{what}: {self.values()}"
+        if not self.supervisor.spin_until(done, timeout_s):
+            pytest.fail(f"{what}: {self.values()}\n{self._report()}")
+
+    def _report(self) -> str:
+        """What the supervisor's participant discovered, and every child's stacks and log."""
+        node = self.supervisor.node
+        lines = [f"graph seen by the supervisor: {node.get_node_names_and_namespaces()}; "
+                 f"/observations {node.count_publishers('/observations')} publishers, "
+                 f"{node.count_subscribers('/observations')} subscribers; /diagnostics "
+                 f"{node.count_publishers('/diagnostics')} publishers"]
+        for child, path in self.children:
+            if child.process.poll() is None:
+                os.killpg(child.pid, signal.SIGABRT)
+                child.process.wait(30.0)
+            lines.append(f"--- {path.name} (exit {child.process.returncode}):\n"
+                         f"{path.read_text()[-6000:]}")
+        return "\n".join(lines)
 
     def fit(self, count: int) -> list:
         """Wait until ``count`` observations were received, close the nights, get the fits.
@@ -84,7 +120,7 @@ class _Graph:
                       key=lambda m: (m.header.stamp.sec, m.header.stamp.nanosec))
 
     def close(self) -> None:
-        for child in self.children:
+        for child, _ in self.children:
             child.stop()
         self.supervisor.close()
 
@@ -111,7 +147,7 @@ def test_a_killed_estimator_restarts_without_loss_and_fits_the_same(tmp_path, ro
     # --- run 1: uninterrupted --------------------------------------------------------------
     graph = _Graph(ros_context, bag, tmp_path / "state1", tmp_path, mode)
     try:
-        graph.start("estimator")
+        graph.start_estimator()
         graph.start("source")
         references = graph.fit(total)
         first = graph.values()
@@ -123,14 +159,12 @@ def test_a_killed_estimator_restarts_without_loss_and_fits_the_same(tmp_path, ro
     # --- run 2: kill -9 in the middle of the first night, restart, replay again ------------
     graph = _Graph(ros_context, bag, tmp_path / "state2", tmp_path, mode)
     try:
-        estimator = graph.start("estimator")
+        estimator = graph.start_estimator()
         player = graph.start("source", rate=SLOW_RATE)
         graph.wait(lambda: int(graph.values().get("accepted", 0)) >= 10, 60.0, "no commit")
         _kill(estimator)
         player.stop()
-        graph.supervisor.diagnostics.clear()
-        graph.start("estimator")
-        graph.wait(lambda: bool(graph.values()), 60.0, "restarted node silent")
+        graph.start_estimator()
         restored = int(graph.values()["restored"])
         graph.start("source")  # the whole bag again, as fast as possible
         estimates = graph.fit(total)

@@ -180,24 +180,30 @@ def _publish_inputs(graph: _Peer, states: np.ndarray) -> None:
                      and len(graph.node._catalogue) == len(OBJECTS))  # fmt: skip
 
 
+def _catalogued(graph: _Peer) -> np.ndarray:
+    """Publish the site and the catalogue; return its (objects, 50, 2) az/el from OGS on a
+    60 s grid from START (the catalogue's own two-body prediction: d^2 ~ 0)."""
+    states = _states()
+    _publish_inputs(graph, states)
+    orbits = [OrbitState(START, s, COVARIANCE) for s in states]
+    return predict_catalogue(orbits, OGS, START, 60.0, 50,
+                             config=CatalogueConfig(forces="twobody")).angles  # fmt: skip
+
+
 def test_a_scan_is_decided_once_the_data_time_passes_its_latency(ros_context):
     """idle_flush 1 h: only data time closes scans. A tracklet at minute 30 waits while the
     next one is within scan_latency (600 s) of it, and is decided when one 15 min later
     arrives; that last one still waits (its own scan is open)."""
     graph = _Peer(ros_context, idle_flush=3600.0)
     try:
-        states = _states()
-        _publish_inputs(graph, states)
-        orbits = [OrbitState(START, s, COVARIANCE) for s in states]
-        pred = predict_catalogue(orbits, OGS, START, 60.0, 50,
-                                 config=CatalogueConfig(forces="twobody"))  # fmt: skip
-        graph.detections.publish(_tracklet("OGS-a", pred.angles[0, 30:34], 30))
-        graph.detections.publish(_tracklet("OGS-b", pred.angles[1, 35:39], 35))  # +5 min
+        angles = _catalogued(graph)
+        graph.detections.publish(_tracklet("OGS-a", angles[0, 30:34], 30))
+        graph.detections.publish(_tracklet("OGS-b", angles[1, 35:39], 35))  # +5 min
         graph.spin_until(lambda: graph.count("received") == 2)
         time.sleep(1.0)  # several timer periods (0.5 s): nothing is ready
         graph.spin_until(lambda: graph.count("pending") == 2)
         assert graph.associations == []
-        graph.detections.publish(_tracklet("OGS-c", pred.angles[2, 46:50], 46))  # +16 min
+        graph.detections.publish(_tracklet("OGS-c", angles[2, 46:50], 46))  # +16 min
         graph.spin_until(lambda: len(graph.associations) == 2)
         assert {a.tracklet_id: a.object_id for a in graph.associations} == {
             "OGS-a": OBJECTS[0].id, "OGS-b": OBJECTS[1].id}  # fmt: skip
@@ -206,20 +212,15 @@ def test_a_scan_is_decided_once_the_data_time_passes_its_latency(ros_context):
         graph.close()
 
 
-
 def test_a_batch_spans_at_most_batch_span_of_data_time(ros_context):
     """Three tracklets ending at minutes 3, 23 and 49, all there when idle_flush (1 s) fires:
     with batch_span 600 s each batch takes those ending within 10 min of its earliest, so
     three batches (one would take all three without the bound), each tracklet ASSIGNED."""
     graph = _Peer(ros_context, extra=(Parameter("batch_span", value=600.0),))
     try:
-        states = _states()
-        _publish_inputs(graph, states)
-        orbits = [OrbitState(START, s, COVARIANCE) for s in states]
-        pred = predict_catalogue(orbits, OGS, START, 60.0, 50,
-                                 config=CatalogueConfig(forces="twobody"))  # fmt: skip
+        angles = _catalogued(graph)
         for n, first in enumerate((0, 20, 46)):
-            graph.detections.publish(_tracklet(f"OGS-{n}", pred.angles[n, first:first + 4],
+            graph.detections.publish(_tracklet(f"OGS-{n}", angles[n, first:first + 4],
                                                first))  # fmt: skip
         graph.spin_until(lambda: len(graph.associations) == 3 and graph.count("batches") == 3)
         assert {a.tracklet_id: (a.decision, a.object_id) for a in graph.associations} == {

@@ -2,16 +2,20 @@
 
 Each object (TDRS 8's orbit shifted by up to +-10 deg in longitude, in view of AMOS;
 two-body, 2 arcsec, 300 s cadence) is observed four nights; objects alternate an in-track,
-a cross-track and no burn of ``--dv`` m/s between nights 2 and 3. Per object: the prior is
-the fit of nights 1-2 and night 3 is tested (``assess_night``); with a burn, it is
-estimated (``estimate_burn``, direction free and, second, without a radial component) from
-the prior and a fit of nights 3-4; without, night 4 is tested too against the fit of nights
-2-3 (a second burn-free object-night). Prints the detection rate at the first night after
-the burn, the latency, false alarms per 1,000 object-nights with the burn-free statistics'
-means (their calibration), the dv error against the goal max(10 % |dv|, 5 mm/s), whether
-the epoch window holds the truth, wall and CPU time.
+a cross-track and no burn of ``--dv`` m/s between nights 2 and 3 (``--burn-free``: no burn
+at all). Per object: the prior is the fit of nights 1-2 and night 3 is tested
+(``assess_night``); with a burn, it is estimated (``estimate_burn``, direction free,
+without a radial component, and the hypothesis chosen by the data) from the prior and a
+fit of nights 3-4; without, night 4 is tested too against the fit of nights 2-3 (a second
+burn-free object-night), and nights 3 and 4 are tested as after a restart
+(``post_burn.post_burn_test``: night 3 by one orbit through nights 2 and 3, night 4 through
+3 and 4; two more burn-free object-nights, counted apart). Prints the detection rate at the
+first night after the burn, the latency, false alarms per 1,000 object-nights with the
+burn-free statistics' means (their calibration), the dv error against the goal
+max(10 % |dv|, 5 mm/s), whether the epoch window holds the truth, wall and CPU time.
 
     .venv/bin/python bench/bench_maneuvers.py --objects 30 --dv 0.05
+    .venv/bin/python bench/bench_maneuvers.py --objects 100 --burn-free
 """
 
 from __future__ import annotations
@@ -20,12 +24,15 @@ import argparse
 import time
 
 import numpy as np
+from scipy.stats import chi2
 
 from geosync_estimator.core.batch import BatchSettings, fit_batch
 from geosync_estimator.core.iod import circular_geo_iod
 from geosync_estimator.core.maneuver_detection import DetectionConfig, assess_night
 from geosync_estimator.core.maneuver_estimation import estimate_burn
 from geosync_estimator.core.measurements import Observations
+from geosync_estimator.core.post_burn import post_burn_tests
+from geosync_estimator.core.tracking_records import TrackedObservation
 from geosync_estimator.core.window_fit import PriorEstimate, WindowFitConfig
 from geosync_propagator.core.forces import ForceModel
 from geosync_propagator.core.observation import Site
@@ -58,6 +65,28 @@ def _estimate(obs: Observations) -> PriorEstimate:
     return PriorEstimate(fit.epoch, fit.cartesian, fit.covariance_cartesian)
 
 
+def _tracked(sim, day: int) -> tuple[list[TrackedObservation], list[Site]]:
+    """The observations of UTC day ``day`` (day 0 = 2005-07-02) and their sites."""
+    sites = {s.id: Site.from_degrees(s.latitude_deg, s.longitude_deg, s.height_m, s.id)
+             for s in sim.scenario.sites}  # fmt: skip
+    out = []
+    for o in sim.observations:
+        e = Epoch.from_utc_posix(o.stamp_sec, o.stamp_nanosec)
+        if int((e - START) // 86_400.0) == day:
+            out.append((TrackedObservation(o.object_id, o.site_id, e, o.azimuth, o.elevation,
+                                           o.sigma_azimuth, o.sigma_elevation),
+                        sites[o.site_id]))  # fmt: skip
+    return [t for t, _ in out], [s for _, s in out]
+
+
+def _post_burn(sim, prior: PriorEstimate, p: float) -> list[float]:
+    """LR statistics of nights 3 and 4 tested as after a restart at nights 2 and 3."""
+    nights = [_tracked(sim, d) for d in (1, 2, 3)]
+    items = [(*nights[k], *nights[k + 1], prior, None) for k in (0, 1)]
+    answers = post_burn_tests(items, p, WINDOW)
+    return [a.statistic if not isinstance(a, Exception) else float("nan") for a in answers]
+
+
 def _burn_row(est, kind, dv: float) -> tuple[float, float, bool]:
     """Largest |error| of all three and of the in-track/cross-track dv (m/s), window ok."""
     truth_t = Epoch.from_utc_iso(BURN_UTC)
@@ -71,14 +100,15 @@ def main() -> None:
     parser.add_argument("--objects", type=int, default=9)
     parser.add_argument("--dv", type=float, default=0.05, help="m/s, burn size")
     parser.add_argument("--seed", type=int, default=1)
+    parser.add_argument("--burn-free", action="store_true", help="no object burns")
     args = parser.parse_args()
     wall, cpu = time.perf_counter(), time.process_time()
     config = DetectionConfig(window=WINDOW)
     goal = max(0.1 * args.dv, 5e-3)
-    detected, latency, calibration, alarms = [], [], [], []
-    rows: dict[bool, list[tuple[float, float, bool]]] = {True: [], False: []}
+    detected, latency, calibration, alarms, lr = [], [], [], [], []
+    rows: dict[bool | None, list[tuple[float, float, bool]]] = {True: [], False: [], None: []}
     for k in range(args.objects):
-        kind = KINDS[k % len(KINDS)]
+        kind = None if args.burn_free else KINDS[k % len(KINDS)]
         shift = (0.7 * k) % 20.0 - 10.0  # deg of mean anomaly = deg of longitude
         obj = {"id": f"OBJ-{k}", "forces": "twobody", "mean_anomaly_deg": 12.5343 + shift}
         if kind is not None:
@@ -93,11 +123,12 @@ def main() -> None:
             b = assess_night(_estimate(_night_obs(sim, (1, 2))), _night_obs(sim, (3,)), config)
             alarms += [a.detected, b.detected]
             calibration += [(x.residual_chi2 / x.residual_dof, *x.element_chi2) for x in (a, b)]
+            lr += _post_burn(sim, prior, config.false_alarm_probability)
             continue
         detected.append(a.detected)
         latency.append(a.epoch - Epoch.from_utc_iso(BURN_UTC))
         post = _estimate(_night_obs(sim, (2, 3)))
-        for free in (True, False):
+        for free in (True, False, None):
             est = estimate_burn(prior, post, before.epochs[-1], third.epochs[0], WINDOW,
                                 radial_free=free)  # fmt: skip
             rows[free].append(_burn_row(est, kind, args.dv))
@@ -122,7 +153,17 @@ def main() -> None:
         print("burn-free statistics, means (expected: 1 per dof, 2 per group): residual "
               f"chi2/dof {c[:, 0].mean():.3f}, element chi2 E-W/N-S/ecc "
               + "/".join(f"{m:.2f}" for m in c[:, 1:].mean(axis=0)))  # fmt: skip
-    for free, label in ((True, "direction free"), (False, "no radial component")):
+    if lr:
+        x = np.array(lr)
+        gate = float(chi2.isf(config.false_alarm_probability, 6))
+        fa = 1000.0 * float(np.sum(x > gate)) / len(x)
+        print(f"post-burn test: {int(np.sum(x > gate))} alarms in {len(x)} burn-free "
+              f"object-nights = {fa:.1f} per 1,000 (goal <= 1, ratio {fa:.2f}); failed fits "
+              f"{int(np.isnan(x).sum())}; LR mean {np.nanmean(x):.2f} (expected 6), "
+              f"P(LR > chi2(6) 99 %) {np.nanmean(x > chi2.ppf(0.99, 6)):.3f} (expected "
+              "0.010)")  # fmt: skip
+    for free, label in ((True, "direction free"), (False, "no radial component"),
+                        (None, "chosen by the data")):
         if rows[free]:
             r = np.array(rows[free])
             print(f"dv error, {label}: worst of 3 components {r[:, 0].max() * 1e3:.2f} mm/s, "

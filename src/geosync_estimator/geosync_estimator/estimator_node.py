@@ -157,8 +157,6 @@ from .core.fit_workers import FitWorkers
 from .core.maneuver_tracking import (
     NOT_ASSESSED,
     NightTest,
-    ObjectHistory,
-    restart_job,
     restart_label,
 )
 from .core.state_store import FILE_NAME, PendingFit, StateStore
@@ -175,7 +173,7 @@ from .core.tracking import (
     TrackingStore,
     Window,
 )
-from .core.window_batch import WindowJob, fit_windows
+from .core.window_batch import fit_windows
 from .core.window_fit import PriorEstimate, WindowFitConfig, WindowFitOutcome
 from .estimate_messages import estimate_base, estimate_message
 from .maneuver_messages import fill_characterisation
@@ -388,11 +386,7 @@ class EstimatorNode(ManeuverWorker, Node):
         self._worker_errors = 0
         #: latest converged estimate per object (the fit's prior)
         self._previous: dict[str, PriorEstimate] = {}
-        #: per object: converged estimates, burns and the track's cut (maneuver_tracking)
-        self._histories: dict[str, ObjectHistory] = {}
-        self._new_cuts: list[tuple[str, Epoch]] = []  # for the executor: TrackingStore.cut
-        self._maneuvers = {"detected": 0, "clear": 0, "failed": 0,
-                           **dict.fromkeys(NOT_ASSESSED, 0)}  # fmt: skip
+        self._init_maneuvers()
         self._fits_run = 0
         self._fits_converged = 0
         self._last_rms = float("nan")
@@ -456,6 +450,7 @@ class EstimatorNode(ManeuverWorker, Node):
             history.records = saved.history.get(oid, [])
             history.burns = saved.burns.get(oid, [])
             history.cut = saved.cuts.get(oid)
+        self._open_burns.update(saved.open_burns)
         for oid, cut in saved.cuts.items():  # a kill -9 may have come before the cut's commit
             self._store.cut(oid, cut)
         self._waiting.extend(saved.pending)
@@ -716,26 +711,16 @@ class EstimatorNode(ManeuverWorker, Node):
                     for fit, s in zip(batch, sites, strict=True) if fit.space == space]
             if not part:
                 continue
-            tests = (self._assess(part, config) if space == self._spaces[0]
-                     else [None] * len(part))  # fmt: skip
-            part = [self._restricted(fit, s) if test is not None and test.detected
-                    else (fit, s) for (fit, s), test in zip(part, tests, strict=True)]
-            with self._lock:
-                jobs = [restart_job(fit.window, s, test) if test is not None and test.detected
-                        else WindowJob(fit.window.observations, s,
-                                       self._previous.get(fit.window.object_id),
-                                       fit.window.epoch)
-                        for (fit, s), test in zip(part, tests, strict=True)]  # fmt: skip
+            part, tests, passed, jobs = self._plan(part, config, space == self._spaces[0])
             try:
                 outcomes: list[WindowFitOutcome | str] = list(
                     fit_windows(jobs, space, config, self._fit_workers or 0))
             except Exception as error:  # noqa: BLE001 - never raises, but the node survives
                 outcomes = [self._report_error("worker", "fit_windows", error)] * len(part)
-            for (fit, _), outcome, test in zip(part, outcomes, tests, strict=True):
+            for (fit, _), outcome, test, ok in zip(part, outcomes, tests, passed, strict=True):
                 burn = test if test is not None and test.detected else None
                 done = self._publish_fit(fit, outcome, burn)
-                if burn is not None:
-                    self._publish_event(fit, outcome, burn, config)
+                done.update(self._after_fit(fit, outcome, burn, ok, config))
                 if self._state is not None:
                     self._state.finish_fit(fit, **done)
         seconds = time.perf_counter() - started

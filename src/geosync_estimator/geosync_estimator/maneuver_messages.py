@@ -32,13 +32,14 @@ CR_PARAMETER = "cr"
 
 
 def maneuver_event(object_id: str, test: NightTest, burn: BurnEstimate | None,
-                   post_epoch: Epoch) -> ManeuverEvent:
+                   post_epoch: Epoch, revision: int = 0) -> ManeuverEvent:
     """Return the event of the burn ``test`` detected (``burn``: its estimate, or None).
 
-    ``post_epoch`` is the epoch of the post-burn estimate (the window's).
+    ``post_epoch`` is the epoch of the post-burn estimate (the window's); ``revision`` 0 at
+    detection, 1 when re-estimated from the first converged multi-night post-burn window.
     """
     a = test.assessment
-    msg = ManeuverEvent(object_id=object_id)
+    msg = ManeuverEvent(object_id=object_id, revision=revision)
     msg.header.stamp = stamp_from_epoch(test.detected_at)  # the night's last observation
     msg.header.frame_id = "gcrf"
     msg.residual_chi2, msg.residual_dof = float(a.residual_chi2), int(a.residual_dof)

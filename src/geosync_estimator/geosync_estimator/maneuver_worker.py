@@ -4,7 +4,14 @@
 for maneuvers (``core.maneuver_tracking``): each window restricted to the observations after
 its object's latest burn, the batch's new nights tested together (``assess_windows``), the
 counts and the track's cut of a detection, and the burn's estimate published as a
-``ManeuverEvent``. It uses the node's state (its lock, previous estimates, histories,
+``ManeuverEvent`` (revision 0). A restarted track's next window, while it holds every
+post-burn observation (``holds_post_burn_segment``), is tested by one orbit through its
+nights instead (``core.post_burn.post_burn_tests``): passing, it is fitted without a priori
+(the first converged multi-night post-burn estimate) and the burn is estimated again from
+it and published with revision 1 (same object and gap); failing, it is a new detection.
+The burn awaiting its revision 1 (``_open_burns``) is durable with the window's
+``finish_fit`` (``StateStore`` table ``open_burns``), so a node killed in between publishes
+it after its restart. It uses the node's state (its lock, previous estimates, histories,
 counters, parameters, logger and the ``maneuvers`` publisher), set up by
 ``EstimatorNode.__init__``; the module only keeps the node's module short.
 
@@ -25,13 +32,19 @@ from .core.fit_workers import FitWorkers
 from .core.maneuver_detection import DetectionConfig
 from .core.maneuver_estimation import estimate_burn
 from .core.maneuver_tracking import (
+    NOT_ASSESSED,
     NightTest,
     ObjectHistory,
     assess_windows,
     assessable,
+    holds_post_burn_segment,
+    post_burn_detection,
+    restart_job,
     restrict,
 )
+from .core.post_burn import PostBurnTest, post_burn_tests
 from .core.state_store import PendingFit
+from .core.window_batch import WindowJob
 from .core.window_fit import PriorEstimate, WindowFitConfig, WindowFitOutcome
 from .maneuver_messages import maneuver_event
 
@@ -57,6 +70,16 @@ class ManeuverWorker:
     _fit_workers: FitWorkers | None
     _closing: bool
 
+    def _init_maneuvers(self) -> None:
+        """Set up the maneuver state (called once by ``EstimatorNode.__init__``)."""
+        #: per object: converged estimates, burns and the track's cut (maneuver_tracking)
+        self._histories: dict[str, ObjectHistory] = {}
+        self._new_cuts: list[tuple[str, Epoch]] = []  # for the executor: TrackingStore.cut
+        self._maneuvers = {"detected": 0, "clear": 0, "failed": 0,
+                           **dict.fromkeys(NOT_ASSESSED, 0)}  # fmt: skip
+        #: per object: the detection whose burn awaits its revision 1 (module docstring)
+        self._open_burns: dict[str, NightTest] = {}
+
     def _history(self, object_id: str) -> ObjectHistory:
         """Return the history of ``object_id`` (new and empty at first); under the lock."""
         return self._histories.setdefault(object_id, ObjectHistory(self._history_span,
@@ -71,36 +94,79 @@ class ManeuverWorker:
         window, dropped = restrict(fit.window, cut)
         return (replace(fit, window=window), sites[dropped:]) if dropped else (fit, sites)
 
+    def _plan(self, part: list[tuple[PendingFit, tuple[Site, ...]]], config: WindowFitConfig,
+              test: bool) -> tuple[list[tuple[PendingFit, tuple[Site, ...]]],
+                                   list[NightTest | None], list[PostBurnTest | None],
+                                   list[WindowJob]]:  # fmt: skip
+        """Return the windows of ``part`` to fit, their tests and their jobs (worker).
+
+        ``test``: the windows' new nights are tested (the batch's first space). A detected
+        window is restricted to its post-burn observations and restarted
+        (``restart_job``); one that passed the post-burn test is fitted without a priori
+        from the test's joint fit; the others from the object's latest estimate.
+        """
+        none: list = [None] * len(part)
+        tests, passed = self._assess(part, config) if test else (none, none)
+        part = [self._restricted(fit, s) if t is not None and t.detected else (fit, s)
+                for (fit, s), t in zip(part, tests, strict=True)]  # fmt: skip
+        jobs = []
+        with self._lock:
+            for (fit, s), t, ok in zip(part, tests, passed, strict=True):
+                w = fit.window
+                if t is not None and t.detected:
+                    jobs.append(restart_job(w, s, t))
+                    continue
+                start = (self._previous.get(w.object_id) if ok is None else
+                         PriorEstimate(ok.joint.epoch, ok.joint.cartesian, None,
+                                       ok.joint.method))  # fmt: skip
+                jobs.append(WindowJob(w.observations, s, start, w.epoch))
+        return part, tests, passed, jobs
+
     def _assess(self, part: list[tuple[PendingFit, tuple[Site, ...]]],
-                config: WindowFitConfig) -> list[NightTest | None]:
+                config: WindowFitConfig) -> tuple[list[NightTest | None],
+                                                  list[PostBurnTest | None]]:  # fmt: skip
         """Test the new night of each window of ``part`` for a maneuver (worker; counted).
 
-        One ``assess_windows`` call for all (a fixed boundary's windows in lock-step, over
-        the fit workers when there are). None when not tested (detection off, no usable
-        prior: ``assessable``) or when the test failed (logged); then the window is fitted
-        as without the test. A detection cuts the object's windows at the night
-        (``ObjectHistory.cut``; the track: by the executor at its next flush, durably with
-        the window's ``finish_fit``).
+        A window of a restarted track that holds every post-burn observation: by
+        ``post_burn_tests`` (all in one call); the others by one ``assess_windows`` call (a
+        fixed boundary's windows in lock-step, over the fit workers when there are).
+        Returns per window the detection or clear ordinary test (None: not tested, no
+        usable prior: ``assessable``, or the test failed, logged; then the window is
+        fitted as without the test) and the passed post-burn test (else None). A
+        detection cuts the object's windows at the night (``ObjectHistory.cut``; the
+        track: by the executor at its next flush, durably with the window's
+        ``finish_fit``).
         """
         tests: list[NightTest | None] = [None] * len(part)
+        passed: list[PostBurnTest | None] = [None] * len(part)
         if not self._detection:
-            return tests
-        items, where = [], []
+            return tests, passed
+        items, where, after, after_at = [], [], [], []
         for k, (fit, sites) in enumerate(part):
+            w = fit.window
             with self._lock:
-                prior = self._previous.get(fit.window.object_id)
-            reason = assessable(fit.window, prior, self._max_prior_age)
+                prior = self._previous.get(w.object_id)
+                opened = self._open_burns.get(w.object_id)
+            if (opened is not None and prior is not None
+                    and holds_post_burn_segment(w, opened.first_post)):
+                j = len(w.observations) - w.night_sizes[-1]
+                after.append((w.observations[:j], sites[:j], w.observations[j:], sites[j:],
+                              prior, w.fit_epoch))  # fmt: skip
+                after_at.append(k)
+                continue
+            reason = assessable(w, prior, self._max_prior_age)
             if reason:
                 with self._lock:
                     self._maneuvers[reason] += 1
             else:
-                items.append((fit.window, sites, prior))
+                items.append((w, sites, prior))
                 where.append(k)
-        if not items:
-            return tests
-        answers = assess_windows(items, DetectionConfig(self._false_alarm, config),
-                                 self._fit_workers)  # fmt: skip
-        for k, answer in zip(where, answers, strict=True):
+        answers = (assess_windows(items, DetectionConfig(self._false_alarm, config),
+                                  self._fit_workers) if items else [])  # fmt: skip
+        verdicts = (post_burn_tests(after, self._false_alarm, config, self._fit_workers or 0)
+                    if after else [])  # fmt: skip
+        for k, answer in [*zip(where, answers, strict=True),
+                          *zip(after_at, verdicts, strict=True)]:
             window = part[k][0].window
             if isinstance(answer, Exception):  # a failed test leaves the fit as it was
                 with self._lock:
@@ -109,6 +175,13 @@ class ManeuverWorker:
                                        f"tested for a maneuver: {type(answer).__name__}: "
                                        f"{answer}", throttle_duration_sec=ERROR_LOG_PERIOD_S)
                 continue
+            if isinstance(answer, PostBurnTest):
+                if not answer.detected:
+                    passed[k] = answer
+                    with self._lock:
+                        self._maneuvers["clear"] += 1
+                    continue
+                answer = post_burn_detection(window, answer, self._false_alarm)
             tests[k] = answer
             with self._lock:
                 self._maneuvers["detected" if answer.detected else "clear"] += 1
@@ -116,11 +189,42 @@ class ManeuverWorker:
                     self._history(window.object_id).add_burn(answer.detected_at,
                                                              answer.first_post)  # fmt: skip
                     self._new_cuts.append((window.object_id, answer.first_post))
-        return tests
+        return tests, passed
+
+    def _after_fit(self, fit: PendingFit, outcome: WindowFitOutcome | str,
+                   detection: NightTest | None, passed: PostBurnTest | None,
+                   config: WindowFitConfig) -> dict:
+        """Publish the events of a fitted window (worker): revision 0 or 1 (module docstring).
+
+        ``detection``: the window was restarted after it; ``passed``: its post-burn test
+        passed, so the open burn of its object is estimated again from this fit. Returns
+        the keyword arguments of ``StateStore.finish_fit`` for the open burn.
+        """
+        oid = fit.window.object_id
+        converged = isinstance(outcome, WindowFitOutcome) and outcome.converged
+        if detection is not None:
+            self._publish_event(fit, outcome, detection, config)
+            with self._lock:
+                if converged:
+                    self._open_burns[oid] = detection
+                    return {"open_burn": detection}
+                # no post-burn estimate to test the next night against
+                self._open_burns.pop(oid, None)
+            return {"close_burn": True}
+        if passed is None:
+            return {}
+        with self._lock:
+            opened = self._open_burns.pop(oid, None)
+        if opened is not None and converged:
+            self._publish_event(fit, outcome, opened, config, revision=1)
+        return {"close_burn": True}
 
     def _publish_event(self, fit: PendingFit, outcome: WindowFitOutcome | str,
-                       test: NightTest, config: WindowFitConfig) -> None:
-        """Estimate the burn ``test`` detected and publish its ManeuverEvent (worker)."""
+                       test: NightTest, config: WindowFitConfig, revision: int = 0) -> None:
+        """Estimate the burn ``test`` detected and publish its ManeuverEvent (worker).
+
+        ``outcome``: the window's fit, the post-burn estimate; ``revision`` of the event.
+        """
         oid = fit.window.object_id
         burn, note = None, ""
         if isinstance(outcome, WindowFitOutcome) and outcome.converged:
@@ -133,13 +237,14 @@ class ManeuverWorker:
                 note = f"; burn not estimated: {type(error).__name__}: {error}"
         else:
             note = "; burn not estimated: the post-burn fit did not converge"
-        event = maneuver_event(oid, test, burn, fit.window.fit_epoch)
+        event = maneuver_event(oid, test, burn, fit.window.fit_epoch, revision)
         if self._closing:
             return
         self._events.publish(event)
         a = test.assessment
         self.get_logger().warn(
-            f"{oid}: maneuver detected in window {fit.window.sequence} (residual chi2 "
+            f"{oid}: maneuver {'re-estimated' if revision else 'detected'} (revision "
+            f"{revision}) in window {fit.window.sequence} (residual chi2 "
             f"{a.residual_chi2:.1f} / gate {a.residual_gate:.1f}, elements "
             f"{a.element_group or 'n/a'}); burn between {test.last_pre.utc_iso()} and "
             f"{test.first_post.utc_iso()}, dv_ric {np.round(event.dv_ric, 4).tolist()} m/s"

@@ -1,4 +1,6 @@
-"""estimator_node over real DDS: a burn is detected, the track restarts, the burn is published.
+"""estimator_node over real DDS: a burn is detected, the track restarts, the burn is published
+at detection (revision 0) and again from the first converged two-night post-burn window
+(revision 1).
 
 Two GEO objects (TDRS 8's orbit, one shifted 3 deg east; two-body truth, 2 arcsec noise,
 300 s cadence, AMOS) are simulated by the sim_sensor core for four nights; BURNER makes a
@@ -8,8 +10,9 @@ observations go to a real in-process ``EstimatorNode`` (windows of two nights: (
 
 False alarms: each tested object-night is gated at a false-alarm probability of 1e-4
 (``maneuver_false_alarm_probability``, shared Bonferroni-style by the four tests, so the
-union's is at most 1e-4). This test makes three burn-free tests (CLEAN nights 3 and 4,
-BURNER night 4 against its post-burn estimate), so a spurious event fails it with
+union's is at most 1e-4; the post-burn likelihood-ratio test spends all of it). This test
+makes three burn-free tests (CLEAN nights 3 and 4, BURNER night 4 by one orbit through the
+post-burn nights 3 and 4), so a spurious event fails it with
 probability <= 3e-4 (union bound), given the chi-square calibration that
 bench/bench_maneuvers.py measures; the seeds are fixed, so a pass is reproducible.
 """
@@ -199,8 +202,8 @@ def test_a_burn_is_detected_once_and_the_track_restarts_after_it(ros_context, fo
         peer.close_nights()
         peer.spin_until(lambda: len(peer.estimates) == 6, FIT_TIMEOUT_S)
         values = peer.wait_values(lambda v: v["fits_run"] == "6")
-        peer.spin_until(lambda: len(peer.events) >= 1, 10.0)
-        executor.spin_once(timeout_sec=1.0)  # a second event would have arrived with it
+        peer.spin_until(lambda: len(peer.events) >= 2, 10.0)
+        executor.spin_once(timeout_sec=1.0)  # a third event would have arrived with them
         published = list(peer.estimates)
         # a pre-burn estimate (e.g. latched by an earlier run) never becomes the prior again
         kept = node._previous["BURNER"]
@@ -219,8 +222,17 @@ def test_a_burn_is_detected_once_and_the_track_restarts_after_it(ros_context, fo
         peer.node.destroy_node()
     first_post = min(Epoch.from_utc_posix(o.stamp_sec, o.stamp_nanosec)
                      for o in sim.observations if o.object_id == "BURNER" and night_of(o) == 2)
-    assert len(peer.events) == 1, [(e.object_id, e.header.stamp) for e in peer.events]
-    check_event(peer.events[0], first_post)
+    assert len(peer.events) == 2, [(e.object_id, e.header.stamp) for e in peer.events]
+    detected, revised = sorted(peer.events, key=lambda e: e.revision)
+    assert (detected.revision, revised.revision) == (0, 1)
+    for e in (detected, revised):  # the same burn: the contract's key
+        check_event(e, first_post)
+        assert (e.last_pre_burn_stamp, e.first_post_burn_stamp) == (
+            detected.last_pre_burn_stamp, detected.first_post_burn_stamp)
+    # revision 1 comes from the two post-burn nights: it knows the burn better
+    assert np.trace(np.reshape(revised.dv_covariance, (3, 3))) < np.trace(
+        np.reshape(detected.dv_covariance, (3, 3)))
+    assert stamp(revised.post_burn_epoch) - stamp(detected.post_burn_epoch) > 0.5 * DAY
     assert values["maneuvers_detected"] == "1" and values["maneuver_nights_clear"] == "3"
     assert values["maneuver_not_assessed.no_prior"] == "2", values  # the first windows
     assert values["maneuver_assessment_failures"] == "0"
@@ -232,9 +244,10 @@ def test_a_burn_is_detected_once_and_the_track_restarts_after_it(ros_context, fo
     # the window of the detection holds the post-burn night only, fitted without a priori
     assert abs(stamp(restart.window_start) - first_post) < 1e-6  # s, stamp round-off
     assert restart.initial_guess.startswith(START_POST_BURN) and not restart.apriori_weighted
-    # ... and so does every later window, which starts from the post-burn estimate
-    assert stamp(after.window_start) - first_post >= -1e-6
-    assert after.initial_guess == START_PREVIOUS and after.apriori_weighted
+    # ... and so does every later window; the first one, holding every post-burn night,
+    # passed the post-burn test and is fitted from its joint fit without a priori
+    assert abs(stamp(after.window_start) - first_post) < 1e-6
+    assert after.initial_guess == START_PREVIOUS and not after.apriori_weighted
     assert before.characterisation in ("ACTIVE", "DRIFTING", "LIBRATING")
     assert before.maneuvers_detected == 0
     for e in (restart, after):
@@ -266,8 +279,9 @@ def test_a_restart_after_a_detection_keeps_the_cut(ros_context, tmp_path):
     (2, 3, 4) detects it; the estimator is SIGKILLed once the cut is committed (perhaps
     before its tracking store was cut: the restart must cut it again) and restarted on the
     same state_dir. Night 5 then makes the window (4, 5), the post-burn nights (without the
-    durable cut: (3, 4, 5), pre-burn night 3 back in), fitted from the post-burn estimate,
-    with the burn still in the characterisation's history."""
+    durable cut: (3, 4, 5), pre-burn night 3 back in): it passes the post-burn test, is
+    fitted without a priori, and the burn awaiting its revision 1 (durable with the cut) is
+    published again from it, with the burn still in the characterisation's history."""
     sim = simulate(scenario_from_dict(scenario(5, "2005-07-05T00:00:00Z", cadence_s=600.0)))
     burner = [o for o in sim.observations if o.object_id == "BURNER"]
     first_post = min(Epoch.from_utc_posix(o.stamp_sec, o.stamp_nanosec)
@@ -299,15 +313,20 @@ def test_a_restart_after_a_detection_keeps_the_cut(ros_context, tmp_path):
         peer.spin_until(lambda: any(e.window_end.sec > first_post.posix_utc()[0] + DAY
                                     for e in peer.estimates), FIT_TIMEOUT_S)  # fmt: skip
         values = peer.wait_values(lambda v: v["fits_run"] == "1")
+        peer.spin_until(lambda: len(peer.events) == 2, 10.0)
     finally:
         estimator.stop()
         peer.node.destroy_node()
     assert values["restored"] != "0" and values["maneuvers_detected"] == "0", values
-    assert len(peer.events) == 1  # nothing detected again after the restart
+    detected, revised = peer.events  # nothing detected again after the restart
+    assert (detected.revision, revised.revision) == (0, 1)
+    assert (revised.last_pre_burn_stamp, revised.first_post_burn_stamp) == (
+        detected.last_pre_burn_stamp, detected.first_post_burn_stamp)
+    assert revised.residual_chi2 == detected.residual_chi2  # the detection, restored
     last = max(peer.estimates, key=lambda e: stamp(e.header.stamp) - BURN)
     assert last.converged, last.message
     assert abs(stamp(last.window_start) - first_post) < 1e-6  # s: night 4 first, not 3
-    assert last.initial_guess == START_PREVIOUS and last.apriori_weighted
+    assert last.initial_guess == START_PREVIOUS and not last.apriori_weighted
     assert (last.characterisation, last.maneuvers_detected) == ("ACTIVE", 1)
     assert last.characterisation_estimates == 3  # windows (1-3), (4), (4, 5)
 

@@ -18,6 +18,7 @@ from geosync_estimator.core.characterisation import ACTIVE, ElementRecord
 from geosync_estimator.core.fit_setup import InsufficientDataError
 from geosync_estimator.core.fit_workers import FitWorkers
 from geosync_estimator.core.maneuver_detection import DetectionConfig
+from geosync_estimator.core.post_burn import post_burn_tests
 from geosync_estimator.core.state_store import PendingFit, StateStore
 from geosync_estimator.core.tracking import (
     REASON_STALE,
@@ -72,6 +73,14 @@ def test_restrict_drops_the_observations_before_the_cut_and_their_nights():
     assert cut.observations == window.observations[3:]
     part, dropped = mt.restrict(window, T0 + DAY + 1.0)  # inside night 2: part of it stays
     assert dropped == 4 and part.night_sizes == (2, 3)
+
+
+def test_a_window_holds_the_post_burn_segment_while_its_first_night_is_the_cut():
+    window = mt.restrict(_window((0, 1, 2)), T0 + DAY)[0]  # post-burn nights 1, 2
+    assert mt.holds_post_burn_segment(window, T0 + DAY)
+    assert not mt.holds_post_burn_segment(_window((1, 2)), T0 + DAY + 600.0)  # cut later
+    assert not mt.holds_post_burn_segment(_window((2, 3)), T0 + DAY)  # night 1 has left
+    assert not mt.holds_post_burn_segment(_window((1,)), T0 + DAY)  # no night before it
 
 
 def test_only_windows_with_a_usable_prior_are_tested():
@@ -219,6 +228,25 @@ def test_a_burn_night_is_detected_and_its_restart_job_is_post_burn_only(burner):
     assert mt.restart_label(START_PREVIOUS) == "post-burn restart from the night's own fit"
     assert mt.restart_label(START_IOD) == "post-burn restart from the circular GEO IOD"
     assert math.isfinite(test.assessment.residual_chi2)
+
+
+def test_a_post_burn_detection_is_a_night_test_from_the_segment_to_the_night(burner):
+    nights, site = burner
+    window = Window("OBJ", nights[1] + nights[2], (len(nights[1]), len(nights[2])), 2)
+    segment, night = nights[1], nights[2]
+    r = fit_window(segment, [site] * len(segment), "hybrid", None, FIT).result
+    start = PriorEstimate(r.epoch, r.cartesian, r.covariance_cartesian)
+    (found,) = post_burn_tests([(segment, [site] * len(segment), night, [site] * len(night),
+                                 start, None)], 1e-4, FIT)  # fmt: skip
+    assert found.detected  # the 5 cm/s burn between nights 1 and 2
+    test = mt.post_burn_detection(window, found, 1e-4)
+    assert test.detected and test.assessment.residual_chi2 == found.statistic
+    assert (test.assessment.residual_dof, test.assessment.residual_gate) == (6, found.gate)
+    assert test.assessment.element_group == "" and np.isnan(test.assessment.element_chi2).all()
+    assert test.assessment.post_fit is found.night  # the restart of the new burn
+    assert (test.last_pre, test.first_post, test.detected_at) == (
+        segment[-1].epoch, night[0].epoch, night[-1].epoch)
+    assert test.prior.epoch == found.segment.epoch and test.prior.covariance is not None
 
 
 @pytest.mark.slow

@@ -13,6 +13,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from geosync_estimator.core.maneuver_detection import ManeuverAssessment
+from geosync_estimator.core.maneuver_tracking import NightTest
 from geosync_estimator.core.state_store import (
     FILE_NAME,
     SCHEMA_VERSION,
@@ -104,6 +106,39 @@ def test_finish_fit_forgets_the_window_and_keeps_the_prior(tmp_path):
     state.save_prior("TDRS-8", prior)  # a prior without covariance
     loaded = state.load().priors["TDRS-8"]
     assert loaded.covariance is None and np.array_equal(loaded.cartesian, np.ones(6))
+
+
+def test_an_open_burn_round_trips_exactly_and_is_closed(tmp_path):
+    """The detection awaiting its revision 1 comes back field for field (its night's own
+    fit is not stored: None), and ``close_burn`` deletes it."""
+    tracking = _tracking()
+    _nights(tracking, range(3))
+    tracking.close_nights()
+    windows = tracking.pop_ready()
+    state = StateStore(tmp_path)
+    state.commit(tracking.reference, tracking.pop_changes(),
+                 [PendingFit(w, "hybrid") for w in windows])  # fmt: skip
+    rng = np.random.default_rng(5)
+    assessment = ManeuverAssessment(True, T0 + DAY, 123.25, 40, 75.5, np.array([1.0, np.nan,
+                                    3.5]), 21.2, "EAST_WEST", 1e-4, rng.normal(size=6),
+                                    rng.normal(size=(6, 6)), None, "")  # fmt: skip
+    test = NightTest(assessment, _prior(60.0), T0 + 100.0, T0 + DAY - 1.0, T0 + DAY)
+    state.finish_fit(PendingFit(windows[0], "hybrid"), _prior(60.0), open_burn=test)
+    (got,) = state.load().open_burns.values()
+    assert _equal_prior(got.prior, test.prior)
+    assert (got.last_pre, got.first_post, got.detected_at) == (
+        test.last_pre, test.first_post, test.detected_at)
+    a, b = got.assessment, assessment
+    assert (a.detected, a.epoch, a.residual_chi2, a.residual_dof, a.residual_gate,
+            a.element_gate, a.element_group, a.false_alarm_probability, a.message) == (
+        b.detected, b.epoch, b.residual_chi2, b.residual_dof, b.residual_gate,
+        b.element_gate, b.element_group, b.false_alarm_probability, b.message)
+    np.testing.assert_array_equal(a.element_chi2, b.element_chi2)  # NaN included
+    np.testing.assert_array_equal(a.prior_state, b.prior_state)
+    np.testing.assert_array_equal(a.prior_covariance, b.prior_covariance)
+    assert a.post_fit is None
+    state.finish_fit(PendingFit(windows[1], "hybrid"), None, close_burn=True)
+    assert state.load().open_burns == {}
 
 
 def test_the_file_is_in_wal_mode(tmp_path):
@@ -275,7 +310,7 @@ def test_a_version_1_file_is_migrated_to_azel_observations(tmp_path):
     state.commit(tracking.reference, tracking.pop_changes())
     state.close()
     with sqlite3.connect(tmp_path / FILE_NAME) as db:
-        assert db.execute("PRAGMA user_version").fetchone()[0] == SCHEMA_VERSION == 4
+        assert db.execute("PRAGMA user_version").fetchone()[0] == SCHEMA_VERSION == 5
     assert [o for _, o in StateStore(tmp_path).load().observations] == [*old, _radec(1800.0)]
 
 

@@ -19,6 +19,10 @@ The decision logic the estimator node runs around :mod:`~.maneuver_detection` (p
   window holds post-burn observations only. The burn lies between ``last_pre`` (the last
   observation before the new night: the window's previous night, else the prior's epoch)
   and ``first_post``.
+* **After the restart** (:func:`holds_post_burn_segment`): while the window still holds
+  every post-burn observation, its new night is tested by one orbit through it and the
+  nights before it (``post_burn.post_burn_test``) instead of against the one-night restart
+  estimate; the window passing is the first converged multi-night post-burn estimate.
 * **History** (:class:`ObjectHistory`): each object's converged estimates (hybrid elements
   and covariance, :class:`~.characterisation.ElementRecord`) and detected burns over the
   last ``span`` seconds (at most ``max_records`` estimates), the input of
@@ -32,6 +36,8 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 
+import numpy as np
+
 from geosync_propagator.core.observation import Site
 from geosync_propagator.core.timescales import Epoch
 
@@ -39,6 +45,7 @@ from .batch import STATUS_OK
 from .characterisation import Characterisation, ElementRecord, characterise
 from .fit_workers import FitWorkers
 from .maneuver_detection import DetectionConfig, ManeuverAssessment, NightProblem, assess_nights
+from .post_burn import PostBurnTest
 from .tracking_records import Window
 from .window_batch import WindowJob, observations_of
 from .window_fit import START_IOD, PriorEstimate
@@ -54,7 +61,13 @@ __all__ = [
     "restrict",
     "assess_window",
     "assess_windows",
+    "holds_post_burn_segment",
+    "post_burn_detection",
 ]
+
+#: ``ManeuverAssessment.message`` of a detection by the post-burn test.
+POST_BURN_MESSAGE = ("post-burn test: residual_chi2 is the likelihood ratio of one orbit "
+                     "through the post-burn nights, residual_dof its dof")
 
 #: Why a window is not assessed (``assessable``), the keys of the node's counters.
 NO_PRIOR = "no_prior"
@@ -192,6 +205,39 @@ def _chunk_failed(args: tuple[list[NightProblem], DetectionConfig],
                   reason: str) -> list[ManeuverAssessment | Exception]:
     """Return the answers of a chunk whose worker process failed (``reason``)."""
     return [RuntimeError(f"worker process failed: {reason}")] * len(args[0])
+
+
+def holds_post_burn_segment(window: Window, first_post: Epoch) -> bool:
+    """Whether ``window`` (restricted at the cut) holds every post-burn night and a new one.
+
+    True when its first observation is ``first_post`` (the burn's first post-burn one: no
+    post-burn night has left the window) and there are observations before its new night:
+    then the new night is tested by ``post_burn.post_burn_test`` against the nights before
+    it in the window (module docstring of :mod:`~.post_burn`).
+    """
+    return (bool(window.observations) and window.observations[0].epoch - first_post == 0.0
+            and window.night_sizes[-1] > 0 and _night_start(window) > 0)  # fmt: skip
+
+
+def post_burn_detection(window: Window, test: PostBurnTest, false_alarm_probability: float
+                        ) -> NightTest:  # fmt: skip
+    """Return the detection of ``test`` (detected) on ``window``'s new night as a NightTest.
+
+    The pre-burn estimate is the fit of the nights before the new one (``test.segment``),
+    the restart the night's own fit; the statistic and gate go in the residual fields, the
+    element fields are NaN, and ``prior_state`` / ``prior_covariance`` are those of the
+    one-orbit fit (``test.joint``, the no-burn hypothesis at the window's epoch).
+    """
+    k = _night_start(window)
+    seg, joint = test.segment, test.joint
+    assessment = ManeuverAssessment(
+        True, joint.epoch, test.statistic, test.dof, test.gate, np.full(3, np.nan), np.nan,
+        "", false_alarm_probability, joint.cartesian, joint.covariance_hybrid, test.night,
+        POST_BURN_MESSAGE)  # fmt: skip
+    return NightTest(assessment, PriorEstimate(seg.epoch, seg.cartesian,
+                                               seg.covariance_cartesian, seg.method),
+                     window.observations[k - 1].epoch, window.observations[k].epoch,
+                     window.observations[-1].epoch)  # fmt: skip
 
 
 def restrict(window: Window, cut: Epoch | None) -> tuple[Window, int]:

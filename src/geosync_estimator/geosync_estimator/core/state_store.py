@@ -14,7 +14,9 @@ The model is rosbag2's own sqlite3 storage: WAL journal, one transaction per bat
   (the track is cut there, :meth:`~.tracking.TrackingStore.cut`; no earlier observation
   enters a window again); ``burns``: the detection epochs of its maneuvers; ``history``: its
   converged estimates (epoch, hybrid elements, covariance) for the characterisation,
-  bounded by the node (:mod:`~.maneuver_tracking`);
+  bounded by the node (:mod:`~.maneuver_tracking`); ``open_burns``: per object, the
+  detection whose burn awaits its re-estimate from the first converged multi-night
+  post-burn window (``ManeuverEvent`` revision 1; its night's own fit is not kept);
 - ``meta``: the tracking store's reference epoch and, in fixed-window mode, the index of
   its latest closed boundary (``closed_boundary``; :mod:`~.tracking`).
 
@@ -31,7 +33,8 @@ windows keep their 7-value rows, read the same way. Version 3 stores a pending w
 estimate epoch (fixed windows: the closing boundary; NULL: its last observation, what
 versions 1 and 2 meant); older files gain the two columns when opened. Version 4 adds
 ``tracks.restarted`` (0 in older files: no track was cut) and the tables ``cuts``, ``burns``
-and ``history`` (empty in older files: no maneuver detected, no history yet).
+and ``history`` (empty in older files: no maneuver detected, no history yet). Version 5
+adds ``open_burns`` (empty in older files: no burn awaits its revision 1).
 
 Epochs are stored exactly as their TT two-part Julian date (two REAL columns); times within
 the tracking store as its float seconds since the reference, so a restored store compares
@@ -56,11 +59,13 @@ from geosync_propagator.core.observation import Site
 from geosync_propagator.core.timescales import Epoch
 
 from .characterisation import ElementRecord
+from .maneuver_detection import ManeuverAssessment
+from .maneuver_tracking import NightTest
 from .tracking import Changes, TrackedObservation, TrackMarks, Window
 from .window_fit import PriorEstimate
 
 #: Version of the layout below (``PRAGMA user_version``); a file with a higher one is refused.
-SCHEMA_VERSION = 4
+SCHEMA_VERSION = 5
 FILE_NAME = "estimator_state.db3"
 #: s, longest a commit waits for a writer outside this store (e.g. an inspection tool holding
 #: the file) before it fails; the node then retries the batch at its next flush.
@@ -96,6 +101,7 @@ CREATE TABLE IF NOT EXISTS burns (
 CREATE TABLE IF NOT EXISTS history (
     object_id TEXT NOT NULL, tt1 REAL NOT NULL, tt2 REAL NOT NULL, hybrid TEXT NOT NULL,
     covariance TEXT NOT NULL, PRIMARY KEY (object_id, tt1, tt2));
+CREATE TABLE IF NOT EXISTS open_burns (object_id TEXT PRIMARY KEY, detection TEXT NOT NULL);
 """
 #: Version 1 -> 2: the columns version 2 added (their defaults are what version 1 meant).
 _MIGRATE_1_TO_2 = """
@@ -151,6 +157,44 @@ class SavedState:
     cuts: dict[str, Epoch] = field(default_factory=dict)
     burns: dict[str, list[Epoch]] = field(default_factory=dict)
     history: dict[str, list[ElementRecord]] = field(default_factory=dict)
+    open_burns: dict[str, NightTest] = field(default_factory=dict)
+
+
+def _epoch_json(epoch: Epoch) -> list[float]:
+    return list(epoch.tt_jd())
+
+
+def _from_epoch_json(value: list[float]) -> Epoch:
+    return Epoch.from_tt_jd(*value)
+
+
+def _detection_json(test: NightTest) -> str:
+    """``test`` as JSON (exact: epochs as TT two-part JD, floats as JSON numbers)."""
+    a, p = test.assessment, test.prior
+    return json.dumps({
+        "prior": [_epoch_json(p.epoch), np.asarray(p.cartesian, float).tolist(),
+                  None if p.covariance is None
+                  else np.asarray(p.covariance, float).ravel().tolist(), p.method],
+        "gap": [_epoch_json(e) for e in (test.last_pre, test.first_post, test.detected_at)],
+        "assessment": [a.detected, _epoch_json(a.epoch), a.residual_chi2, a.residual_dof,
+                       a.residual_gate, np.asarray(a.element_chi2, float).tolist(),
+                       a.element_gate, a.element_group, a.false_alarm_probability,
+                       np.asarray(a.prior_state, float).tolist(),
+                       np.asarray(a.prior_covariance, float).ravel().tolist(), a.message]})
+
+
+def _detection(text: str) -> NightTest:
+    """Return the NightTest of :func:`_detection_json` (``post_fit``, its night's fit: None)."""
+    d = json.loads(text)
+    epoch, state, cov, method = d["prior"]
+    prior = PriorEstimate(_from_epoch_json(epoch), np.array(state),
+                          None if cov is None else np.reshape(cov, (6, 6)), method)
+    detected, t_c, chi2_r, dof, gate_r, element, gate_e, group, p, x, pc, message = (
+        d["assessment"])
+    assessment = ManeuverAssessment(detected, _from_epoch_json(t_c), chi2_r, dof, gate_r,
+                                    np.array(element, float), gate_e, group, p, np.array(x),
+                                    np.reshape(pc, (6, 6)), None, message)  # fmt: skip
+    return NightTest(assessment, prior, *(_from_epoch_json(e) for e in d["gap"]))
 
 
 def _finite_or_none(value: float) -> float | None:
@@ -319,7 +363,8 @@ class StateStore:
     def finish_fit(self, done: PendingFit, prior: PriorEstimate | None, *,
                    drop_prior: bool = False, record: ElementRecord | None = None,
                    keep_from: Epoch | None = None, cut: Epoch | None = None,
-                   burn: Epoch | None = None) -> None:
+                   burn: Epoch | None = None, open_burn: NightTest | None = None,
+                   close_burn: bool = False) -> None:
         """Forget a fitted window and write what the fit changed, in one transaction.
 
         Parameters
@@ -338,6 +383,10 @@ class StateStore:
         cut, burn : Epoch or None
             A detected maneuver: the track's cut (first post-burn observation) and the
             detection epoch.
+        open_burn : NightTest or None
+            Stored as the object's burn awaiting its revision 1 (replacing one).
+        close_burn : bool
+            Delete the object's burn awaiting its revision 1 (re-estimated, or given up).
 
         """
         oid = done.window.object_id
@@ -354,6 +403,11 @@ class StateStore:
             if burn is not None:
                 db.execute("INSERT OR REPLACE INTO burns VALUES (?, ?, ?)",
                            (oid, *burn.tt_jd()))  # fmt: skip
+            if close_burn:
+                db.execute("DELETE FROM open_burns WHERE object_id = ?", (oid,))
+            if open_burn is not None:
+                db.execute("INSERT OR REPLACE INTO open_burns VALUES (?, ?)",
+                           (oid, _detection_json(open_burn)))  # fmt: skip
             if record is not None:
                 db.execute("INSERT OR REPLACE INTO history VALUES (?, ?, ?, ?, ?)",
                            (oid, *record.epoch.tt_jd(),
@@ -418,9 +472,12 @@ class StateStore:
                 history.setdefault(oid, []).append(ElementRecord(
                     Epoch.from_tt_jd(tt1, tt2), np.array(json.loads(hybrid)),
                     np.reshape(json.loads(cov), (6, 6))))  # fmt: skip
+            open_burns = {oid: _detection(text)
+                          for oid, text in db.execute("SELECT * FROM open_burns")}
         boundary = meta.get("closed_boundary")
         return SavedState(reference, sites, marks, observations, pending, priors,
-                          None if boundary is None else int(boundary), cuts, burns, history)
+                          None if boundary is None else int(boundary), cuts, burns, history,
+                          open_burns)
 
     def close(self) -> None:
         """Close the connection and release the file (everything committed is durable)."""

@@ -400,8 +400,9 @@ class TrackletPool:
                association: AssociationConfig) -> Initiated:  # fmt: skip
         """Return ``result`` as the catalogued object its fit matches, if any (module doc)."""
         fit = result.fit
-        # Workaround (/tmp/s5/requests.md, helper C): match_catalogue's C_r A/m profile is NaN
-        # for an orbit at exactly the fit's epoch (no sensitivity to it) and raises.
+        # An orbit at exactly the fit's epoch is left out: match_catalogue's C_r A/m profile
+        # divides by its zero sensitivity there (NaN, then its propagation raises). Remove
+        # when initiation_matching guards that (requested).
         catalogue = {k: o for k, o in catalogue.items() if o.epoch - fit.epoch != 0.0}
         if not catalogue:
             return result

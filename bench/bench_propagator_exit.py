@@ -13,8 +13,9 @@ Usage (a ROS domain of your own)::
 
     ROS_DOMAIN_ID=155 .venv/bin/python bench/bench_propagator_exit.py [--busy] [--signal SIGTERM]
 
-Measured on the shared 2-core machine (load average 9-10): idle 0.77-0.88 s, busy 0.71-0.88 s (the
-node's CPU 2.5 s in all, start-up included); before: busy 57.0 s (CPU 22.8 s).
+Measured on the shared 2-core machine (load average 9-10): idle 0.77-0.88 s, busy
+0.71-0.88 s (the node's CPU 2.5 s in all, start-up included); before: busy 57.0 s (CPU
+22.8 s).
 """
 
 from __future__ import annotations

@@ -1,7 +1,8 @@
 """Repository-wide pytest set-up: isolate every test run's ROS 2 traffic.
 
 Before anything imports rclpy, each pytest run claims a ROS domain id that no other run on
-this machine holds (an exclusive lock file per id), restricts discovery to localhost, uses
+this machine holds (an exclusive lock file per id) and in which no DDS participant is
+alive (:func:`_has_participants`), restricts discovery to localhost, uses
 UDP only (Fast DDS shared-memory segments would outlive a killed process) and logs to a
 temporary directory. Subprocesses started by the tests inherit all of it. Tests that build
 a graph (``ros_context``, ``ros_domain``) get a further domain of their own for their
@@ -13,6 +14,7 @@ from __future__ import annotations
 import atexit
 import fcntl
 import os
+import socket
 import tempfile
 from pathlib import Path
 
@@ -20,6 +22,26 @@ import pytest
 
 _LOCK_DIR = Path(tempfile.gettempdir()) / "geosync-ros-domains"
 _DOMAIN_IDS = range(1, 200)
+#: With discovery LOCALHOST, rmw_fastrtps announces itself only to these first participant
+#: slots of a domain (unicast to 127.0.0.1; no multicast).
+_DISCOVERY_SLOTS = 32
+
+
+def _has_participants(domain_id: int) -> bool:
+    """Return whether a DDS participant on this host holds a discovery port of ``domain_id``.
+
+    Fast DDS binds the metatraffic unicast port 7410 + 250 d + 2 p for participant slot p of
+    domain d. A participant that outlived its test (a node still referenced after its test,
+    an orphaned child) keeps its slot; 32 of them leave every new node of the domain deaf to
+    the others, so a domain with any is never claimed.
+    """
+    for slot in range(_DISCOVERY_SLOTS):
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
+            try:
+                probe.bind(("0.0.0.0", 7410 + 250 * domain_id + 2 * slot))
+            except OSError:
+                return True
+    return False
 
 
 def _claim_domain_id() -> tuple[int, object]:
@@ -30,6 +52,9 @@ def _claim_domain_id() -> tuple[int, object]:
         try:
             fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
+            handle.close()
+            continue
+        if _has_participants(domain_id):
             handle.close()
             continue
         return domain_id, handle

@@ -67,7 +67,11 @@ GOAL_NEW_NIGHTS = 2.0  # nights from a new object's first tracklet to its catalo
 #: Estimator parameters of the pipeline run: the core run's 600 s step; C_r solved (the
 #: pipeline's catalogue does not carry each object's area-to-mass ratio); windows by silence
 #: (an object of the subset is watched by neighbouring sites only, so its nights end).
-ESTIMATOR = {"step": FIT_STEP, "solve_cr": True}
+#: ``cr_sigma`` 50: a weak a priori on the solved C_r (C_r A/m 1-sigma 50 x the configured
+#: A/m, 1.9 m^2/kg here; the high area-to-mass objects reach 3.2) so that a one-site short
+#: arc, which cannot see SRP (data-only sigma up to 26 m^2/kg, fitted values to -77 m^2/kg in
+#: session 5's run), keeps C_r near its configured value instead of a meaningless one.
+ESTIMATOR = {"step": FIT_STEP, "solve_cr": True, "cr_sigma": 50.0}
 #: The bag player's wait for acknowledgements (s): association_node acknowledges a batch
 #: only after associating it, and its track initiation can take minutes (60 s, the default,
 #: lost two thirds of a 21-night bag).

@@ -30,7 +30,12 @@ from geosync_estimator.core.maneuver_detection import (
     assess_nights,
     residual_statistic,
 )
-from geosync_estimator.core.maneuver_estimation import BurnEstimate, estimate_burn
+from geosync_estimator.core.maneuver_estimation import (
+    CROSS_TRACK,
+    IN_TRACK,
+    BurnEstimate,
+    estimate_burn,
+)
 from geosync_estimator.core.measurements import ARCSEC, MeasurementModel, Observations
 from geosync_estimator.core.residuals import FLAG_OK
 from geosync_estimator.core.window_fit import PriorEstimate, WindowFitConfig
@@ -336,3 +341,20 @@ def test_bad_input_is_refused():
         estimate_burn(_estimate(fit), _estimate(fit), second.epochs[0], first.epochs[-1])
     with pytest.raises(ValueError, match="false_alarm"):
         DetectionConfig(false_alarm_probability=0.0)
+
+
+@pytest.mark.parametrize(("dv", "axis", "name"), [((0.0, 0.05, 0.0), 1, IN_TRACK),
+                                                  ((0.0, 0.0, 0.05), 2, CROSS_TRACK)])
+def test_the_data_keep_a_one_axis_stationkeeping_burn(dv, axis, name):
+    """``radial_free=None``: a 5 cm/s burn along one axis is estimated along it (its other
+    components conditioned to 0, their covariance with them), and within the goal."""
+    sim = _simulate(dv, nights=4, seed=3)
+    prior, post, last_pre, first_post = _pair(sim)
+    est = estimate_burn(prior, post, last_pre, first_post, WINDOW, radial_free=None)
+    assert est.hypothesis == name
+    other = [k for k in range(3) if k != axis]
+    assert (est.dv_ric[other] == 0.0).all()  # known: set, not estimated
+    cov = est.dv_covariance
+    assert (cov[other, :] == 0.0).all() and (cov[:, other] == 0.0).all()
+    assert cov[axis, axis] > 0.0
+    assert abs(est.dv_ric[axis] - dv[axis]) < _goal(dv[axis])

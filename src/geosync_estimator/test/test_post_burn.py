@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from scipy.stats import chi2
+from scipy.stats import chi2, norm
 
 from geosync_estimator.core.batch import BatchSettings
 from geosync_estimator.core.maneuver_estimation import estimate_burn
@@ -108,10 +108,12 @@ def test_the_revision_1_estimate_from_the_joint_fit_meets_the_goal(burner):
     goal = max(0.1 * np.linalg.norm(DV), 5e-3)  # the goal, m/s
     error = second.dv_ric - np.array(DV)
     assert np.linalg.norm(error) < goal
-    # honest: the error within the 99.9 % ellipsoid of the reported covariance (3 dof)
-    assert error @ np.linalg.solve(second.dv_covariance, error) < chi2.ppf(0.999, 3)
+    # honest: the in-track error (the one component estimated: the data keep an in-track
+    # burn) within the two-sided 99.9 % interval of its reported sigma
+    assert second.hypothesis == first.hypothesis == "in-track"
+    assert abs(error[1]) < norm.isf(0.0005) * np.sqrt(second.dv_covariance[1, 1])
     # and the two-night post-burn estimate knows the burn better than the one-night one
-    assert np.trace(second.dv_covariance) < np.trace(first.dv_covariance)
+    assert second.dv_covariance[1, 1] < first.dv_covariance[1, 1]
 
 
 def test_a_failed_fit_and_a_bad_probability_are_refused(quiet):

@@ -55,7 +55,13 @@ order); it is kept unless the excess passes ``chi2.ppf(0.99, 1)`` (``SELECT_D2``
 data reject "no radial component" at 1 %. Measured on the weeks-long core run (session 5):
 free-direction estimates of the stationkeeping E-W burns put the epoch ~2 h late and
 reported radial components of 55-165 mm/s (sigma 2-8 mm/s) for burns with none; the scenario
-burns with a real radial part (up to 190 mm/s) are what the test keeps free.
+burns with a real radial part (up to 190 mm/s) are what the test keeps free. A kept
+no-radial burn is then tested the same way for the two stationkeeping directions, along
+the in-track (east-west) or the cross-track (north-south) axis alone: the other two
+components' squared Mahalanobis distance from 0 (chi-square(2) when that axis holds) is
+gated at ``chi2.ppf(0.99, 2)`` (``AXIS_D2``), the smaller of the two axes kept if it
+passes, and the estimate conditioned on them being 0 (one-night post-burn estimates leave
+the cross-track part of an east-west burn at ~5 mm/s of noise, the goal's size).
 
 Time: epochs are :class:`Epoch`; durations SI seconds; GCRF (m, m/s); RIC m/s.
 """
@@ -86,6 +92,11 @@ WINDOW_D2 = float(chi2.ppf(0.99, 1))
 #: Largest excess of the no-radial minimum over the free one that keeps the no-radial
 #: hypothesis (its likelihood-ratio test at 1 %, one constraint).
 SELECT_D2 = float(chi2.ppf(0.99, 1))
+#: Largest squared Mahalanobis distance of the two other components from 0 that keeps a
+#: one-axis burn (the test at 1 %, two constraints).
+AXIS_D2 = float(chi2.ppf(0.99, 2))
+#: ``BurnEstimate.hypothesis``: any direction, no radial part, along one RIC axis.
+FREE, NO_RADIAL, IN_TRACK, CROSS_TRACK = "free", "no radial", "in-track", "cross-track"
 
 
 @dataclass(frozen=True)
@@ -109,6 +120,9 @@ class BurnEstimate:
         consistent pair), plus the radial term with ``radial_free=False`` (chi-square(4)).
     last_pre, first_post : Epoch
         The gap searched.
+    hypothesis : str
+        The burn direction estimated: ``FREE``, ``NO_RADIAL``, ``IN_TRACK`` or
+        ``CROSS_TRACK`` (module docstring, *Choosing the hypothesis*).
 
     """
 
@@ -120,6 +134,7 @@ class BurnEstimate:
     statistic: float
     last_pre: Epoch
     first_post: Epoch
+    hypothesis: str = "free"
 
 
 class _Leg:
@@ -190,6 +205,29 @@ def _widened(t: NDArray[np.float64], d2: NDArray[np.float64], level: float,
         return fine if bracket[0] < edge < bracket[1] else coarse
 
     return max(lo - spacing(lo), 0.0), min(hi + spacing(hi), gap)
+
+
+def _one_axis(dv: NDArray[np.float64], cov: NDArray[np.float64]
+              ) -> tuple[NDArray[np.float64], NDArray[np.float64], str]:  # fmt: skip
+    """Return dv (RIC) and covariance given the one-axis burn the data keep, and its name.
+
+    For the in-track and the cross-track axis: ``d2 = dv_S^T cov_SS^-1 dv_S`` of the two
+    other components ``S``; the axis with the smaller ``d2`` is kept if ``d2 <= AXIS_D2``,
+    and the estimate conditioned on ``dv_S = 0`` (``dv - cov_:S cov_SS^-1 dv_S``, covariance
+    ``cov - cov_:S cov_SS^-1 cov_S:``; its ``S`` parts exactly 0). Else the no-radial
+    estimate as it is.
+    """
+    best = None
+    for axis, name in ((1, IN_TRACK), (2, CROSS_TRACK)):
+        other = [k for k in range(3) if k != axis]
+        c_ss = cov[np.ix_(other, other)]
+        d2 = float(dv[other] @ np.linalg.solve(c_ss, dv[other]))
+        if d2 <= AXIS_D2 and (best is None or d2 < best[0]):
+            gain = np.linalg.solve(c_ss, cov[other, :]).T  # cov_:S cov_SS^-1
+            kept, p = dv - gain @ dv[other], cov - gain @ cov[other, :]
+            kept[other], p[other, :], p[:, other] = 0.0, 0.0, 0.0  # exactly, not round-off
+            best = (d2, kept, p, name)
+    return (dv, cov, NO_RADIAL) if best is None else best[1:]
 
 
 def _epoch(legs: Sequence[_Leg], gap: float, points: int, radial_free: bool
@@ -273,13 +311,17 @@ def estimate_burn(
     legs = [_Leg(e, force, 0.0, gap, config.gap_step) for e in (pre, post)]
     if radial_free is None:  # the simpler hypothesis unless the data reject it (docstring)
         free, tangential = (_epoch(legs, gap, points, h) for h in (True, False))
-        t_b, sigma, window, d2_min = (tangential if tangential[3] - free[3] <= SELECT_D2
-                                      else free)  # fmt: skip
+        simpler = tangential[3] - free[3] <= SELECT_D2
+        t_b, sigma, window, d2_min = tangential if simpler else free
+        hypothesis = NO_RADIAL if simpler else FREE
     else:
         t_b, sigma, window, d2_min = _epoch(legs, gap, points, radial_free)
+        hypothesis = FREE if radial_free else NO_RADIAL
     _, dv, cov, x_pre = _candidates(legs, np.array([t_b]))
     m = ric_matrix(x_pre[0, :3], x_pre[0, 3:])
     dv, cov = m @ dv[0], m @ cov[0] @ m.T
+    if radial_free is None and hypothesis == NO_RADIAL:
+        dv, cov, hypothesis = _one_axis(dv, cov)
     return BurnEstimate(
         last_pre + t_b,
         sigma,
@@ -289,4 +331,5 @@ def estimate_burn(
         d2_min,
         last_pre,
         first_post,
+        hypothesis,
     )

@@ -28,8 +28,10 @@ state, bad covariance, an unusable fitted C_r A/m: ``conversions.srp_product``, 
 also ``estimates_rejected_srp``; not converged ones are counted apart) and sites.
 
 Empty catalogue: tracklets that arrive while the catalogue is empty are counted
-``no_catalogue`` and kept (``waiting_for_catalogue`` 1) until an estimate arrives or
-``catalogue_wait`` s (wall) have passed since the first tracklet; after that wait, with
+``no_catalogue`` and kept (``waiting_for_catalogue`` 1) until an estimate arrives (it
+restarts the ``idle_flush`` clock, so that the rest of a latched catalogue, delivered as a
+burst, is there before they are decided) or ``catalogue_wait`` s (wall) have passed since
+the first tracklet; after that wait, with
 still no catalogue, they are decided NEW (NaN statistic, no candidate) and go to track
 initiation, so that a survey can start from nothing (the first objects are initiated; later
 tracklets are associated with them). ``pending`` counts them, and also the tracklets of
@@ -278,6 +280,8 @@ class AssociationNode(Node):
                                     throttle_duration_sec=10.0)  # fmt: skip
             return
         with self._lock:
+            if not self._catalogue:  # the rest of a latched catalogue's burst is due
+                self._last_arrival = time.monotonic()
             served = self._catalogue.get(estimate.object_id)
             if served is None or served.epoch <= orbit.epoch:
                 self._catalogue[estimate.object_id] = orbit

@@ -400,12 +400,6 @@ class TrackletPool:
                association: AssociationConfig) -> Initiated:  # fmt: skip
         """Return ``result`` as the catalogued object its fit matches, if any (module doc)."""
         fit = result.fit
-        # An orbit at exactly the fit's epoch is left out: match_catalogue's C_r A/m profile
-        # divides by its zero sensitivity there (NaN, then its propagation raises). Remove
-        # when initiation_matching guards that (requested).
-        catalogue = {k: o for k, o in catalogue.items() if o.epoch - fit.epoch != 0.0}
-        if not catalogue:
-            return result
         found = match_catalogue(fit.epoch, fit.cartesian, fit.covariance_cartesian, catalogue,
                                 association.catalogue, sigma_v=self.config.match_sigma_v,
                                 area_to_mass_max=self.config.match_area_to_mass_max,

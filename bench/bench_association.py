@@ -41,6 +41,12 @@ before the shared multi-site propagation and the RK8 2880 s step: 17.9 s), preci
 1.00000, recall 0.99886, every decision as before; 120 observed objects, 2,818 tracklets:
 4.1-4.3 s CPU (before: 17.4 s).
 
+Night-level groups (``core.association_groups``, on by default; ``--singles`` turns them
+off): 200 observed objects, 4,575 tracklets against the 1,040-object catalogue: 4.12 s CPU
+with the groups, 4.05 s without (no AMBIGUOUS tracklet in this night, so no group to
+decide: the stage costs a pass over the pairs); precision 1.00000, recall 0.99847,
+clusters 0.99808 either way.
+
 ``--profile N`` repeats each night's association under cProfile and prints the N top
 functions by cumulative time (the timed run is not profiled).
 

@@ -247,6 +247,13 @@ def _with_duplicate(name: str, along_track: float, scale: float) -> dict[str, Or
             "NEIGHBOUR": OrbitState(o.epoch, ahead, scale * o.covariance)}  # fmt: skip
 
 
+def _night_of(catalogue: dict[str, OrbitState], every: int, seed: int):
+    """Noise-free tracklets of the first entry from OGS every ``every`` min for 6 h."""
+    name = next(iter(catalogue))
+    return _tracklets({name: catalogue[name]}, _site("OGS"), list(range(0, 360, every)),
+                      np.random.default_rng(seed), noise=0.0)  # fmt: skip
+
+
 def test_a_night_decides_the_tracklets_that_a_single_one_cannot():
     # One object seen every 30 min for 6 h (12 scans, noise-free) against its own entry and
     # a neighbour 450 m ahead, both with 1 % of the usual covariance (20 m along track, 0.1
@@ -258,16 +265,13 @@ def test_a_night_decides_the_tracklets_that_a_single_one_cannot():
     # and the common-error model can absorb only the share of the offset that the entry's
     # own covariance allows (0.1 arcsec against 1: ~ 1 %/tracklet x 12 scans, ~ 12 %), so the
     # night decides every tracklet for its own object.
-    site = _site("OGS")
     name = OGS_CLUSTERS[0]
     catalogue = _with_duplicate(name, 450.0, 0.01)
-    tracklets = _tracklets({name: catalogue[name]}, site, list(range(0, 360, 30)),
-                           np.random.default_rng(5), noise=0.0)  # fmt: skip
-    single = associate(tracklets, {"OGS": site}, catalogue, SINGLES)
+    tracklets, sites = _night_of(catalogue, 30, 5), {"OGS": _site("OGS")}
+    single = associate(tracklets, sites, catalogue, SINGLES)
     assert all(r.decision == AMBIGUOUS for r in single)
     assert sum(abs(r.runner_up_statistic - r.statistic) for r in single) > 2 * MARGIN
-    night = associate(tracklets, {"OGS": site}, catalogue)
-    for r in night:
+    for r in associate(tracklets, sites, catalogue):
         assert (r.decision, r.object_id, r.runner_up_id) == (ASSIGNED, name, "NEIGHBOUR")
         assert r.statistic < 1e-3
 
@@ -279,14 +283,11 @@ def test_a_night_within_the_rivals_own_covariance_stays_ambiguous():
     # error of its own estimate, 2 sigma of its along-track covariance: the common-error
     # model explains it at a cost of ~ 2^2 = 4 < 9.2 (2 ln 100). The night is not decisive
     # and every tracklet stays AMBIGUOUS (a wrong assignment is worse than none).
-    site = _site("OGS")
-    name = OGS_CLUSTERS[0]
-    catalogue = _with_duplicate(name, 400.0, 1.0)
-    tracklets = _tracklets({name: catalogue[name]}, site, list(range(0, 360, 15)),
-                           np.random.default_rng(6), noise=0.0)  # fmt: skip
-    single = associate(tracklets, {"OGS": site}, catalogue, SINGLES)
+    catalogue = _with_duplicate(OGS_CLUSTERS[0], 400.0, 1.0)
+    tracklets, sites = _night_of(catalogue, 15, 6), {"OGS": _site("OGS")}
+    single = associate(tracklets, sites, catalogue, SINGLES)
     assert sum(r.runner_up_statistic - r.statistic for r in single) > MARGIN
-    for r in associate(tracklets, {"OGS": site}, catalogue):
+    for r in associate(tracklets, sites, catalogue):
         assert r.decision == AMBIGUOUS and r.object_id in catalogue
 
 

@@ -15,7 +15,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from geosync_estimator.core.association import ASSIGNED, NEW, associate
+from geosync_estimator.core.association import (
+    AMBIGUOUS,
+    ASSIGNED,
+    NEW,
+    AssociationConfig,
+    associate,
+)
 from geosync_propagator.core.observation import Site
 from geosync_sim_sensor.core.catalogue import NETWORK_SITES, generate_population, survey_schedule
 from geosync_sim_sensor.core.detections import CLUTTER
@@ -65,3 +71,10 @@ def test_simulated_unlabelled_night_is_associated_with_derived_precision_and_rec
     # Clutter: a star moves ~15 arcsec/s against a GEO object: its rate residual alone is
     # thousands of sigmas; every star tracklet stays NEW.
     assert all(r.decision == NEW and r.object_id == "" for r in clutter)
+    # The night-level groups (core.association_groups) only decide AMBIGUOUS tracklets: an
+    # assigned one keeps its object, a new one stays new (the wrong ones were excluded above).
+    singles = associate(sim.tracklets, {ogs.id: site}, catalogue,
+                        AssociationConfig(group_decisions=False), srp=srp)  # fmt: skip
+    for one, night in zip(singles, result, strict=True):
+        assert (one.decision, one.object_id) == (night.decision, night.object_id) or (
+            one.decision == AMBIGUOUS and night.decision == ASSIGNED)

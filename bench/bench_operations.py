@@ -262,7 +262,8 @@ def main() -> None:
                           None if not use else round(until * 1e9)).run()
         print(f"core run: {summary.assessments} object-nights tested, {summary.fits} fits, "
               f"{summary.failures} failures, {summary.reacquired} tracklets re-acquired by "
-              f"the burn hypothesis, {summary.initiated} objects initiated, "
+              f"the burn hypothesis, {summary.initiated} objects initiated, {summary.matched} "
+              f"tracklets matched to a catalogued object, "
               f"{summary.rejected} invalid tracklets rejected; wall / CPU s: "
               + ", ".join(f"{k} {w:.0f}/{c:.0f}" for k, (w, c) in summary.seconds.items()))
     else:

@@ -141,6 +141,7 @@ class CoreSummary:
     failures: int
     reacquired: int
     initiated: int
+    matched: int  # NEW tracklets forwarded to a catalogued object by the initiation's match
     rejected: int
     seconds: dict[str, tuple[float, float]]
 
@@ -228,6 +229,7 @@ class CoreRun:
         self.tracklets: list[TrackletRecord] = sorted(
             (t for t in kept if not tracklet_problems(t, self.sites)), key=lambda t: t.stamp_ns)
         self.rejected = len(kept) - len(self.tracklets)
+        self.records = {(t.site_id, t.tracklet_id): t for t in self.tracklets}
         self.srp = {o.spec.id: (o.spec.mass_kg, o.spec.area_m2, o.spec.cr) for o in population}
         catalogue = perturbed_catalogue([o for o in population if o.spec.id not in withheld],
                                         np.random.default_rng([seed, 12]))
@@ -247,7 +249,7 @@ class CoreRun:
         self.events: dict[tuple[str, str, str], dict[str, object]] = {}  # maneuvers.csv, latest
         self.writer = _Writer(out)
         self.counts = {"assessments": 0, "fits": 0, "failures": 0, "reacquired": 0,
-                       "initiated": 0}
+                       "initiated": 0, "matched": 0}
         self.seconds = {k: [0.0, 0.0] for k in ("association", "initiation", "assessment", "fit",
                                                   "burn")}
 
@@ -279,7 +281,8 @@ class CoreRun:
             self.writer.close()
         return CoreSummary(len(chunks), len(self.tracklets), self.counts["assessments"],
                            self.counts["fits"], self.counts["failures"],
-                           self.counts["reacquired"], self.counts["initiated"], self.rejected,
+                           self.counts["reacquired"], self.counts["initiated"],
+                           self.counts["matched"], self.rejected,
                            {k: (v[0], v[1]) for k, v in self.seconds.items()})
 
     def _night_end(self, object_id: str, stamp_ns: int) -> int:
@@ -320,20 +323,35 @@ class CoreRun:
                 r.statistic, DOF, gate, r.runner_up_id, r.runner_up_statistic]
             if r.decision == ASSIGNED:
                 self.session.setdefault(r.object_id, []).extend(tracklet.observations)
-        self._initiate([t for t, r in zip(batch, results, strict=True) if r.decision == NEW])
+        self._initiate([t for t, r in zip(batch, results, strict=True) if r.decision == NEW],
+                       catalogue)
         for object_id in sorted(self.session):
             first = min(o.stamp_ns for o in self.session[object_id])
             if self._night_end(object_id, first) <= end_ns:
                 self._close(object_id)
 
-    def _initiate(self, fresh: list[TrackletRecord]) -> None:
-        """Pool the NEW tracklets; catalogue what ``TrackletPool.initiate`` promotes."""
+    def _initiate(self, fresh: list[TrackletRecord], catalogue: dict[str, OrbitState]) -> None:
+        """Pool the NEW tracklets; catalogue what ``TrackletPool.initiate`` promotes.
+
+        A confirmed group that matches an object of ``catalogue`` (``initiation_matching``,
+        as ``association_node`` passes its catalogue) is forwarded to it instead: its
+        tracklets join the object's open night, their rows ``assigned`` (MATCHED).
+        """
         clutter = self.pool.add(fresh, self.sites)
-        promoted = self._timed("initiation", self.pool.initiate, self.sites, self.config)
+        promoted = self._timed("initiation", self.pool.initiate, self.sites, self.config,
+                               catalogue)
         for key in clutter + self.pool.expire():
             self.rows[key][3] = "clutter"
         for new in promoted:
-            self._promote(new)
+            (self._forward if new.matched else self._promote)(new)
+
+    def _forward(self, new: Initiated) -> None:
+        """A group found to be the catalogued ``new.object_id``: its tracklets are its data."""
+        for key in new.tracklets:
+            row = self.rows[key]
+            row[3], row[4] = "assigned", new.object_id
+            self.session.setdefault(new.object_id, []).extend(self.records[key].observations)
+        self.counts["matched"] += len(new.tracklets)
 
     def _promote(self, new: Initiated) -> None:
         """A new catalogue object from its confirming fit (the pool's default SRP data)."""

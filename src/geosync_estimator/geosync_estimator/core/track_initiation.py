@@ -32,9 +32,11 @@ Not a duplicate
     ``matched_catalogue``, not ``initiated``. The objects promoted earlier in the same call
     are tested too: one call may see several nights of one object (a long batch), and the
     first night's fit, with the default SRP, may mispredict a high area-to-mass object's
-    next night so much that ``_absorb`` leaves it (d^2 of hundreds), while the match's
-    C_r A/m profile takes it. A group matching such an object joins it (its tracklets are
-    added to that object's ``tracklets``; counted ``merged``): one object, never two.
+    next night so much that ``_absorb`` leaves it (GEO-D-0026 of the weeks-long benchmark,
+    C_r A/m 3.2 m^2/kg: d^2 27 already 2.5 h later, beyond the pre-gate a day later), while
+    the match's C_r A/m profile takes it. A group matching such an object joins it (its
+    tracklets are added to that object's ``tracklets``; counted ``merged``). Two fits whose
+    covariances understate their errors (the default SRP's bias) can still fail the match.
 Clutter and bounds
     A tracklet not linked ``horizon_s`` (data time: the newest observation seen) after its
     mid time is judged CLUTTER. The pool holds at most ``capacity`` tracklets; beyond, the

@@ -68,11 +68,16 @@ night's own fit or the IOD, never with the pre-burn estimate as a priori (``init
 holds a pre-burn observation; a failed post-burn fit forgets the pre-burn estimate (the
 next window starts from the IOD); the burn is estimated
 (``core.maneuver_estimation.estimate_burn``, ``maneuver_radial_free``) and published as a
-``ManeuverEvent`` on ``maneuvers`` (latched). Every converged estimate carries the object's
-characterisation (``core.characterisation``) over its history (``history_span``,
-``history_max_estimates``; durable), and C_r A/m (fitted with ``solve_cr``, else
-configured). ``/diagnostics``: ``maneuvers_detected``, ``maneuver_nights_clear``,
-``maneuver_assessment_failures``, ``maneuver_not_assessed`` (and per reason).
+``ManeuverEvent`` on ``maneuvers`` (latched, revision 0). The next window, while it holds
+every post-burn observation, is tested by one orbit through its nights
+(``core.post_burn``, a likelihood ratio, not against the one-night restart estimate);
+passing, it is fitted without a priori and the burn is estimated again from it and
+published with revision 1 (the burn awaiting it is durable). Every converged estimate
+carries the object's characterisation (``core.characterisation``) over its history
+(``history_span``, ``history_max_estimates``; durable), and C_r A/m (fitted with
+``solve_cr``, else configured). ``/diagnostics``: ``maneuvers_detected``,
+``maneuver_nights_clear``, ``maneuver_assessment_failures``, ``maneuver_not_assessed`` (and
+per reason).
 
 Callbacks never raise: an unexpected exception is logged with its class, message and
 place (rate-limited), counted as ``callback_errors`` (``worker_errors`` for the fit worker)

@@ -194,7 +194,8 @@ def report(truth: Truth, run_dir: Path, catalogued: set[str], clustered: set[str
     nights = [k for _, k in first.values()]
     print(f"new objects: {len(n.withheld)} uncatalogued observed, {len(n.initiated)} "
           f"initiated ids; clutter catalogued {n.clutter_catalogued} (goal 0), duplicates of "
-          f"catalogued objects {n.duplicates}; time to catalogue (days after the first "
+          f"catalogued objects {n.duplicates}, objects initiated more than once "
+          f"{n.repeated} (goal 0 both); time to catalogue (days after the first "
           f"tracklet, nights) of the uncatalogued: "
           + ", ".join(f"{o}: {d:.2f} d, {k}" for o, (d, k) in sorted(first.items()))
           + f" (goal <= {GOAL_NEW_NIGHTS:g} nights; ratio of the worst "

@@ -43,7 +43,8 @@ New objects (objects not in the initial catalogue)
     days, and in nights: 1 + the difference of the two local nights' indices (goal <= 2:
     catalogued during the night of its first tracklet or the next). Clutter catalogued:
     initiated ids whose majority truth is clutter (goal 0); duplicates: ids whose truth
-    object was already catalogued.
+    object was already catalogued; repeated: further ids of a truth object another id
+    already holds (a new object initiated twice; goal 0 both).
 """
 
 from __future__ import annotations
@@ -288,7 +289,8 @@ class NewObjectScore:
     initiated: dict[str, tuple[str, float, int]]  # id -> (truth, days, nights)
     withheld: set[str]
     clutter_catalogued: int
-    duplicates: int
+    duplicates: int  # ids whose truth object was catalogued
+    repeated: int  # further ids of a truth object (not clutter) that another id already holds
 
 
 def score_new_objects(truth: Truth, rows: list[dict[str, str]],
@@ -312,6 +314,8 @@ def score_new_objects(truth: Truth, rows: list[dict[str, str]],
         else:
             initiated[new_id] = (obj, math.nan, -1)
     withheld = {o for o in truth.first_seen if o not in catalogued and o != CLUTTER}
+    owners = Counter(v[0] for v in initiated.values() if v[0] != CLUTTER)
     return NewObjectScore(initiated, withheld,
                           sum(v[0] == CLUTTER for v in initiated.values()),
-                          sum(v[0] in catalogued for v in initiated.values()))
+                          sum(v[0] in catalogued for v in initiated.values()),
+                          sum(k - 1 for k in owners.values()))

@@ -24,11 +24,10 @@ m^2/kg and widened by the ``maneuver_sigma_v`` burn). Then:
   initiation estimate on; groups of one step matching each other are merged by the pool):
   the object was mispredicted (e.g. a high area-to-mass one, or after a burn the
   re-acquisition missed). One MATCHED ``Association`` per tracklet (object_id = the object,
-  dof 6, gate the match's chi-square gate; statistic NaN until ``core.track_initiation``
-  passes the match's d^2 on) and the tracklet itself, relabelled with the object's id, to be
-  forwarded on ``tracklets``: the estimator gets the data of the object it mispredicted and
-  refits it (with ``solve_cr`` its C_r A/m too), so its later tracklets are ASSIGNED;
-  counted ``matched``. INITIATED thus marks only a promotion.
+  statistic the match test's d^2, dof 6, gate its chi-square gate) and the tracklet itself,
+  relabelled with the object's id, to be forwarded on ``tracklets``: the estimator gets the
+  data of the object it mispredicted and refits it (with ``solve_cr`` its C_r A/m too), so
+  its later tracklets are ASSIGNED; counted ``matched``. INITIATED thus marks only a promotion.
 
 A NEW tracklet not linked ``initiation_horizon`` s (data time) after it gets CLUTTER.
 Counters (the node's ``/diagnostics``): ``pool`` (size), ``matched``,
@@ -156,11 +155,11 @@ class Initiation:
     def _forward(self, new: Initiated, out: Outcome) -> None:
         """Forward a group that matched a catalogued object: MATCHED, relabelled."""
         keys = [key for key in new.tracklets if key in self._pooled]
-        gate = float(chi2.ppf(self.config.gate_probability, STATE_DOF))
+        match = new.match
         for key in keys:
             first, msg = self._pooled.pop(key)
             out.decisions.append(later_decision(first, Association.MATCHED, new.object_id,
-                                                math.nan, STATE_DOF, gate))  # fmt: skip
+                                                match.statistic, STATE_DOF, match.gate))
             out.forwarded.append(relabelled(msg, new.object_id))
         self.counts["matched"] += len(keys)
         self._logger.info(f"{len(keys)} NEW tracklets are catalogued object "

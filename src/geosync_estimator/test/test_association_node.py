@@ -514,6 +514,8 @@ def test_a_mispredicted_catalogued_objects_tracklets_are_matched_and_forwarded(r
         assert 3 <= len(matched) and {a.tracklet_id for a in matched} <= new_cat
         gate = chi2.ppf(0.999, 6)  # the match test's gate (initiation_gate_probability)
         assert all((a.object_id, a.dof, a.gate) == ("CAT", 6, gate) for a in matched)
+        # the statistic is the match's d^2, which passed that gate (exact: the test's own d^2)
+        assert all(0.0 <= a.statistic <= gate for a in matched)
         assert graph.count("new") >= len(new_cat)  # MATCHED ones stay counted NEW
         assigned = graph.count("assigned")
         graph.spin_until(lambda: len(graph.relabelled) == assigned + len(matched))

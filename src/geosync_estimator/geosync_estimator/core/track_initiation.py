@@ -92,7 +92,7 @@ from .batch import (
     fit_batch,
     force_cache_size,
 )
-from .initiation_matching import AREA_TO_MASS_MAX, match_catalogue
+from .initiation_matching import AREA_TO_MASS_MAX, CatalogueMatch, match_catalogue
 from .iod import circular_geo_iod
 from .measurements import MeasurementModel, Observations
 from .reacquisition import DEFAULT_SIGMA_V
@@ -197,7 +197,7 @@ class Initiated:
 
     ``iod`` names the initial orbit the fit started from: "circular" or
     "admissible_region". ``matched``: the group is the catalogued object ``object_id``
-    (``initiation_matching``), not a new one.
+    (``initiation_matching``), not a new one; ``match`` its match test (d^2 and gate).
     """
 
     object_id: str
@@ -206,6 +206,7 @@ class Initiated:
     chi2_per_dof: float
     iod: str
     matched: bool = False
+    match: CatalogueMatch | None = None
 
 
 def observations_of(tracklets: Sequence[TrackletRecord],
@@ -408,7 +409,7 @@ class TrackletPool:
                                 gate_probability=self.config.gate_probability)  # fmt: skip
         if found is None:
             return result
-        return replace(result, object_id=found.object_id, matched=True)
+        return replace(result, object_id=found.object_id, matched=True, match=found)
 
     def _absorb(self, result: Initiated, gone: set[Key],
                 sites: Mapping[str, Site], association: AssociationConfig | None

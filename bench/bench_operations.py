@@ -174,7 +174,8 @@ def report(truth: Truth, run_dir: Path, catalogued: set[str], clustered: set[str
         if dv:
             within = sum(b.dv_error <= b.dv_goal for b in dv)
             worst = max(dv, key=lambda b: b.dv_error / b.dv_goal)
-            print(f"dv error (direction free): within max(10 %, 5 mm/s) {within}/{len(dv)}; "
+            print(f"dv error (each burn's latest revision): within max(10 %, 5 mm/s) "
+                  f"{within}/{len(dv)}; "
                   f"worst {worst.dv_error * 1e3:.1f} mm/s for |dv| "
                   f"{np.linalg.norm(worst.burn.dv) * 1e3:.1f} mm/s (ratio to its goal "
                   f"{worst.dv_error / worst.dv_goal:.2f}); median ratio "

@@ -50,6 +50,18 @@ def _nights(store: TrackingStore, days: range, count: int = 4) -> None:
             assert store.add(_obs(day * DAY + 600.0 * k + 0.123456789)).accepted
 
 
+def _store_with_pending_windows(directory: Path) -> tuple[StateStore, list]:
+    """A store in ``directory`` holding three nights and their closed windows as pending."""
+    tracking = _tracking()
+    _nights(tracking, range(3))
+    tracking.close_nights()
+    windows = tracking.pop_ready()
+    state = StateStore(directory)
+    state.commit(tracking.reference, tracking.pop_changes(),
+                 [PendingFit(w, "hybrid") for w in windows])  # fmt: skip
+    return state, windows
+
+
 def _prior(seconds: float = 0.0) -> PriorEstimate:
     rng = np.random.default_rng(5)
     a = rng.normal(size=(6, 6))
@@ -90,13 +102,7 @@ def test_round_trip_is_exact_and_pruned_observations_are_deleted(tmp_path):
 
 
 def test_finish_fit_forgets_the_window_and_keeps_the_prior(tmp_path):
-    tracking = _tracking()
-    _nights(tracking, range(3))
-    tracking.close_nights()
-    windows = tracking.pop_ready()
-    state = StateStore(tmp_path)
-    state.commit(tracking.reference, tracking.pop_changes(),
-                 [PendingFit(w, "hybrid") for w in windows])  # fmt: skip
+    state, windows = _store_with_pending_windows(tmp_path)
     state.finish_fit(PendingFit(windows[0], "hybrid"), _prior(60.0))
     state.finish_fit(PendingFit(windows[1], "hybrid"), None)  # not converged: no prior
     saved = state.load()
@@ -111,13 +117,7 @@ def test_finish_fit_forgets_the_window_and_keeps_the_prior(tmp_path):
 def test_an_open_burn_round_trips_exactly_and_is_closed(tmp_path):
     """The detection awaiting its revision 1 comes back field for field (its night's own
     fit is not stored: None), and ``close_burn`` deletes it."""
-    tracking = _tracking()
-    _nights(tracking, range(3))
-    tracking.close_nights()
-    windows = tracking.pop_ready()
-    state = StateStore(tmp_path)
-    state.commit(tracking.reference, tracking.pop_changes(),
-                 [PendingFit(w, "hybrid") for w in windows])  # fmt: skip
+    state, windows = _store_with_pending_windows(tmp_path)
     rng = np.random.default_rng(5)
     assessment = ManeuverAssessment(True, T0 + DAY, 123.25, 40, 75.5, np.array([1.0, np.nan,
                                     3.5]), 21.2, "EAST_WEST", 1e-4, rng.normal(size=6),

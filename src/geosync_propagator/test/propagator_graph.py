@@ -115,6 +115,17 @@ class PropagatorProcess:
             time.sleep(0.1)
         raise AssertionError(f"{object_id!r} never served:\n{self.log_text()}")
 
+    def start_long_request(self, span_s: float):
+        """Send a one-hour AMOS request ``span_s`` after the estimate's epoch; return its
+        future once the node has logged that it is integrating it (before it computes)."""
+        far = EPOCH0 + span_s
+        future = self.client.call_async(self.request(start=far - 3_600.0, stop=far,
+                                                     step=600.0, site_id=AMOS.name))
+        assert spin_until(self.executor,
+                          lambda: f"{int(span_s)} s integrated" in self.log_text(),
+                          timeout_s=60.0), self.log_text()
+        return future
+
     def stop(self) -> int:
         """Stop the node (SIGINT, then SIGKILL) and the feeder; return the exit code."""
         # 30 s: on a loaded fresh clone the multi-threaded node once needed more than 10 s

@@ -14,7 +14,7 @@ import time
 
 import pytest
 import rclpy
-from propagator_graph import AMOS, EPOCH0, PropagatorProcess, estimate_msg, site_msg, spin_until
+from propagator_graph import PropagatorProcess, estimate_msg, site_msg, spin_until
 
 from geosync_msgs.srv import PredictEphemeris
 from geosync_propagator.propagator_node import PREDICT_SERVICE
@@ -34,13 +34,7 @@ def test_a_long_request_does_not_block_short_ones_or_new_estimates(ros_context, 
         graph.executor.add_node(other)
         assert second.wait_for_service(timeout_sec=30.0)
 
-        far = EPOCH0 + LONG_SPAN_S
-        long = graph.client.call_async(graph.request(start=far - 3_600.0, stop=far,
-                                                     step=600.0, site_id=AMOS.name))
-        # the node logs each request before computing it: wait for the long one's line
-        assert spin_until(graph.executor,
-                          lambda: f"{int(LONG_SPAN_S)} s integrated" in graph.log_text(),
-                          timeout_s=60.0), graph.log_text()
+        long = graph.start_long_request(LONG_SPAN_S)
         # one executor serves both clients here, in order of arrival: a long answer that came
         # first would be done by the time the short one is
         short = second.call_async(graph.request())

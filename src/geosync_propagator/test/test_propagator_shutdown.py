@@ -13,7 +13,7 @@ from __future__ import annotations
 import signal
 
 import pytest
-from propagator_graph import AMOS, EPOCH0, PropagatorProcess, estimate_msg, site_msg, spin_until
+from propagator_graph import PropagatorProcess, estimate_msg, site_msg
 
 LONG_SPAN_S = 200 * 86_400.0  # s, the request's integration span
 #: s. The long request costs ~100 s of one free core (12 days measured ~6 s in
@@ -34,13 +34,7 @@ def test_a_signal_ends_the_node_at_once_during_a_long_prediction(ros_context, tm
         graph.estimates.publish(estimate_msg())
         graph.sites.publish(site_msg())
         graph.wait_served()
-        far = EPOCH0 + LONG_SPAN_S
-        long = graph.client.call_async(graph.request(start=far - 3_600.0, stop=far,
-                                                     step=600.0, site_id=AMOS.name))
-        # the node logs each request before computing it: wait for the long one's line
-        assert spin_until(graph.executor,
-                          lambda: f"{int(LONG_SPAN_S)} s integrated" in graph.log_text(),
-                          timeout_s=60.0), graph.log_text()
+        long = graph.start_long_request(LONG_SPAN_S)
         assert not long.done()
         graph.process._signal(signum)  # noqa: SLF001 - the signal alone, no SIGKILL after it
         assert graph.process.process.wait(EXIT_S) == 0, graph.log_text()

@@ -73,6 +73,7 @@ from geosync_estimator.core.association import (
 )
 from geosync_estimator.core.batch import BatchSettings, EstimationError
 from geosync_estimator.core.fit_result import FitResult
+from geosync_estimator.core.initiation_matching import STATE_DOF
 from geosync_estimator.core.maneuver_detection import DetectionConfig, assess_night
 from geosync_estimator.core.maneuver_estimation import estimate_burn
 from geosync_estimator.core.post_burn import post_burn_test
@@ -349,7 +350,7 @@ class CoreRun:
         """A group found to be the catalogued ``new.object_id``: its tracklets are its data."""
         for key in new.tracklets:
             row = self.rows[key]
-            row[3], row[4] = "assigned", new.object_id
+            row[3:8] = "assigned", new.object_id, new.match.statistic, STATE_DOF, new.match.gate
             self.session.setdefault(new.object_id, []).extend(self.records[key].observations)
         self.counts["matched"] += len(new.tracklets)
 

@@ -184,7 +184,9 @@ def score_associations(truth: Truth, rows: list[dict[str, str]], catalogued: set
         _ratio(sum(obj(r) in catalogued for r in correct), len(real)), len(assigned),
         len(real), _ratio(len(c_correct), len(c_assigned)), _ratio(len(c_correct), len(c_real)),
         len(c_real), len(clutter), sum(r["decision"] == "assigned" for r in clutter),
-        Counter(r["decision"] for r in rows), finite(r["statistic"] for r in correct),
+        Counter(r["decision"] for r in rows),
+        # the attributable d2 only (4 dof): a MATCHED row carries the 6-dof state match
+        finite(r["statistic"] for r in correct if r["dof"] == "4"),
         finite(r["runner_up_statistic"] for r in assigned),
         finite(r["statistic"] for r in clutter),
         sum(r["decision"] == "assigned" and r["object_id"] in catalogued for r in withheld),

@@ -110,7 +110,9 @@ Parameters (SI units):
   50000), max_observations (int, 1000000), max_pending_fits (int, 2048: windows per batch),
   max_prior_age (s,
   2592000.0 = 30 days: an older previous estimate is not used), maneuver_detection (bool,
-  true), maneuver_false_alarm_probability (1e-4 per object-night), maneuver_radial_free
+  true), maneuver_false_alarm_probability (1e-4 per object-night; also that of the residual
+  chi-square test of every converged fit, ``core.fit_consistency``: a failing one is still
+  published, its message saying so, counted ``fits_inconsistent``), maneuver_radial_free
   (bool, true), history_span (s, 5184000.0 = 60 days), history_max_estimates (int, 60),
   state_dir (str, "",
   memory only), eop_file (str, finals2000A path; "" = the table shipped by
@@ -158,6 +160,7 @@ from geosync_propagator.ros_common import (
 
 from .core.batch import STATUS_INTERNAL_ERROR, BatchSettings
 from .core.characterisation import ElementRecord
+from .core.fit_consistency import residual_consistency
 from .core.fit_workers import FitWorkers
 from .core.maneuver_tracking import (
     NOT_ASSESSED,
@@ -394,6 +397,7 @@ class EstimatorNode(ManeuverWorker, Node):
         self._init_maneuvers()
         self._fits_run = 0
         self._fits_converged = 0
+        self._fits_inconsistent = 0  # converged, but failing the residual chi-square test
         self._last_rms = float("nan")
         self._last_fit_seconds = float("nan")
         self._last_message = ""
@@ -748,11 +752,16 @@ class EstimatorNode(ManeuverWorker, Node):
         """
         window, space = fit.window, fit.space
         done: dict = {}
+        inconsistent = False
         try:
             if isinstance(outcome, str):
                 raise RuntimeError(outcome)
             estimate, result = self._message(window, space, outcome, restart), outcome.result
             if estimate.converged:
+                test = residual_consistency(result, self._false_alarm)
+                if not test.consistent:  # published, but nobody is left unaware of it
+                    inconsistent = True
+                    estimate.message = f"{estimate.message}; {test.describe()}"
                 record = ElementRecord(result.epoch, result.hybrid, result.covariance_hybrid)
                 with self._lock:
                     history = self._history(window.object_id)
@@ -765,6 +774,7 @@ class EstimatorNode(ManeuverWorker, Node):
                                              f"internal error: {text}"), None  # fmt: skip
         with self._lock:
             self._fits_run += 1
+            self._fits_inconsistent += inconsistent
             self._last_message = estimate.message
             if result is not None:
                 self._last_rms = result.rms_rad
@@ -781,10 +791,15 @@ class EstimatorNode(ManeuverWorker, Node):
                         burn=restart.detected_at)
         if not self._closing:
             self._estimates.publish(estimate)
-            log = self.get_logger().info if estimate.converged else self.get_logger().warn
-            log(f"{window.object_id}: window {window.sequence} ({len(window.observations)} "
-                f"obs, from {estimate.initial_guess or 'no start'}, gap "
-                f"{estimate.gap_since_previous:.0f} s): {estimate.message}")
+            text = (f"{window.object_id}: window {window.sequence} "
+                    f"({len(window.observations)} obs, from "
+                    f"{estimate.initial_guess or 'no start'}, gap "
+                    f"{estimate.gap_since_previous:.0f} s): {estimate.message}")
+            # one call site per severity: rclpy refuses a second severity at a call site
+            if estimate.converged and not inconsistent:
+                self.get_logger().info(text)
+            else:
+                self.get_logger().warn(text)
         return done
 
     def _message(self, window: Window, space: str, outcome: WindowFitOutcome,
@@ -841,6 +856,7 @@ class EstimatorNode(ManeuverWorker, Node):
                 "retained": store.retained,
                 "fits_run": self._fits_run,
                 "fits_converged": self._fits_converged,
+                "fits_inconsistent": self._fits_inconsistent,
                 "fits_pending": self._in_flight,
                 "windows_waiting": len(self._waiting),
                 "fit_queue_full": self._in_flight >= self._max_pending,

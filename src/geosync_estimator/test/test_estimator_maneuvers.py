@@ -237,6 +237,9 @@ def test_a_burn_is_detected_once_and_the_track_restarts_after_it(ros_context, fo
     assert values["maneuver_not_assessed.no_prior"] == "2", values  # the first windows
     assert values["maneuver_assessment_failures"] == "0"
     assert values["fits_converged"] == "6", [e.message for e in published]
+    # no window mixes pre- and post-burn data: each passes the residual chi-square test at
+    # 1e-4, so six clean windows fail this with probability <= 6e-4 (union bound)
+    assert values["fits_inconsistent"] == "0", [e.message for e in published]
     estimates = {o: sorted((e for e in published if e.object_id == o),
                            key=lambda e: stamp(e.header.stamp) - BURN)
                  for o in ("BURNER", "CLEAN")}  # fmt: skip
@@ -259,6 +262,50 @@ def test_a_burn_is_detected_once_and_the_track_restarts_after_it(ros_context, fo
         assert e.srp_cr_area_to_mass == DEFAULT_CR * DEFAULT_AREA / DEFAULT_MASS
         assert e.srp_cr_area_to_mass_sigma == 0.0
         assert np.isfinite(e.drift_rate) and e.drift_rate_sigma > 0.0
+
+
+@pytest.mark.slow
+def test_a_window_across_an_undetected_burn_is_published_as_inconsistent(ros_context,
+                                                                         four_nights):
+    """With maneuver detection off, BURNER's window (2, 3) holds both sides of the burn: it
+    converges (the fit absorbs what it can), but its residual chi-square fails the test and
+    the estimate says so. Its window (3, 4), post-burn data weighted by that estimate as its
+    a priori, fails too (measured chi2 3092 against 536); BURNER's window (1, 2) and CLEAN's
+    three pass.
+
+    Why (2, 3) must fail: one orbit through both nights cannot follow a 5 cm/s in-track
+    burn, which moves the object 3 dv t ~ 6.5 km along-track half a day after it (~30
+    arcsec at GEO range) against 2 arcsec noise. The four clean windows fail at 1e-4 each:
+    <= 4e-4 for the test (union bound).
+    """
+    sim = four_nights
+    overrides = [Parameter(k, value=v) for k, v in
+                 {**PARAMETERS, "maneuver_detection": False}.items()]  # fmt: skip
+    node = EstimatorNode(context=ros_context, parameter_overrides=overrides)
+    executor = SingleThreadedExecutor(context=ros_context)
+    executor.add_node(node)
+    peer = Peer(ros_context, sim, executor)
+    try:
+        peer.spin_until(lambda: len(node._store.sites) == len(sim.sites)
+                        and peer.observations.get_subscription_count() > 0)  # fmt: skip
+        peer.publish(sim.observations)
+        peer.spin_until(lambda: node._received == len(sim.observations))
+        peer.close_nights()
+        peer.spin_until(lambda: len(peer.estimates) == 6, FIT_TIMEOUT_S)
+        values = peer.wait_values(lambda v: v["fits_run"] == "6")
+    finally:
+        node.destroy_node()
+        peer.node.destroy_node()
+    flagged = sorted((e for e in peer.estimates if "residual chi2" in e.message),
+                     key=lambda e: stamp(e.window_start) - BURN)
+    assert values["fits_inconsistent"] == str(len(flagged)), values
+    assert {e.object_id for e in flagged} == {"BURNER"}, [
+        (e.object_id, e.message) for e in peer.estimates]
+    assert all(e.converged for e in flagged)  # still published as fits, saying so
+    # the first flagged window is the one across the burn; none before it
+    assert stamp(flagged[0].window_start) - BURN < 0.0 < stamp(flagged[0].window_end) - BURN
+    assert all(stamp(e.window_end) - BURN > 0.0 for e in flagged)
+    assert not peer.events  # detection was off
 
 
 def _cut_committed(state_dir: Path) -> bool:

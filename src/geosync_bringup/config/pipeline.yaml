@@ -94,7 +94,7 @@
     max_observations: 1000000   # most retained observations in all (~312 bytes each); beyond: rejected as store_full (default 1000000)
     max_pending_fits: 2048      # most windows in flight: the largest batch fitted in lock-step; more ready windows wait (windows_waiting, fit_queue_full in /diagnostics) (default 2048)
     maneuver_detection: true    # test each new night of an object against its previous converged estimate; on a detection fit the post-burn observations only, cut the track and publish a ManeuverEvent on maneuvers (default true)
-    maneuver_false_alarm_probability: 0.0001  # false-alarm probability per object-night of the maneuver tests together (Bonferroni), [1e-12, 0.5] (default 0.0001)
+    maneuver_false_alarm_probability: 0.0001  # false-alarm probability per object-night of the maneuver tests together (Bonferroni), and of the residual chi-square test of every converged fit (fits_inconsistent), [1e-12, 0.5] (default 0.0001)
     maneuver_radial_free: true  # burn estimate: any direction (true), or no radial component (false: the stationkeeping hypothesis) (default true)
     history_span: 5184000.0     # s, converged estimates and detected burns kept per object for its characterisation, [86400, 3.2e9] (default 5184000.0 = 60 days)
     history_max_estimates: 60   # most converged estimates kept per object (the newest), [1, 100000] (default 60)

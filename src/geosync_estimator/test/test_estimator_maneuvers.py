@@ -186,22 +186,33 @@ def four_nights():
     return simulate(scenario_from_dict(scenario(4, BURN_UTC)))
 
 
+def _node_and_peer(context, sim, parameters: dict) -> tuple[EstimatorNode, Peer]:
+    """An in-process estimator with ``parameters`` and a peer, both on one executor."""
+    overrides = [Parameter(k, value=v) for k, v in parameters.items()]
+    node = EstimatorNode(context=context, parameter_overrides=overrides)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    return node, Peer(context, sim, executor)
+
+
+def _fit_all(node: EstimatorNode, peer: Peer, sim) -> dict[str, str]:
+    """Send every observation, close the nights, wait for the six fits: the diagnostics."""
+    peer.spin_until(lambda: len(node._store.sites) == len(sim.sites)
+                    and peer.observations.get_subscription_count() > 0)  # fmt: skip
+    peer.publish(sim.observations)
+    peer.spin_until(lambda: node._received == len(sim.observations))
+    peer.close_nights()
+    peer.spin_until(lambda: len(peer.estimates) == 6, FIT_TIMEOUT_S)
+    return peer.wait_values(lambda v: v["fits_run"] == "6")
+
+
 @pytest.mark.slow
 def test_a_burn_is_detected_once_and_the_track_restarts_after_it(ros_context, four_nights):
     sim = four_nights
-    overrides = [Parameter(k, value=v) for k, v in PARAMETERS.items()]
-    node = EstimatorNode(context=ros_context, parameter_overrides=overrides)
-    executor = SingleThreadedExecutor(context=ros_context)
-    executor.add_node(node)
-    peer = Peer(ros_context, sim, executor)
+    node, peer = _node_and_peer(ros_context, sim, PARAMETERS)
+    executor = peer.executor
     try:
-        peer.spin_until(lambda: len(node._store.sites) == len(sim.sites)
-                        and peer.observations.get_subscription_count() > 0)  # fmt: skip
-        peer.publish(sim.observations)
-        peer.spin_until(lambda: node._received == len(sim.observations))
-        peer.close_nights()
-        peer.spin_until(lambda: len(peer.estimates) == 6, FIT_TIMEOUT_S)
-        values = peer.wait_values(lambda v: v["fits_run"] == "6")
+        values = _fit_all(node, peer, sim)
         peer.spin_until(lambda: len(peer.events) >= 2, 10.0)
         executor.spin_once(timeout_sec=1.0)  # a third event would have arrived with them
         published = list(peer.estimates)
@@ -278,21 +289,10 @@ def test_a_window_across_an_undetected_burn_is_published_as_inconsistent(ros_con
     arcsec at GEO range) against 2 arcsec noise. The four clean windows fail at 1e-4 each:
     <= 4e-4 for the test (union bound).
     """
-    sim = four_nights
-    overrides = [Parameter(k, value=v) for k, v in
-                 {**PARAMETERS, "maneuver_detection": False}.items()]  # fmt: skip
-    node = EstimatorNode(context=ros_context, parameter_overrides=overrides)
-    executor = SingleThreadedExecutor(context=ros_context)
-    executor.add_node(node)
-    peer = Peer(ros_context, sim, executor)
+    node, peer = _node_and_peer(ros_context, four_nights,
+                                {**PARAMETERS, "maneuver_detection": False})
     try:
-        peer.spin_until(lambda: len(node._store.sites) == len(sim.sites)
-                        and peer.observations.get_subscription_count() > 0)  # fmt: skip
-        peer.publish(sim.observations)
-        peer.spin_until(lambda: node._received == len(sim.observations))
-        peer.close_nights()
-        peer.spin_until(lambda: len(peer.estimates) == 6, FIT_TIMEOUT_S)
-        values = peer.wait_values(lambda v: v["fits_run"] == "6")
+        values = _fit_all(node, peer, four_nights)
     finally:
         node.destroy_node()
         peer.node.destroy_node()

@@ -47,6 +47,16 @@ class Consistency:
                 f"window, a wrong tracklet or a wrong force model?)")
 
 
+def residual_chi2(result: FitResult) -> tuple[float, int]:
+    """Return chi2 and dof of ``result``'s used observations (module docstring).
+
+    dof < 1: nothing to test.
+    """
+    used = result.observations_used
+    dof = 2 * used - STATE_PARAMETERS - len(result.parameter_names)
+    return (float(result.weighted_rms**2 * 2 * used) if used else 0.0), dof
+
+
 def residual_consistency(result: FitResult, false_alarm_probability: float) -> Consistency:
     """Return the residual chi-square test of ``result`` at ``false_alarm_probability``.
 
@@ -59,8 +69,6 @@ def residual_consistency(result: FitResult, false_alarm_probability: float) -> C
     if not 0.0 < false_alarm_probability < 1.0:
         raise ValueError(f"false_alarm_probability must be in (0, 1): "
                          f"{false_alarm_probability!r}")  # fmt: skip
-    used = result.observations_used
-    dof = 2 * used - STATE_PARAMETERS - len(result.parameter_names)
-    value = result.weighted_rms**2 * 2 * used if used else 0.0
+    value, dof = residual_chi2(result)
     gate = float(chi2_distribution.isf(false_alarm_probability, dof)) if dof >= 1 else 0.0
-    return Consistency(float(value), dof, gate)
+    return Consistency(value, dof, gate)

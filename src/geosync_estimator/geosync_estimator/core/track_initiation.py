@@ -92,6 +92,7 @@ from .batch import (
     fit_batch,
     force_cache_size,
 )
+from .fit_consistency import residual_chi2
 from .initiation_matching import AREA_TO_MASS_MAX, CatalogueMatch, match_catalogue
 from .iod import circular_geo_iod
 from .measurements import MeasurementModel, Observations
@@ -462,8 +463,7 @@ class TrackletPool:
         except (EstimationError, ValueError):
             self.counts["iod_failures"] += 1
             return None
-        dof = 2 * len(observations) - 6
-        chi_square = float(fit.weighted_rms**2 * 2 * len(observations))
+        chi_square, dof = residual_chi2(fit)  # no editing (k_sigma None): all observations
         sigma = math.sqrt(float(np.max(np.linalg.eigvalsh(fit.covariance_cartesian[:3, :3]))))
         if not (fit.status == STATUS_OK and dof > 0
                 and chi_square <= chi2.ppf(c.gate_probability, dof)

@@ -193,9 +193,10 @@ def _assess_chunk(args: tuple[list[NightProblem], DetectionConfig]
                   ) -> list[ManeuverAssessment | Exception]:  # fmt: skip
     """``assess_nights`` of one chunk in a worker process.
 
-    An error comes back as a RuntimeError with the original's type name and text: the
-    estimator's exceptions (``EstimationError``, ``ElementError``) take several arguments
-    and do not unpickle, which would break the whole pool.
+    An error comes back as a RuntimeError with the original's type name and text, so that
+    an exception that does not unpickle cannot break the whole pool (``EstimationError``
+    and ``ElementError`` do unpickle now; others raised inside a fit need not, and the
+    node treats every error of a test alike).
     """
     return [RuntimeError(f"{type(a).__name__}: {a}") if isinstance(a, Exception) else a
             for a in assess_nights(*args)]  # fmt: skip

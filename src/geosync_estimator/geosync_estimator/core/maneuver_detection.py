@@ -83,6 +83,7 @@ __all__ = [
     "assess_night",
     "assess_nights",
     "element_statistics",
+    "night_force",
     "residual_statistic",
 ]
 
@@ -306,17 +307,26 @@ def assess_nights(problems: Sequence[NightProblem], config: DetectionConfig | No
     return out  # type: ignore[return-value]
 
 
+def night_force(epoch: Epoch, problems: Sequence[NightProblem], window: WindowFitConfig
+                ) -> ForceModel:  # fmt: skip
+    """Return the force model of a batch of nights sharing ``t_c`` = ``epoch`` (``epoch0``).
+
+    Its cache covers the longest night (back from ``t_c``) and the longest gap to a prior.
+    """
+    spans = [epoch - min(p.observations.epochs, key=lambda e: e - epoch) for p in problems]
+    gaps = [epoch - p.prior.epoch for p in problems]
+    return ForceModel.from_spec(
+        epoch, window.forces, mass=window.mass, area=window.area, cr=window.cr,
+        cache_size=force_cache_size(max(spans)) + force_cache_size(max(gaps),
+                                                                   window.gap_step))  # fmt: skip
+
+
 def _assess_batch(problems: list[NightProblem], config: DetectionConfig,
                   lock_step_min: int) -> list[ManeuverAssessment | Exception]:
     """:func:`assess_nights` of nights sharing ``t_c`` (checked)."""
     epoch = problems[0].common_epoch()
     window = replace(config.window, apriori_scale=1.0)
-    spans = [epoch - min(p.observations.epochs, key=lambda e: e - epoch) for p in problems]
-    gaps = [epoch - p.prior.epoch for p in problems]
-    force = ForceModel.from_spec(
-        epoch, window.forces, mass=window.mass, area=window.area, cr=window.cr,
-        cache_size=force_cache_size(max(spans)) + force_cache_size(max(gaps),
-                                                                   window.gap_step))  # fmt: skip
+    force = night_force(epoch, problems, window)
     out: list[ManeuverAssessment | Exception | None] = [None] * len(problems)
     bridged: dict[int, tuple[NDArray[np.float64], NDArray[np.float64]]] = {}
     for k, problem in enumerate(problems):

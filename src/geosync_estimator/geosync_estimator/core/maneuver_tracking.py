@@ -10,15 +10,24 @@ The decision logic the estimator node runs around :mod:`~.maneuver_detection` (p
 * **The test** (:func:`assess_windows`): ``assess_nights`` of the windows' new nights
   alone, at each window's estimate epoch (a fixed boundary's windows: one lock-step batch),
   optionally over the fit worker processes.
+* **The burn inside the night** (``location``, a :class:`~.burn_location.LocationConfig`;
+  None: off). A detected night is searched for the tracklet break that best separates
+  pre- from post-burn observations (``burn_location.locate_burns``, in the same process as
+  the test). Located after the night's start, the test's ``first_post`` is the first
+  observation after the latest plausible break, ``last_pre`` the last before the earliest,
+  ``prior`` the prior updated with the night's pre-burn part, and the assessment's
+  ``post_fit`` the fit of the post-burn part; ``NightTest.location`` keeps what was found
+  (or ``location_error`` why the night could not be searched: then the burn is taken to lie
+  before the night, as without the search).
 * **The restart** after a detection (:func:`restrict`, :func:`restart_job`). The window is
-  cut at the new night's first observation (``first_post``): the window fitted holds the
-  post-burn observations only, started from the night's own fit (``ManeuverAssessment.
-  post_fit``, which used no a priori) as a start without covariance, or from the circular
-  GEO IOD when that fit did not converge; never with the pre-burn prior as a priori. The
-  node cuts the object's track there too (``TrackingStore.cut``, durable), so every later
-  window holds post-burn observations only. The burn lies between ``last_pre`` (the last
-  observation before the new night: the window's previous night, else the prior's epoch)
-  and ``first_post``.
+  cut at ``first_post`` (the new night's first observation, or the located one): the
+  window fitted holds the post-burn observations only, started from the post-burn fit
+  (``ManeuverAssessment.post_fit``, which used no a priori) as a start without covariance,
+  or from the circular GEO IOD when that fit did not converge; never with the pre-burn
+  prior as a priori. The node cuts the object's track there too (``TrackingStore.cut``,
+  durable), so every later window holds post-burn observations only. The burn lies
+  between ``last_pre`` (the last observation before the new night: the window's previous
+  night, else the prior's epoch; or the located one) and ``first_post``.
 * **After the restart** (:func:`holds_post_burn_segment`): while the window still holds
   every post-burn observation, its new night is tested by one orbit through it and the
   nights before it (``post_burn.post_burn_test``) instead of against the one-night restart
@@ -42,10 +51,12 @@ from geosync_propagator.core.observation import Site
 from geosync_propagator.core.timescales import Epoch
 
 from .batch import STATUS_OK
+from .burn_location import BurnLocation, LocationConfig, locate_burns
 from .characterisation import Characterisation, ElementRecord, characterise
 from .fit_workers import FitWorkers
 from .maneuver_detection import DetectionConfig, ManeuverAssessment, NightProblem, assess_nights
 from .post_burn import PostBurnTest
+from .residuals import FLAG_OK
 from .tracking_records import Window
 from .window_batch import WindowJob, observations_of
 from .window_fit import START_IOD, PriorEstimate
@@ -59,8 +70,10 @@ __all__ = [
     "restart_job",
     "restart_label",
     "restrict",
+    "assess_and_locate",
     "assess_window",
     "assess_windows",
+    "located",
     "holds_post_burn_segment",
     "post_burn_detection",
 ]
@@ -122,6 +135,10 @@ class NightTest:
     detected_at : Epoch
         The night's last observation (the detection time; ``assessment.epoch`` is ``t_c``,
         a fixed window's boundary).
+    location : BurnLocation or None
+        The burn located inside the night (module docstring); None when not searched.
+    location_error : str
+        Why a detected night could not be searched ("" otherwise).
 
     """
 
@@ -130,6 +147,8 @@ class NightTest:
     last_pre: Epoch
     first_post: Epoch
     detected_at: Epoch
+    location: BurnLocation | None = None
+    location_error: str = ""
 
     @property
     def detected(self) -> bool:
@@ -138,21 +157,23 @@ class NightTest:
 
 
 def assess_window(window: Window, sites: Sequence[Site], prior: PriorEstimate,
-                  config: DetectionConfig) -> NightTest:
+                  config: DetectionConfig, location: LocationConfig | None = None
+                  ) -> NightTest:  # fmt: skip
     """Test the new night of ``window`` (``assessable`` said yes) against ``prior``.
 
     ``sites`` are the sites of ``window.observations``, in order. :func:`assess_windows` of
-    this one window, raising what ``assess_night`` raises (a prior that is not a bound
-    orbit, a night too short).
+    this one window (``location``: a detected burn is located inside the night), raising
+    what ``assess_night`` raises (a prior that is not a bound orbit, a night too short).
     """
-    (answer,) = assess_windows([(window, sites, prior)], config)
+    (answer,) = assess_windows([(window, sites, prior)], config, location=location)
     if isinstance(answer, Exception):
         raise answer
     return answer
 
 
 def assess_windows(items: Sequence[tuple[Window, Sequence[Site], PriorEstimate]],
-                   config: DetectionConfig, workers: FitWorkers | None = None
+                   config: DetectionConfig, workers: FitWorkers | None = None,
+                   location: LocationConfig | None = None
                    ) -> list[NightTest | Exception]:  # fmt: skip
     """Test the new night of each (window, its sites, prior) (``assessable`` said yes).
 
@@ -160,8 +181,9 @@ def assess_windows(items: Sequence[tuple[Window, Sequence[Site], PriorEstimate]]
     boundary are one lock-step batch (``maneuver_detection.assess_nights``). With
     ``workers`` the windows are dealt round-robin over its processes (a chunk whose process
     failed: a RuntimeError with the reason for each of its windows; an error of one window
-    there: a RuntimeError naming the original). Never raises: each answer is the test or
-    what ``assess_night`` would raise.
+    there: a RuntimeError naming the original). ``location``: the burn of a detected night
+    is located inside it (module docstring). Never raises: each answer is the test or what
+    ``assess_night`` would raise.
     """
     problems = []
     for window, sites, prior in items:
@@ -169,10 +191,10 @@ def assess_windows(items: Sequence[tuple[Window, Sequence[Site], PriorEstimate]]
         problems.append(NightProblem(prior, observations_of(window.observations[k:], sites[k:]),
                                      window.fit_epoch))  # fmt: skip
     if workers is None or workers.count < 2 or len(problems) < 2:
-        answers = assess_nights(problems, config)
+        answers = assess_and_locate(problems, config, location)
     else:
         count = min(workers.count, len(problems))
-        chunks = [(problems[part::count], config) for part in range(count)]
+        chunks = [(problems[part::count], config, location) for part in range(count)]
         answered = workers.run(_assess_chunk, chunks, _chunk_failed)
         answers = [None] * len(problems)
         for part, chunk in enumerate(answered):
@@ -184,26 +206,77 @@ def assess_windows(items: Sequence[tuple[Window, Sequence[Site], PriorEstimate]]
             continue
         k = _night_start(window)
         last_pre = window.observations[k - 1].epoch if k else prior.epoch
-        tests.append(NightTest(answer, prior, last_pre, window.observations[k].epoch,
-                               window.observations[-1].epoch))
+        test = NightTest(answer[0], prior, last_pre, window.observations[k].epoch,
+                         window.observations[-1].epoch)
+        tests.append(located(test, window.observations[k:], answer[1]))
     return tests
 
 
-def _assess_chunk(args: tuple[list[NightProblem], DetectionConfig]
-                  ) -> list[ManeuverAssessment | Exception]:  # fmt: skip
-    """``assess_nights`` of one chunk in a worker process.
+Located = tuple[ManeuverAssessment, BurnLocation | Exception | None]
+
+
+def assess_and_locate(problems: Sequence[NightProblem], config: DetectionConfig,
+                      location: LocationConfig | None) -> list[Located | Exception]:
+    """``assess_nights``, and the burn of each detected night located (``locate_burns``).
+
+    Each answer: (the assessment, its location or why it failed, None when not searched),
+    or the error of ``assess_nights``. ``location`` None: nothing is searched.
+    """
+    answers: list[Located | Exception] = []
+    search: list[tuple[int, NightProblem, np.ndarray | None]] = []
+    for k, (problem, a) in enumerate(zip(problems, assess_nights(problems, config),
+                                         strict=True)):  # fmt: skip
+        answers.append(a if isinstance(a, Exception) else (a, None))
+        if location is not None and not isinstance(a, Exception) and a.detected:
+            fit = a.post_fit
+            used = fit.flags == FLAG_OK if fit is not None and fit.status == STATUS_OK else None
+            search.append((k, problem, used))
+    if search:
+        found = locate_burns([(p, used) for _, p, used in search], config, location)
+        for (k, _, _), where in zip(search, found, strict=True):
+            answers[k] = (answers[k][0], where)  # type: ignore[index]
+    return answers
+
+
+def located(test: NightTest, night: Sequence, where: BurnLocation | Exception | None
+            ) -> NightTest:  # fmt: skip
+    """``test`` with its burn located inside ``night`` (its observations) at ``where``.
+
+    None: ``test`` unchanged; an error: ``test`` with ``location_error`` (the burn before the
+    night); a location at 0 keeps the gap before the night (module docstring).
+    """
+    if where is None:
+        return test
+    if isinstance(where, Exception):
+        return replace(test, location_error=f"{type(where).__name__}: {where}")
+    assessment = replace(test.assessment, post_fit=where.post_fit)
+    last_pre = night[where.earliest - 1].epoch if where.earliest else test.last_pre
+    return replace(test, assessment=assessment, prior=where.pre_estimate(test.prior),
+                   last_pre=last_pre, first_post=night[where.latest].epoch, location=where)
+
+
+def _assess_chunk(args: tuple[list[NightProblem], DetectionConfig, LocationConfig | None]
+                  ) -> list[Located | Exception]:  # fmt: skip
+    """``assess_and_locate`` of one chunk in a worker process.
 
     An error comes back as a RuntimeError with the original's type name and text, so that
     an exception that does not unpickle cannot break the whole pool (``EstimationError``
     and ``ElementError`` do unpickle now; others raised inside a fit need not, and the
-    node treats every error of a test alike).
+    node treats every error of a test alike); so does an error of a location.
     """
-    return [RuntimeError(f"{type(a).__name__}: {a}") if isinstance(a, Exception) else a
-            for a in assess_nights(*args)]  # fmt: skip
+    out: list[Located | Exception] = []
+    for a in assess_and_locate(*args):
+        if isinstance(a, Exception):
+            out.append(RuntimeError(f"{type(a).__name__}: {a}"))
+        elif isinstance(a[1], Exception):
+            out.append((a[0], RuntimeError(f"{type(a[1]).__name__}: {a[1]}")))
+        else:
+            out.append(a)
+    return out
 
 
-def _chunk_failed(args: tuple[list[NightProblem], DetectionConfig],
-                  reason: str) -> list[ManeuverAssessment | Exception]:
+def _chunk_failed(args: tuple[list[NightProblem], DetectionConfig, LocationConfig | None],
+                  reason: str) -> list[Located | Exception]:
     """Return the answers of a chunk whose worker process failed (``reason``)."""
     return [RuntimeError(f"worker process failed: {reason}")] * len(args[0])
 

@@ -1,0 +1,278 @@
+"""Locating a detected burn inside its night: where pre-burn data end and post-burn data begin.
+
+``maneuver_detection`` tests a new night against the prior and, on a detection, the restart
+assumed the burn fell in the gap before the night. Stationkeeping burns are planned at fixed
+times of day and north-south burns at the orbit's node, so with a network (or a long
+night) they often fall inside an observed night: the night then holds pre-burn tracklets
+that the restart would fit with the post-burn ones (an orbit of neither side), and the
+reported burn interval (the gap before the night) would miss the burn.
+
+:func:`locate_burns` finds the boundary. A candidate boundary ``k`` is the index of the
+night's first post-burn observation (time order): ``k = 0`` (the burn before the night) and
+every break between two consecutive observations more than ``boundary_gap`` apart (between
+tracklets) whose later part spans at least ``min_post_span`` (so that it can be fitted alone).
+For each candidate the hypothesis "the burn lies in the break before observation k" gives
+
+    S(k) = chi2_pre(k) + chi2_post(k),
+
+* ``chi2_pre(k) = r^T (I + D P_c D^T)^-1 r`` over the observations before ``k`` at the prior
+  bridged to ``t_c`` (``maneuver_detection.residual_statistic``, the detection's residual
+  test restricted to them): chi-square(2 k) when they are pre-burn;
+* ``chi2_post(k)``: the residual chi-square of a fit of the observations from ``k`` on alone
+  (no a priori; ``fit_consistency.residual_chi2``): chi-square(2 (N - k) - p) when they are
+  post-burn (``p``: the fit's parameters).
+
+Under its own hypothesis every ``S(k)`` is chi-square(2 N - p): the same distribution for all
+``k``, so the ``S`` compare the hypotheses directly (-2 ln of the profile likelihood of the
+boundary, up to one constant). The boundary ``best`` minimises ``S``; the plausible ones are
+those with ``S <= S(best) + chi2.ppf(0.99, 1)`` (the 99 % likelihood interval of one
+parameter, as ``maneuver_estimation``'s epoch window), ``earliest`` and ``latest`` the first
+and last of them. The burn then lies after observation ``earliest - 1`` (or in the gap before
+the night when ``earliest`` is 0) and before observation ``latest``: the observations from
+``latest`` on are post-burn (the restart's), those before ``earliest`` pre-burn, the ones in
+between are in neither fit.
+
+Every hypothesis counts the same observations: those the night's own fit retained (its
+k-sigma editing, ``used``; the outliers of the night are outliers under every boundary), and
+the location's fits do not edit. Linearisation: ``chi2_pre`` is first order in the prior's
+uncertainty (hundreds of metres against a GEO range of ~38,000 km: second-order terms are
+below 1e-5 of the residuals); the post fits are full Gauss-Newton fits from the bridged
+prior. A candidate whose post fit fails or does not converge is not a hypothesis (reported
+in ``BurnLocation.failed``); ``k = 0`` always is one (else the night cannot be located).
+
+Outputs besides the boundary: ``post_fit``, the fit from ``latest`` (the restart's start and
+post-burn estimate), and ``pre_fit``, a fit of the observations before ``earliest`` with the
+bridged prior as its a priori (the pre-burn estimate updated with the night's pre-burn part,
+for the burn's estimate), both hybrid at ``t_c``.
+
+Time: epochs are :class:`Epoch`; durations SI seconds; states GCRF (m, m/s).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.stats import chi2
+
+from geosync_propagator.core.elements import ElementError
+from geosync_propagator.core.timescales import Epoch
+
+from .batch import STATUS_OK, FitResult
+from .catalogue_fit import LOCK_STEP_MIN, FitProblem, fit_batch_many_with_starts
+from .fit_consistency import residual_chi2
+from .fit_setup import EstimationError
+from .maneuver_detection import DetectionConfig, NightProblem, night_force, residual_statistic
+from .optimiser import Evaluation
+from .window_fit import PriorEstimate, bridge_prior
+
+__all__ = ["BurnLocation", "LocationConfig", "locate_burns"]
+
+#: S above its minimum bounding the plausible boundaries (99 %, one parameter).
+PLAUSIBLE_S = float(chi2.ppf(0.99, 1))
+
+
+@dataclass(frozen=True)
+class LocationConfig:
+    """Which breaks of a night are candidate boundaries (module docstring).
+
+    Attributes
+    ----------
+    boundary_gap : float
+        [s] Least interval between consecutive observations that is a break between
+        tracklets (longer than a tracklet's cadence, shorter than a scan's revisit).
+    min_post_span : float
+        [s] Least span of the observations from a boundary on (a part that short is not
+        fitted alone, so the boundary is not a candidate).
+
+    """
+
+    boundary_gap: float = 300.0
+    min_post_span: float = 3600.0
+
+    def __post_init__(self) -> None:
+        if not self.boundary_gap > 0.0:
+            raise ValueError(f"boundary_gap must be > 0 s: {self.boundary_gap!r}")
+        if not self.min_post_span >= 0.0:
+            raise ValueError(f"min_post_span must be >= 0 s: {self.min_post_span!r}")
+
+
+@dataclass(frozen=True)
+class BurnLocation:
+    """Where a detected night's burn lies (module docstring); indices into the night.
+
+    Attributes
+    ----------
+    best, earliest, latest : int
+        The boundary minimising ``S``, the first and the last plausible one.
+    boundaries : ndarray (M,) of int
+        The candidate boundaries that were hypotheses (ascending; 0 first).
+    statistic : ndarray (M,)
+        ``S`` of each (dimensionless), with ``dof`` degrees of freedom.
+    dof : int
+        ``2 N - p`` (N: the observations counted).
+    failed : tuple of (int, str)
+        Candidates left out and why (their post fit failed or did not converge).
+    post_fit : FitResult
+        The fit of the observations from ``latest`` on (converged), hybrid at ``t_c``.
+    pre_fit : FitResult or None
+        The fit of the observations before ``earliest`` with the bridged prior as a priori
+        (None when ``earliest`` is 0 or that fit did not converge).
+
+    """
+
+    best: int
+    earliest: int
+    latest: int
+    boundaries: NDArray[np.intp]
+    statistic: NDArray[np.float64]
+    dof: int
+    failed: tuple[tuple[int, str], ...]
+    post_fit: FitResult
+    pre_fit: FitResult | None = field(default=None)
+
+    def pre_estimate(self, prior: PriorEstimate) -> PriorEstimate:
+        """Return the pre-burn estimate: ``pre_fit`` as a PriorEstimate, else ``prior`` itself."""
+        fit = self.pre_fit
+        if fit is None:
+            return prior
+        return PriorEstimate(fit.epoch, fit.cartesian, fit.covariance_cartesian, fit.method)
+
+
+def candidate_boundaries(epochs: Sequence[Epoch], config: LocationConfig) -> list[int]:
+    """Return the indices k of ``epochs`` (time-ordered) starting a candidate post part."""
+    last = epochs[-1]
+    return [0] + [k for k in range(1, len(epochs))
+                  if epochs[k] - epochs[k - 1] > config.boundary_gap
+                  and last - epochs[k] >= config.min_post_span]  # fmt: skip
+
+
+def _retained(problem: NightProblem, used: NDArray[np.bool_] | None) -> NDArray[np.intp]:
+    """Return the indices of the night's observations counted (``used``; default all)."""
+    epochs = problem.observations.epochs
+    if any(b - a < 0.0 for a, b in zip(epochs, epochs[1:], strict=False)):
+        raise ValueError("the night's observations must be in time order")
+    keep = np.arange(len(epochs)) if used is None else np.flatnonzero(used)
+    if used is not None and len(used) != len(epochs):
+        raise ValueError(f"used has {len(used)} entries for {len(epochs)} observations")
+    return keep
+
+
+def locate_burns(problems: Sequence[tuple[NightProblem, NDArray[np.bool_] | None]],
+                 config: DetectionConfig, location: LocationConfig | None = None, *,
+                 lock_step_min: int = LOCK_STEP_MIN) -> list[BurnLocation | Exception]:
+    """Locate the burn in each detected night (module docstring).
+
+    ``problems``: per night its ``NightProblem`` (the prior, the night, ``t_c``) and the
+    observations its own fit retained (``ManeuverAssessment.post_fit.flags == FLAG_OK``;
+    None: all). The nights sharing ``t_c`` are fitted in one lock-step batch. Never raises
+    for one night: its answer is then the error (ValueError for a night out of time order or
+    a prior that cannot be tested, ElementError/EstimationError from the fits; an
+    EstimationError when not even ``k = 0`` could be fitted).
+    """
+    location = location or LocationConfig()
+    out: list[BurnLocation | Exception | None] = [None] * len(problems)
+    groups: dict[float, list[int]] = {}
+    for i, (problem, used) in enumerate(problems):
+        try:
+            problem.check()
+            _retained(problem, used)
+        except ValueError as error:
+            out[i] = error
+            continue
+        groups.setdefault(problem.common_epoch().tt_jd(), []).append(i)
+    for indices in groups.values():
+        for i, answer in zip(indices, _locate_batch([problems[i] for i in indices], config,
+                                                    location, lock_step_min), strict=True):
+            out[i] = answer
+    return out  # type: ignore[return-value]
+
+
+@dataclass
+class _Night:
+    """One night's hypotheses while its batch is fitted."""
+
+    keep: NDArray[np.intp]  # the observations counted (indices into the night)
+    x_c: NDArray[np.float64]  # bridged prior, GCRF at t_c
+    p_c: NDArray[np.float64]  # its hybrid covariance
+    boundaries: list[int]  # candidate k, indices into ``keep``
+    first: int  # index of its first post fit in the batch's problem list
+
+
+def _locate_batch(problems: list[tuple[NightProblem, NDArray[np.bool_] | None]],
+                  config: DetectionConfig, location: LocationConfig,
+                  lock_step_min: int) -> list[BurnLocation | Exception]:
+    """:func:`locate_burns` of nights sharing ``t_c`` (checked)."""
+    epoch = problems[0][0].common_epoch()
+    window = replace(config.window, apriori_scale=1.0)
+    force = night_force(epoch, [p for p, _ in problems], window)
+    settings = replace(window.settings, k_sigma=None)
+    out: list[BurnLocation | Exception | None] = [None] * len(problems)
+    nights: dict[int, _Night] = {}
+    fits: list[FitProblem] = []
+    for i, (problem, used) in enumerate(problems):
+        try:
+            x_c, p_c = bridge_prior(problem.prior, "hybrid", force, window)
+        except ElementError as error:
+            out[i] = error
+            continue
+        keep = _retained(problem, used)
+        obs = problem.observations.subset(keep)
+        boundaries = candidate_boundaries(obs.epochs, location)
+        nights[i] = _Night(keep, x_c, p_c, boundaries, len(fits))  # type: ignore[arg-type]
+        fits += [FitProblem(obs.subset(np.arange(k, len(keep))), x_c) for k in boundaries]
+    answers = fit_batch_many_with_starts(fits, "hybrid", force, epoch, settings,
+                                         lock_step_min=lock_step_min)  # fmt: skip
+    for i, night in nights.items():
+        mine = answers[night.first:night.first + len(night.boundaries)]
+        out[i] = _hypotheses(night, mine)
+    pre = {i: _pre_problem(problems[i][0], nights[i], out[i]) for i in nights
+           if isinstance(out[i], BurnLocation) and out[i].earliest > 0}  # type: ignore
+    if pre:
+        fitted = fit_batch_many_with_starts(list(pre.values()), "hybrid", force, epoch,
+                                            settings, lock_step_min=lock_step_min)
+        for i, (fit, _) in zip(pre, fitted, strict=True):
+            if isinstance(fit, FitResult) and fit.status == STATUS_OK:
+                out[i] = replace(out[i], pre_fit=fit)  # type: ignore[type-var]
+    return out  # type: ignore[return-value]
+
+
+def _hypotheses(night: _Night, answers: list[tuple[FitResult | EstimationError,
+                                                   Evaluation | Exception | None]]
+                ) -> BurnLocation | Exception:  # fmt: skip
+    """``S`` of each candidate of ``night`` from its post fits (module docstring)."""
+    full, start = answers[0]
+    if not isinstance(start, Evaluation):  # the bridged prior cannot be evaluated
+        return start if isinstance(start, Exception) else full  # type: ignore[return-value]
+    n = len(night.keep)
+    ks, s, failed, fits, dof = [], [], [], [], 0
+    for k, (fit, _) in zip(night.boundaries, answers, strict=True):
+        if isinstance(fit, EstimationError) or fit.status != STATUS_OK:
+            failed.append((int(night.keep[k]) if k < n else n,
+                           str(fit) if isinstance(fit, EstimationError) else fit.status_name))
+            continue
+        chi2_post, dof_post = residual_chi2(fit)
+        pre = np.arange(n) < k
+        chi2_pre = residual_statistic(start, night.p_c, pre) if k else 0.0
+        ks.append(k)
+        s.append(chi2_pre + chi2_post)
+        fits.append(fit)
+        dof = 2 * k + dof_post
+    if not ks or ks[0] != 0:
+        return EstimationError("the night's fit (the burn before the night) failed: "
+                               f"{failed[0][1] if failed else 'no fit'}", n)
+    stat = np.array(s)
+    best = int(np.argmin(stat))
+    plausible = np.flatnonzero(stat <= stat[best] + PLAUSIBLE_S)
+    lo, hi = int(plausible[0]), int(plausible[-1])
+    index = [int(night.keep[k]) for k in ks]
+    return BurnLocation(index[best], index[lo], index[hi], np.array(index, dtype=np.intp),
+                        stat, dof, tuple(failed), fits[hi])
+
+
+def _pre_problem(problem: NightProblem, night: _Night, found: BurnLocation) -> FitProblem:
+    """Return the fit of the observations before ``found.earliest``, the prior as a priori."""
+    before = night.keep[night.keep < found.earliest]
+    return FitProblem(problem.observations.subset(before), night.x_c, night.p_c, night.x_c)

@@ -1,0 +1,154 @@
+"""A detected burn located inside its night (``core.burn_location``), on simulated burns.
+
+Real scenarios: one object (TDRS 8, two-body) seen from AMOS (~06-15 UTC) in tracklets of
+4 observations 60 s apart every 30 min, 2 arcsec noise; the prior is the fit of nights 1-2,
+the third night (2005-07-04) is the one tested. The burn falls inside it (10:10 UTC, a
+stationkeeping burn's fixed time of day) or in the gap before it (00:00 UTC).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from scipy.stats import chi2
+from test_maneuver import CONFIG, DAY_S, START, _estimate, _fit
+
+from geosync_estimator.core.burn_location import (
+    PLAUSIBLE_S,
+    BurnLocation,
+    LocationConfig,
+    candidate_boundaries,
+    locate_burns,
+)
+from geosync_estimator.core.maneuver_detection import NightProblem, assess_night
+from geosync_estimator.core.measurements import Observations
+from geosync_estimator.core.residuals import FLAG_OK
+from geosync_estimator.core.window_fit import PriorEstimate
+from geosync_propagator.core.observation import Site
+from geosync_propagator.core.timescales import Epoch
+from geosync_sim_sensor.core.scenario import scenario_from_dict
+from geosync_sim_sensor.core.simulator import Simulation, simulate
+
+IN_NIGHT = "2005-07-04T10:10:00Z"
+BEFORE_NIGHT = "2005-07-04T00:00:00Z"
+#: s, the scenario's tracklets: 4 observations 60 s apart, a new one every 1,800 s.
+CADENCE_S, TRACK_S, TRACK_GAP_S = 60.0, 240.0, 1560.0
+
+
+def _simulate(dv: Sequence[float], burn_utc: str) -> Simulation:
+    obj = {"id": "TDRS-8", "forces": "twobody", "mean_anomaly_deg": 12.5343,
+           "maneuvers": [{"utc": burn_utc, "dv_ric_mps": list(dv)}]}
+    return simulate(scenario_from_dict({
+        "objects": [obj], "noise": {"seed": 3},
+        "schedule": {"nights": 3, "cadence_s": CADENCE_S, "track_s": TRACK_S,
+                     "track_gap_s": TRACK_GAP_S, "truth_step_s": 300.0}}))  # fmt: skip
+
+
+def _days(sim: Simulation, days: Sequence[int]) -> Observations:
+    """The observations of the UTC days ``days`` (day 0 = 2005-07-02), time-ordered."""
+    sites = {s.id: Site.from_degrees(s.latitude_deg, s.longitude_deg, s.height_m, s.id)
+             for s in sim.scenario.sites}  # fmt: skip
+    picked = sorted(((Epoch.from_utc_posix(o.stamp_sec, o.stamp_nanosec), o)
+                     for o in sim.observations), key=lambda p: p[0] - START)  # fmt: skip
+    picked = [(e, o) for e, o in picked if int((e - START) // DAY_S) in days]
+    return Observations.build([e for e, _ in picked], [o.azimuth for _, o in picked],
+                              [o.elevation for _, o in picked],
+                              [o.sigma_azimuth for _, o in picked],
+                              [o.sigma_elevation for _, o in picked],
+                              [sites[o.site_id] for _, o in picked])  # fmt: skip
+
+
+def _case(dv: Sequence[float], burn_utc: str
+          ) -> tuple[PriorEstimate, Observations, BurnLocation]:  # fmt: skip
+    """The prior, the tested night and the location of its detected burn."""
+    sim = _simulate(dv, burn_utc)
+    prior = _estimate(_fit(_days(sim, (0, 1))))
+    night = _days(sim, (2,))
+    assessment = assess_night(prior, night, CONFIG)
+    assert assessment.detected
+    used = assessment.post_fit.flags == FLAG_OK
+    (found,) = locate_burns([(NightProblem(prior, night), used)], CONFIG)
+    assert isinstance(found, BurnLocation), found
+    return prior, night, found
+
+
+@pytest.fixture(scope="module")
+def north_south() -> tuple[PriorEstimate, Observations, BurnLocation]:
+    """A 3 m/s cross-track burn at 10:10 UTC (north-south burns are metres per second)."""
+    return _case((0.0, 0.0, 3.0), IN_NIGHT)
+
+
+def _break_after(night: Observations, utc: str) -> int:
+    """Index of the first observation after ``utc``."""
+    t = Epoch.from_utc_iso(utc)
+    return next(k for k, e in enumerate(night.epochs) if e - t > 0.0)
+
+
+def test_candidates_are_the_breaks_between_tracklets(north_south):
+    _, night, found = north_south
+    k = candidate_boundaries(night.epochs, LocationConfig())
+    gaps = np.diff([e - night.epochs[0] for e in night.epochs])
+    # the tracklets' own spacing (60 s) is no break, the 1,560 s between them is one
+    assert all(gaps[j - 1] > TRACK_GAP_S - 1.0 for j in k[1:])
+    assert k[0] == 0 and len(k) > 10
+    # the last candidate leaves at least min_post_span (3,600 s) after it
+    assert night.epochs[-1] - night.epochs[k[-1]] >= LocationConfig().min_post_span
+    assert list(found.boundaries) == k and not found.failed
+
+
+def test_a_burn_inside_the_night_is_located_at_its_break(north_south):
+    """A 3 m/s burn displaces the next tracklet (30 min later) by ~3 m/s x 1,800 s = 5 km
+    (~30 arcsec at 36,000 km, 15 sigma per angle): one break off costs S ~ 8 x 15^2, far
+    beyond the plausible interval's 6.6, so the interval is the true break alone."""
+    _, night, found = north_south
+    k = _break_after(night, IN_NIGHT)
+    assert found.best == found.earliest == found.latest == k
+    stat = dict(zip(found.boundaries, found.statistic, strict=True))
+    assert stat[k] == found.statistic.min()
+    assert sorted(stat.values())[1] - stat[k] > PLAUSIBLE_S
+    # under its own hypothesis S is chi-square(2N - 6): within its 1e-4 quantile
+    assert found.dof == 2 * len(night) - 6
+    assert stat[k] < chi2.isf(1e-4, found.dof)
+
+
+def test_the_located_fits_hold_one_side_each(north_south):
+    """The post fit is the part from the break (its residuals at the noise: 2 arcsec, RMS
+    within a factor 1.5 over its > 40 observations), the pre fit the part before it."""
+    _, night, found = north_south
+    assert len(found.post_fit.residuals) == len(night) - found.latest
+    assert found.post_fit.rms_arcsec < 1.5 * 2.0
+    assert found.pre_fit is not None and len(found.pre_fit.residuals) == found.earliest
+    assert found.pre_fit.rms_arcsec < 1.5 * 2.0
+
+
+def test_a_burn_before_the_night_stays_before_it():
+    """Every break after the night's start puts post-burn tracklets on the prior's side,
+    each ~(3 m/s x 10 h) off it: only k = 0 is plausible."""
+    _, _, found = _case((0.0, 0.0, 3.0), BEFORE_NIGHT)
+    assert found.best == found.earliest == found.latest == 0
+    assert found.pre_fit is None
+
+
+def test_a_small_in_track_burn_is_within_the_plausible_interval():
+    """0.2 m/s in-track moves the object by only ~0.2 m/s x t (360 m, 2 arcsec, after 30
+    min): the break is known to a few tracklets, and the interval holds it."""
+    _, night, found = _case((0.0, 0.2, 0.0), IN_NIGHT)
+    k = _break_after(night, IN_NIGHT)
+    assert 0 < found.earliest <= k <= found.latest
+
+
+def test_bad_input_is_an_answer_not_an_exception(north_south):
+    prior, night, _ = north_south
+    shuffled = night.subset(np.arange(len(night))[::-1])
+    later = replace(prior, epoch=night.epochs[-1] + 1.0)
+    answers = locate_burns([(NightProblem(prior, shuffled), None),
+                            (NightProblem(later, night), None),
+                            (NightProblem(prior, night), np.ones(3, dtype=bool))], CONFIG)
+    assert [type(a) for a in answers] == [ValueError] * 3
+    assert "time order" in str(answers[0]) and "precede" in str(answers[1])
+    for bad in ({"boundary_gap": 0.0}, {"min_post_span": -1.0}):
+        with pytest.raises(ValueError):
+            LocationConfig(**bad)

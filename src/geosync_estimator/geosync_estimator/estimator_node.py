@@ -55,29 +55,41 @@ are read too: a converged estimate of this shard's object newer than the stored 
 replaces it.
 
 Maneuvers (``maneuver_detection``, :mod:`~geosync_estimator.core.maneuver_tracking`; the
-worker-side steps in :mod:`~geosync_estimator.maneuver_worker`): before
-a window is fitted, its new night (the last) is tested against the object's previous
-converged estimate (``core.maneuver_tracking.assess_windows``: one more fit per
-object-night, the batch's nights of one epoch in lock-step, over the ``workers``
-processes when there are; windows without a usable prior with covariance are not tested and counted
-by reason). Without a detection the window is fitted exactly as without the test. On a
-detection: the window is fitted from its post-burn observations only, started from the
-night's own fit or the IOD, never with the pre-burn estimate as a priori (``initial_guess``
-"post-burn restart ..."); the object's track is cut at the night's first observation
-(``TrackingStore.cut``, durable with the estimate: a restart keeps it), so no later window
-holds a pre-burn observation; a failed post-burn fit forgets the pre-burn estimate (the
-next window starts from the IOD); the burn is estimated
-(``core.maneuver_estimation.estimate_burn``, ``maneuver_radial_free``) and published as a
-``ManeuverEvent`` on ``maneuvers`` (latched, revision 0). The next window, while it holds
-every post-burn observation, is tested by one orbit through its nights
-(``core.post_burn``, a likelihood ratio, not against the one-night restart estimate);
-passing, it is fitted without a priori and the burn is estimated again from it and
-published with revision 1 (the burn awaiting it is durable). Every converged estimate
-carries the object's characterisation (``core.characterisation``) over its history
-(``history_span``, ``history_max_estimates``; durable), and C_r A/m (fitted with
-``solve_cr``, else configured). ``/diagnostics``: ``maneuvers_detected``,
-``maneuver_nights_clear``, ``maneuver_assessment_failures``, ``maneuver_not_assessed`` (and
-per reason).
+worker-side steps in :mod:`~geosync_estimator.maneuver_worker`): before a window is fitted,
+its new night (the last) is tested against the object's previous converged estimate
+(``core.maneuver_tracking.assess_windows``: one more fit per object-night, the batch's
+nights of one epoch in lock-step, over the ``workers`` processes when there are; windows
+without a usable prior with covariance are not tested and counted by reason). Without a
+detection the window is fitted exactly as without the test. On a detection: the window is
+fitted from its post-burn observations only, started from the night's own fit or the IOD,
+never with the pre-burn estimate as a priori (``initial_guess`` "post-burn restart ...");
+the object's track is cut at the night's first observation (or the located first post-burn
+one, below; ``TrackingStore.cut``, durable with the estimate: a restart keeps it), so no
+later window holds a pre-burn observation; a failed post-burn fit forgets the pre-burn
+estimate (the next window starts from the IOD); the burn is estimated
+(``core.maneuver_estimation.estimate_burn``, its direction by ``maneuver_burn_direction``)
+and published as a ``ManeuverEvent`` on ``maneuvers`` (latched, revision 0). The next
+window, while it holds every post-burn observation, is tested by one orbit through its
+nights (``core.post_burn``, a likelihood ratio, not against the one-night restart estimate);
+passing, it is fitted without a priori and the burn is estimated again from it and published
+with revision 1 (the burn awaiting it is durable). Every converged estimate carries the
+object's characterisation (``core.characterisation``) over its history (``history_span``,
+``history_max_estimates``; durable), and C_r A/m (fitted with ``solve_cr``, else
+configured). ``/diagnostics``: ``maneuvers_detected``, ``maneuver_nights_clear``,
+``maneuver_assessment_failures``, ``maneuver_not_assessed`` (and per reason),
+``maneuvers_located_in_night``, ``maneuver_location_failures``.
+
+The burn inside the night (``maneuver_locate``, ``core.burn_location``): a detected night is
+searched for the break between tracklets (consecutive observations more than
+``maneuver_boundary_gap`` apart, leaving at least ``maneuver_min_post_span`` of the night
+after it) that best separates pre- from post-burn observations. Located inside the night,
+the burn lies between the last observation before the earliest plausible break and the
+first after the latest one: those are the event's ``last_pre_burn_stamp`` and
+``first_post_burn_stamp``, the window is fitted from that first post-burn observation on
+(and the track cut there), and the burn is estimated from the pre-burn estimate updated
+with the night's pre-burn part (so the event's ``pre_burn_epoch`` is the night's estimate
+epoch) to the post-burn fit; counted ``maneuvers_located_in_night``. A night that cannot be
+searched keeps the burn before the night (``maneuver_location_failures``, logged).
 
 Callbacks never raise: an unexpected exception is logged with its class, message and
 place (rate-limited), counted as ``callback_errors`` (``worker_errors`` for the fit worker)
@@ -112,11 +124,16 @@ Parameters (SI units):
   2592000.0 = 30 days: an older previous estimate is not used), maneuver_detection (bool,
   true), maneuver_false_alarm_probability (1e-4 per object-night; also that of the residual
   chi-square test of every converged fit, ``core.fit_consistency``: a failing one is still
-  published, its message saying so, counted ``fits_inconsistent``), maneuver_radial_free
-  (bool, true), history_span (s, 5184000.0 = 60 days), history_max_estimates (int, 60),
+  published, its message saying so, counted ``fits_inconsistent``), maneuver_burn_direction
+  ("free" | "no_radial" | "auto", "auto": any direction, no radial component (stationkeeping),
+  or chosen by the data among free, no radial and one stationkeeping axis), maneuver_locate
+  (bool, true), maneuver_boundary_gap (s, 300.0, > 0), maneuver_min_post_span (s, 3600.0,
+  >= 0), history_span (s, 5184000.0 = 60 days), history_max_estimates (int, 60),
   state_dir (str, "",
   memory only), eop_file (str, finals2000A path; "" = the table shipped by
-  astropy-iers-data; a bad file refuses start-up, exit code 2).
+  astropy-iers-data; a bad file refuses start-up, exit code 2). A retired parameter still
+  given (``maneuver_radial_free``, now ``maneuver_burn_direction``) refuses start-up, as
+  does a bad value of any (exit code 2).
 """
 
 from __future__ import annotations
@@ -159,6 +176,7 @@ from geosync_propagator.ros_common import (
 )
 
 from .core.batch import STATUS_INTERNAL_ERROR, BatchSettings
+from .core.burn_location import LocationConfig
 from .core.characterisation import ElementRecord
 from .core.fit_consistency import residual_consistency
 from .core.fit_workers import FitWorkers
@@ -185,7 +203,7 @@ from .core.window_batch import fit_windows
 from .core.window_fit import PriorEstimate, WindowFitConfig, WindowFitOutcome
 from .estimate_messages import estimate_base, estimate_message
 from .maneuver_messages import fill_characterisation
-from .maneuver_worker import ERROR_LOG_PERIOD_S, ManeuverWorker
+from .maneuver_worker import BURN_DIRECTIONS, ERROR_LOG_PERIOD_S, ManeuverWorker
 
 METHODS = ("hybrid", "cartesian", "both")  # "both": one fit and one estimate per space
 DIAGNOSTICS_TOPIC = "/diagnostics"
@@ -202,6 +220,10 @@ CLOCK_REFRESH_NS = 1_000_000_000
 #: Rejection of an observation of a tracklet that names another object or site (counted by
 #: the node beside the store's ``REASONS``).
 REASON_TRACKLET_MISMATCH = "tracklet_mismatch"
+#: Parameters the node no longer has, and what replaced them: given (a params file, ``-p``),
+#: they refuse start-up (rclpy would silently ignore an undeclared one).
+RETIRED_PARAMETERS = {"maneuver_radial_free": "maneuver_burn_direction ('free' for true, "
+                                              "'no_radial' for false, or 'auto')"}
 
 
 def shard_of(object_id: str, shard_count: int) -> int:
@@ -280,6 +302,7 @@ class EstimatorNode(ManeuverWorker, Node):
 
     def __init__(self, **node_options) -> None:
         super().__init__("estimator", **node_options)
+        self._refuse_retired()
         positive = (1e-6, 1e9)
         self._tracking = TrackingConfig(
             gap_s=self._declare("night_gap", 10_800.0,
@@ -355,9 +378,26 @@ class EstimatorNode(ManeuverWorker, Node):
         self._false_alarm = self._declare(
             "maneuver_false_alarm_probability", 1e-4, "false-alarm probability per "
             "object-night of the maneuver tests (dimensionless)", (1e-12, 0.5))
-        self._radial_free = self._declare(
-            "maneuver_radial_free", True, "burn estimate: any direction (true) or no radial "
-            "component (false: stationkeeping burns)")
+        direction = self._declare(
+            "maneuver_burn_direction", "auto", "burn estimate's direction, one of "
+            f"{tuple(BURN_DIRECTIONS)}: any, no radial component (stationkeeping burns), or "
+            "chosen by the data among free, no radial and one stationkeeping axis")
+        if direction not in BURN_DIRECTIONS:
+            raise ValueError(f"parameter 'maneuver_burn_direction': {direction!r} is not one "
+                             f"of {tuple(BURN_DIRECTIONS)}")  # fmt: skip
+        self._radial_free = BURN_DIRECTIONS[direction]
+        locate = self._declare(
+            "maneuver_locate", True, "locate a detected burn inside its night (the break "
+            "between tracklets that best separates pre- from post-burn observations)")
+        location = LocationConfig(
+            boundary_gap=self._declare(
+                "maneuver_boundary_gap", LocationConfig.boundary_gap, "s, least interval "
+                "between consecutive observations that is a break between tracklets",
+                positive),
+            min_post_span=self._declare(
+                "maneuver_min_post_span", LocationConfig.min_post_span, "s, least span of a "
+                "night's observations after a candidate break", (0.0, 1e9)))  # fmt: skip
+        self._location = location if locate else None
         self._history_span = self._declare(
             "history_span", 60.0 * 86_400.0, "s, converged estimates (and burns) kept per "
             "object for its characterisation", (86_400.0, 3.2e9))
@@ -432,6 +472,14 @@ class EstimatorNode(ManeuverWorker, Node):
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
     # --- parameters ----------------------------------------------------------------------
+    def _refuse_retired(self) -> None:
+        """Raise ValueError if a retired parameter was given (``RETIRED_PARAMETERS``)."""
+        # rclpy has no public view of the overrides (params files, -p, parameter_overrides)
+        given = sorted(set(self._parameter_overrides) & set(RETIRED_PARAMETERS))
+        if given:
+            raise ValueError("; ".join(f"parameter {name!r} is retired: use "
+                                       f"{RETIRED_PARAMETERS[name]}" for name in given))
+
     def _declare(self, name: str, default, description: str,
                  floating: tuple[float, float] | None = None):
         return declare_checked(self, name, default, description, floating=floating)
@@ -822,7 +870,11 @@ class EstimatorNode(ManeuverWorker, Node):
         msg.gap_since_previous = float(outcome.gap)
         if restart is not None:
             msg.initial_guess = restart_label(outcome.initial_guess)
-            msg.gap_since_previous = float(restart.first_post - restart.prior.epoch)
+            # from the estimate tested (still the object's latest: this fit's comes after),
+            # not restart.prior, which a burn located inside the night updated to t_c
+            with self._lock:
+                tested = self._previous.get(window.object_id, restart.prior)
+            msg.gap_since_previous = float(restart.first_post - tested.epoch)
         return msg
 
     # --- messages ------------------------------------------------------------------------
@@ -871,6 +923,8 @@ class EstimatorNode(ManeuverWorker, Node):
                 "maneuver_nights_clear": self._maneuvers["clear"],
                 "maneuver_assessment_failures": self._maneuvers["failed"],
                 "maneuver_not_assessed": sum(self._maneuvers[r] for r in NOT_ASSESSED),
+                "maneuvers_located_in_night": self._maneuvers["located"],
+                "maneuver_location_failures": self._maneuvers["location_failed"],
                 **{f"maneuver_not_assessed.{r}": self._maneuvers[r] for r in NOT_ASSESSED},
             }
             message = self._last_message

@@ -10,6 +10,13 @@ event still says what is known: the burn lies in the gap, so ``burn_epoch`` is i
 ``burn_epoch_sigma`` the standard deviation of a uniform epoch over it (``gap / sqrt(12)``)
 and ``[burn_epoch_min, burn_epoch_max]`` the gap itself; ``dv_ric`` and ``dv_covariance``
 are NaN.
+
+A burn located inside its night (``NightTest.location``) is published as the NightTest says:
+``last_pre_burn_stamp`` / ``first_post_burn_stamp`` are the observations around the located
+break, and the pre-burn estimate is the prior updated with the night's pre-burn part, whose
+epoch is the night's estimate epoch ``t_c``: ``pre_burn_epoch`` is then that epoch (after the
+burn; the estimate holds no observation after ``last_pre_burn_stamp``), equal to
+``post_burn_epoch`` for the detection's own event.
 """
 
 from __future__ import annotations

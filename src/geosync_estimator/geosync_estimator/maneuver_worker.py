@@ -4,16 +4,24 @@
 for maneuvers (``core.maneuver_tracking``): each window restricted to the observations after
 its object's latest burn, the batch's new nights tested together (``assess_windows``), the
 counts and the track's cut of a detection, and the burn's estimate published as a
-``ManeuverEvent`` (revision 0). A restarted track's next window, while it holds every
-post-burn observation (``holds_post_burn_segment``), is tested by one orbit through its
-nights instead (``core.post_burn.post_burn_tests``): passing, it is fitted without a priori
-(the first converged multi-night post-burn estimate) and the burn is estimated again from
-it and published with revision 1 (same object and gap); failing, it is a new detection.
-The burn awaiting its revision 1 (``_open_burns``) is durable with the window's
-``finish_fit`` (``StateStore`` table ``open_burns``), so a node killed in between publishes
-it after its restart. It uses the node's state (its lock, previous estimates, histories,
-counters, parameters, logger and the ``maneuvers`` publisher), set up by
-``EstimatorNode.__init__``; the module only keeps the node's module short.
+``ManeuverEvent`` (revision 0). With ``maneuver_locate`` a detected burn is located inside
+its night (``core.burn_location``, through ``assess_windows``): the NightTest then carries
+the located boundary (``first_post``, ``last_pre``), the pre-burn estimate updated with the
+night's pre-burn part (``prior``) and the post-burn part's fit (``assessment.post_fit``),
+which the cut, the restart, the burn's estimate and the event take as they are; the located
+and the failed searches are counted (``located``, ``location_failed``) and the detection's
+log line says where the burn was put, or why the search failed. The burn's direction
+hypothesis is ``maneuver_burn_direction`` (:data:`BURN_DIRECTIONS`). A restarted track's
+next window, while it holds every post-burn observation (``holds_post_burn_segment``), is
+tested by one orbit through its nights instead (``core.post_burn.post_burn_tests``):
+passing, it is fitted without a priori (the first converged multi-night post-burn estimate)
+and the burn is estimated again from it and published with revision 1 (same object and gap);
+failing, it is a new detection. The burn awaiting its revision 1 (``_open_burns``) is
+durable with the window's ``finish_fit`` (``StateStore`` table ``open_burns``), so a node
+killed in between publishes it after its restart. It uses the node's state (its lock,
+previous estimates, histories, counters, parameters, logger and the ``maneuvers``
+publisher), set up by ``EstimatorNode.__init__``; the module only keeps the node's module
+short.
 
 Time: epochs are :class:`Epoch`; states GCRF (m, m/s).
 """
@@ -28,6 +36,7 @@ import numpy as np
 from geosync_propagator.core.observation import Site
 from geosync_propagator.core.timescales import Epoch
 
+from .core.burn_location import LocationConfig
 from .core.fit_workers import FitWorkers
 from .core.maneuver_detection import DetectionConfig
 from .core.maneuver_estimation import estimate_burn
@@ -48,9 +57,36 @@ from .core.window_batch import WindowJob
 from .core.window_fit import PriorEstimate, WindowFitConfig, WindowFitOutcome
 from .maneuver_messages import maneuver_event
 
-__all__ = ["ERROR_LOG_PERIOD_S", "ManeuverWorker"]
+__all__ = ["BURN_DIRECTIONS", "ERROR_LOG_PERIOD_S", "ManeuverWorker", "location_note"]
 
 ERROR_LOG_PERIOD_S = 5.0  # s, least interval between two logs of one recurring error
+#: ``maneuver_burn_direction`` -> ``estimate_burn(radial_free=...)``: any direction, no
+#: radial component (stationkeeping), or chosen by the data among free / no radial / one
+#: stationkeeping axis (``core.maneuver_estimation``, *Choosing the hypothesis*).
+BURN_DIRECTIONS: dict[str, bool | None] = {"free": True, "no_radial": False, "auto": None}
+
+
+def location_note(test: NightTest) -> str:
+    """Where the burn of the detection ``test`` was located in its night, for the log.
+
+    "" when the night was not searched (``maneuver_locate`` off, or a post-burn test's
+    detection); else the plausible boundaries (indices of the night's observations, time
+    order: the burn lies before the ``latest``-th and after the one before the
+    ``earliest``-th) and the best one's statistic, or why the search failed.
+    """
+    if test.location_error:
+        return (f"; not located inside the night ({test.location_error}): the burn is taken "
+                "to lie before it")
+    where = test.location
+    if where is None:
+        return ""
+    if where.latest == 0:
+        return "; located before the night (no break inside it is plausible)"
+    s = float(where.statistic.min())
+    return (f"; located inside the night: first post-burn observation #{where.latest} of "
+            f"the night (0-based; plausible breaks before #{where.earliest} to "
+            f"#{where.latest}, best #{where.best}, of {len(where.boundaries)} candidates; "
+            f"S {s:.1f}, {where.dof} dof)")
 
 
 class ManeuverWorker:
@@ -63,7 +99,8 @@ class ManeuverWorker:
     _maneuvers: dict[str, int]
     _detection: bool
     _false_alarm: float
-    _radial_free: bool
+    _radial_free: bool | None
+    _location: LocationConfig | None
     _max_prior_age: float
     _history_span: float
     _history_max: int
@@ -75,8 +112,8 @@ class ManeuverWorker:
         #: per object: converged estimates, burns and the track's cut (maneuver_tracking)
         self._histories: dict[str, ObjectHistory] = {}
         self._new_cuts: list[tuple[str, Epoch]] = []  # for the executor: TrackingStore.cut
-        self._maneuvers = {"detected": 0, "clear": 0, "failed": 0,
-                           **dict.fromkeys(NOT_ASSESSED, 0)}  # fmt: skip
+        self._maneuvers = {"detected": 0, "clear": 0, "failed": 0, "located": 0,
+                           "location_failed": 0, **dict.fromkeys(NOT_ASSESSED, 0)}
         #: per object: the detection whose burn awaits its revision 1 (module docstring)
         self._open_burns: dict[str, NightTest] = {}
 
@@ -162,7 +199,8 @@ class ManeuverWorker:
                 items.append((w, sites, prior))
                 where.append(k)
         answers = (assess_windows(items, DetectionConfig(self._false_alarm, config),
-                                  self._fit_workers) if items else [])  # fmt: skip
+                                  self._fit_workers, self._location)
+                   if items else [])  # fmt: skip
         verdicts = (post_burn_tests(after, self._false_alarm, config, self._fit_workers or 0)
                     if after else [])  # fmt: skip
         for k, answer in [*zip(where, answers, strict=True),
@@ -186,6 +224,9 @@ class ManeuverWorker:
             with self._lock:
                 self._maneuvers["detected" if answer.detected else "clear"] += 1
                 if answer.detected:
+                    where = answer.location
+                    self._maneuvers["located"] += where is not None and where.earliest > 0
+                    self._maneuvers["location_failed"] += bool(answer.location_error)
                     self._history(window.object_id).add_burn(answer.detected_at,
                                                              answer.first_post)  # fmt: skip
                     self._new_cuts.append((window.object_id, answer.first_post))
@@ -233,6 +274,7 @@ class ManeuverWorker:
             try:
                 burn = estimate_burn(test.prior, post, test.last_pre, test.first_post, config,
                                      radial_free=self._radial_free)  # fmt: skip
+                note = f" ({burn.hypothesis})"
             except Exception as error:  # noqa: BLE001 - the event is published without it
                 note = f"; burn not estimated: {type(error).__name__}: {error}"
         else:
@@ -247,5 +289,5 @@ class ManeuverWorker:
             f"{revision}) in window {fit.window.sequence} (residual chi2 "
             f"{a.residual_chi2:.1f} / gate {a.residual_gate:.1f}, elements "
             f"{a.element_group or 'n/a'}); burn between {test.last_pre.utc_iso()} and "
-            f"{test.first_post.utc_iso()}, dv_ric {np.round(event.dv_ric, 4).tolist()} m/s"
-            f"{note}")  # fmt: skip
+            f"{test.first_post.utc_iso()}{location_note(test) if not revision else ''}, dv_ric "
+            f"{np.round(event.dv_ric, 4).tolist()} m/s{note}")  # fmt: skip

@@ -24,6 +24,8 @@ import math
 import os
 import signal
 import sqlite3
+import subprocess
+from collections.abc import Sequence
 from dataclasses import replace
 from pathlib import Path
 
@@ -36,7 +38,9 @@ from rclpy.parameter import Parameter
 from ros_processes import spin_until
 from scipy.stats import chi2, norm
 from std_srvs.srv import Trigger
+from test_burn_location import CADENCE_S, IN_NIGHT, TRACK_GAP_S, TRACK_S
 
+from geosync_estimator.core.burn_location import LocationConfig
 from geosync_estimator.core.maneuver_tracking import START_POST_BURN
 from geosync_estimator.core.state_store import FILE_NAME
 from geosync_estimator.core.tracking import TrackedObservation
@@ -65,29 +69,30 @@ from geosync_sim_sensor.core.simulator import simulate
 
 BURN_UTC = "2005-07-04T00:00:00Z"
 BURN = Epoch.from_utc_iso(BURN_UTC)
+BURN_IN_NIGHT = Epoch.from_utc_iso(IN_NIGHT)
 DAY = 86_400.0
 DV_RIC = np.array([0.0, 0.05, 0.0])  # m/s, in-track
 PARAMETERS = {"forces": "twobody", "diagnostics_period": 0.2}
 #: s (wall): each batch is a few two-body fits and one test per night; generous when loaded.
 FIT_TIMEOUT_S = 300.0
-#: The event's in-track/cross-track dv is within its own covariance of the truth: d2 ~
-#: chi-square(2); its 99.9 % quantile (13.8) fails a correct estimate once in 1,000 seeds.
-DV_D2_GATE = float(chi2.ppf(0.999, 2))
 #: Two-sided 99.9 % normal quantile (3.29) for the radial noise.
 DV_Z = float(norm.isf(0.0005))
 #: rad/s, the mean motion of a geosynchronous orbit.
 N_GEO = math.sqrt(GM_DEFAULT / A_GEO**3)
 
 
-def scenario(nights: int, burn_utc: str, cadence_s: float = 300.0) -> dict:
-    """BURNER (burn at ``burn_utc``) and CLEAN over ``nights`` nights from 2005-07-02."""
+def scenario(nights: int, burn_utc: str, cadence_s: float = 300.0,
+             dv_ric: Sequence[float] = tuple(DV_RIC), **schedule: float) -> dict:
+    """BURNER (``dv_ric`` m/s at ``burn_utc``) and CLEAN over ``nights`` nights from
+    2005-07-02; ``schedule``: more of its keys (tracklets: ``track_s``, ``track_gap_s``)."""
     return {
         "objects": [
             {"id": "BURNER", "forces": "twobody",
-             "maneuvers": [{"utc": burn_utc, "dv_ric_mps": DV_RIC.tolist()}]},
+             "maneuvers": [{"utc": burn_utc, "dv_ric_mps": list(dv_ric)}]},
             {"id": "CLEAN", "forces": "twobody", "mean_anomaly_deg": 15.5343}],
         "noise": {"seed": 3},
-        "schedule": {"nights": nights, "cadence_s": cadence_s, "truth_step_s": 300.0},
+        "schedule": {"nights": nights, "cadence_s": cadence_s, "truth_step_s": 300.0,
+                     **schedule},
     }  # fmt: skip
 
 
@@ -163,11 +168,16 @@ def check_event(event: ManeuverEvent, first_post: Epoch) -> None:
     assert stamp(event.burn_epoch_min) - BURN <= 0.0 <= stamp(event.burn_epoch_max) - BURN
     # In-track and cross-track: the estimate is Gaussian about the truth with the event's
     # covariance (linearised; they follow from the change of the drift rate and of the
-    # inclination vector, not from the epoch), so d2 ~ chi-square(2).
+    # inclination vector, not from the epoch), so d2 ~ chi-square(m) over the m of them
+    # estimated; a component the chosen hypothesis fixes (maneuver_burn_direction "auto":
+    # no radial part, one axis; variance 0) is exactly 0, as the truth's. The 99.9 %
+    # quantile of chi-square(m) fails a correct estimate once in 1,000 seeds.
     error = np.asarray(event.dv_ric) - DV_RIC
     cov = np.reshape(event.dv_covariance, (3, 3))
-    d2 = float(error[1:] @ np.linalg.solve(cov[1:, 1:], error[1:]))
-    assert d2 <= DV_D2_GATE, (event.dv_ric, np.sqrt(np.diag(cov)), d2)
+    free = 1 + np.flatnonzero(np.diag(cov)[1:] > 0.0)
+    assert np.all(error[np.diag(cov) == 0.0] == 0.0), (event.dv_ric, cov)
+    d2 = float(error[free] @ np.linalg.solve(cov[np.ix_(free, free)], error[free]))
+    assert d2 <= chi2.ppf(0.999, len(free)), (event.dv_ric, np.sqrt(np.diag(cov)), d2)
     # Radial: the covariance is at the estimated epoch, whose error turns the in-track jump
     # radial by 2 dv_I sin(n dt_b) (maneuver_estimation, Limits); the truth is in the 99 %
     # window, so |dt_b| is at most the farther edge's distance, plus the radial noise.
@@ -195,15 +205,19 @@ def _node_and_peer(context, sim, parameters: dict) -> tuple[EstimatorNode, Peer]
     return node, Peer(context, sim, executor)
 
 
-def _fit_all(node: EstimatorNode, peer: Peer, sim) -> dict[str, str]:
-    """Send every observation, close the nights, wait for the six fits: the diagnostics."""
+def _fit_all(node: EstimatorNode, peer: Peer, sim, fits: int = 6,
+             observations: Sequence | None = None) -> dict[str, str]:
+    """Send ``observations`` (default: all of ``sim``) to ``node``, close the nights, wait
+    for its ``fits`` fits: its diagnostics."""
+    observations = sim.observations if observations is None else observations
     peer.spin_until(lambda: len(node._store.sites) == len(sim.sites)
                     and peer.observations.get_subscription_count() > 0)  # fmt: skip
-    peer.publish(sim.observations)
-    peer.spin_until(lambda: node._received == len(sim.observations))
+    published = len(peer.estimates)
+    peer.publish(observations)
+    peer.spin_until(lambda: node._received == len(observations))
     peer.close_nights()
-    peer.spin_until(lambda: len(peer.estimates) == 6, FIT_TIMEOUT_S)
-    return peer.wait_values(lambda v: v["fits_run"] == "6")
+    peer.spin_until(lambda: len(peer.estimates) == published + fits, FIT_TIMEOUT_S)
+    return peer.wait_values(lambda v: v["fits_run"] == str(fits))
 
 
 @pytest.mark.slow
@@ -402,3 +416,114 @@ def test_srp_area_to_mass_is_the_solved_cr_or_the_configured_one(four_nights):
     fill_srp(msg, solved, force, 1.3, 20.0, 1000.0)
     assert msg.srp_cr_area_to_mass == 1.1 * (20.0 / 1000.0)  # the same arithmetic
     assert msg.srp_cr_area_to_mass_sigma == 0.05 * (20.0 / 1000.0)
+
+
+def _epochs(records) -> list[Epoch]:
+    """The epochs of simulator records, time-ordered."""
+    return sorted((Epoch.from_utc_posix(o.stamp_sec, o.stamp_nanosec) for o in records),
+                  key=lambda e: e - BURN)  # fmt: skip
+
+
+#: m/s, a north-south (cross-track) burn: stationkeeping N-S burns are metres per second.
+DV_NORTH = (0.0, 0.0, 3.0)
+
+
+@pytest.mark.slow
+def test_a_burn_inside_a_night_is_located_there_and_survives_a_restart(ros_context, tmp_path):
+    """BURNER makes a 3 m/s cross-track burn at 10:10 UTC, inside the AMOS night of
+    2005-07-04 (night 2), seen in tracklets of 4 observations 60 s apart every 30 min
+    (``test_burn_location``'s schedule). The window (1, 2) detects it and locates it at the
+    break before the first tracklet after the burn: the next tracklet is displaced by ~3 m/s
+    x 1,800 s = 5 km (~30 arcsec, 15 sigma per angle), so one break off costs S ~ 8 x 15^2,
+    far beyond the plausible interval's 6.6: the interval is that break alone
+    (``test_burn_location``), and the event's stamps are the observations around it. The
+    restarted window holds the night's post-burn tracklets only. The node is then destroyed
+    and a new one started on the same state_dir: night 3 makes the window (2, 3), from the
+    located cut on, which passes the post-burn test, and the restored open burn (stored
+    without its location) is published again with the located stamps (revision 1)."""
+    sim = simulate(scenario_from_dict(scenario(
+        4, IN_NIGHT, CADENCE_S, DV_NORTH, track_s=TRACK_S, track_gap_s=TRACK_GAP_S)))
+    night = _epochs(o for o in sim.observations if o.object_id == "BURNER" and night_of(o) == 2)
+    after = next(k for k, e in enumerate(night) if e - BURN_IN_NIGHT > 0.0)
+    first_post, last_pre = night[after], night[after - 1]
+    assert after > 0 and first_post - last_pre > LocationConfig().boundary_gap  # a break
+    parameters = {**PARAMETERS, "state_dir": str(tmp_path)}
+    early = [o for o in sim.observations if night_of(o) < 3]
+    node, peer = _node_and_peer(ros_context, sim, parameters)
+    try:
+        values = _fit_all(node, peer, sim, 4, early)
+        peer.spin_until(lambda: len(peer.events) == 1, 10.0)
+        published = list(peer.estimates)
+        node.destroy_node()
+        peer.executor.remove_node(node)
+        node = EstimatorNode(context=ros_context, parameter_overrides=[
+            Parameter(k, value=v) for k, v in parameters.items()])  # fmt: skip
+        peer.executor.add_node(node)
+        later = _fit_all(node, peer, sim, 2, [o for o in sim.observations if night_of(o) == 3])
+        peer.spin_until(lambda: len(peer.events) == 2, 10.0)
+    finally:
+        node.destroy_node()
+        peer.node.destroy_node()
+    assert values["maneuvers_detected"] == "1", values
+    assert values["maneuvers_located_in_night"] == "1", values
+    assert values["maneuver_location_failures"] == "0", values
+    assert values["fits_converged"] == "4", [e.message for e in published]
+    # the restarted window mixes no pre-burn tracklet: it passes the residual test (1e-4)
+    assert values["fits_inconsistent"] == "0", [e.message for e in published]
+    detected, revised = peer.events
+    assert (detected.revision, revised.revision) == (0, 1)
+    for e in (detected, revised):  # 1e-6 s: stamp round-off
+        assert abs(stamp(e.last_pre_burn_stamp) - last_pre) < 1e-6
+        assert abs(stamp(e.first_post_burn_stamp) - first_post) < 1e-6
+        # the 99 % window of the epoch holds the truth (fails 1 seed in 100: fixed seed)
+        assert stamp(e.burn_epoch_min) - BURN_IN_NIGHT <= 0.0
+        assert stamp(e.burn_epoch_max) - BURN_IN_NIGHT >= 0.0
+        # cross-track: Gaussian about the truth with the event's sigma (linearised)
+        cov = np.reshape(e.dv_covariance, (3, 3))
+        assert abs(e.dv_ric[2] - DV_NORTH[2]) <= DV_Z * math.sqrt(cov[2, 2]), (
+            e.dv_ric, np.sqrt(np.diag(cov)))
+    # the pre-burn estimate is the prior updated with the night's pre-burn tracklets, at the
+    # night's estimate epoch (the detecting window's), as the restart's post-burn one
+    assert detected.pre_burn_epoch == detected.post_burn_epoch
+    assert revised.residual_chi2 == detected.residual_chi2  # the detection, restored
+    burner = sorted((e for e in [*published, *peer.estimates[len(published):]]
+                     if e.object_id == "BURNER"), key=lambda e: stamp(e.header.stamp) - BURN)
+    before, restart, post = burner
+    # the restarted window: night 2 from the located first post-burn observation on only
+    assert restart.converged and restart.initial_guess.startswith(START_POST_BURN)
+    assert not restart.apriori_weighted
+    assert abs(stamp(restart.window_start) - first_post) < 1e-6
+    assert restart.observations_used + restart.observations_rejected == len(night) - after
+    # its gap is from the estimate tested (window (0, 1)'s), not from the located one
+    assert restart.gap_since_previous == pytest.approx(first_post - stamp(before.header.stamp),
+                                                       abs=1e-6)  # fmt: skip
+    # after the restart the cut holds: window (2, 3) starts at the located observation
+    assert later["restored"] != "0" and later["maneuvers_detected"] == "0", later
+    assert post.converged and abs(stamp(post.window_start) - first_post) < 1e-6
+    assert post.initial_guess == START_PREVIOUS and not post.apriori_weighted
+
+
+@pytest.mark.parametrize(
+    ("parameters", "error"),
+    [
+        ({"maneuver_burn_direction": "sideways"}, "maneuver_burn_direction.*sideways"),
+        ({"maneuver_boundary_gap": 0.0}, "maneuver_boundary_gap"),
+        ({"maneuver_min_post_span": -1.0}, "maneuver_min_post_span"),
+        ({"maneuver_radial_free": True}, "maneuver_radial_free.*retired.*burn_direction"),
+    ],
+)
+def test_bad_maneuver_parameters_refuse_start_up(ros_context, parameters, error):
+    overrides = [Parameter(k, value=v) for k, v in parameters.items()]
+    with pytest.raises(ValueError, match=error):
+        EstimatorNode(context=ros_context, parameter_overrides=overrides)
+
+
+def test_a_params_file_with_the_retired_parameter_refuses_start_up(tmp_path):
+    """rclpy ignores an undeclared parameter of a params file; the node refuses this one
+    (and says what replaced it) rather than run with another burn direction than asked."""
+    path = tmp_path / "old.yaml"
+    path.write_text("/**:\n  ros__parameters:\n    maneuver_radial_free: false\n")
+    done = subprocess.run(node_command("estimator_node", params_file=path),
+                          capture_output=True, text=True, timeout=FIT_TIMEOUT_S)
+    assert done.returncode == 2, done.stderr
+    assert "maneuver_radial_free" in done.stderr and "maneuver_burn_direction" in done.stderr

@@ -85,8 +85,8 @@ def location_note(test: NightTest) -> str:
     s = float(where.statistic.min())
     return (f"; located inside the night: first post-burn observation #{where.latest} of "
             f"the night (0-based; plausible breaks before #{where.earliest} to "
-            f"#{where.latest}, best #{where.best}, of {len(where.boundaries)} candidates; "
-            f"S {s:.1f}, {where.dof} dof)")
+            f"#{where.latest}, best #{where.best}, of {len(where.boundaries)} candidates, "
+            f"{len(where.failed)} more not fitted; S {s:.1f}, {where.dof} dof)")
 
 
 class ManeuverWorker:

@@ -25,7 +25,6 @@ from geosync_estimator.core.burn_location import (
 )
 from geosync_estimator.core.maneuver_detection import NightProblem, assess_night
 from geosync_estimator.core.measurements import Observations
-from geosync_estimator.core.residuals import FLAG_OK
 from geosync_estimator.core.window_fit import PriorEstimate
 from geosync_propagator.core.observation import Site
 from geosync_propagator.core.timescales import Epoch
@@ -61,7 +60,7 @@ def _days(sim: Simulation, days: Sequence[int]) -> Observations:
                               [sites[o.site_id] for _, o in picked])  # fmt: skip
 
 
-def _case(dv: Sequence[float], burn_utc: str
+def _case(dv: Sequence[float], burn_utc: str, location: LocationConfig | None = None
           ) -> tuple[PriorEstimate, Observations, BurnLocation]:  # fmt: skip
     """The prior, the tested night and the location of its detected burn."""
     sim = _simulate(dv, burn_utc)
@@ -69,8 +68,7 @@ def _case(dv: Sequence[float], burn_utc: str
     night = _days(sim, (2,))
     assessment = assess_night(prior, night, CONFIG)
     assert assessment.detected
-    used = assessment.post_fit.flags == FLAG_OK
-    (found,) = locate_burns([(NightProblem(prior, night), used)], CONFIG)
+    (found,) = locate_burns([NightProblem(prior, night)], CONFIG, location)
     assert isinstance(found, BurnLocation), found
     return prior, night, found
 
@@ -89,14 +87,18 @@ def _break_after(night: Observations, utc: str) -> int:
 
 def test_candidates_are_the_breaks_between_tracklets(north_south):
     _, night, found = north_south
-    k = candidate_boundaries(night.epochs, LocationConfig())
+    fitted, tails = candidate_boundaries(night.epochs, LocationConfig())
     gaps = np.diff([e - night.epochs[0] for e in night.epochs])
-    # the tracklets' own spacing (60 s) is no break, the 1,560 s between them is one
-    assert all(gaps[j - 1] > TRACK_GAP_S - 1.0 for j in k[1:])
-    assert k[0] == 0 and len(k) > 10
-    # the last candidate leaves at least min_post_span (3,600 s) after it
-    assert night.epochs[-1] - night.epochs[k[-1]] >= LocationConfig().min_post_span
-    assert list(found.boundaries) == k and not found.failed
+    # the tracklets' own spacing (60 s) is no break, the 1,560 s between them is one, and
+    # every such break is a candidate
+    assert [j for j in range(1, len(night)) if gaps[j - 1] > 300.0] == fitted[1:] + tails
+    assert all(gaps[j - 1] > TRACK_GAP_S - 1.0 for j in fitted[1:] + tails)
+    assert fitted[0] == 0 and len(fitted) > 10 and len(tails) == 2  # 30-min tracklet period
+    # the fitted ones leave at least min_post_span (3,600 s) after them, the tails less
+    span = LocationConfig().min_post_span
+    assert all(night.epochs[-1] - night.epochs[j] >= span for j in fitted)
+    assert all(night.epochs[-1] - night.epochs[j] < span for j in tails)
+    assert list(found.boundaries) == fitted + tails and not found.failed
 
 
 def test_a_burn_inside_the_night_is_located_at_its_break(north_south):
@@ -115,13 +117,29 @@ def test_a_burn_inside_the_night_is_located_at_its_break(north_south):
 
 
 def test_the_located_fits_hold_one_side_each(north_south):
-    """The post fit is the part from the break (its residuals at the noise: 2 arcsec, RMS
-    within a factor 1.5 over its > 40 observations), the pre fit the part before it."""
+    """The post fit is the part from the break, the pre fit the part before it, each at
+    the noise: the RMS of n >= 36 angle pairs of 2 arcsec noise has a relative sd of
+    1/sqrt(4 n) <= 8 %, so 1.5 x 2 arcsec is > 6 sd away for a fit of one side."""
     _, night, found = north_south
     assert len(found.post_fit.residuals) == len(night) - found.latest
     assert found.post_fit.rms_arcsec < 1.5 * 2.0
     assert found.pre_fit is not None and len(found.pre_fit.residuals) == found.earliest
     assert found.pre_fit.rms_arcsec < 1.5 * 2.0
+
+
+def test_a_burn_in_the_nights_tail_is_located_there():
+    """At 12:50 UTC the night (to 14:37) has four post-burn tracklets left, 1.5 h: with
+    ``min_post_span`` 2 h a tail, not fitted alone. Its expected chi-square stands in for
+    its fit, and the burn is still located at its break (every other break puts >= 14 min
+    of 3 m/s drift, >= 2.5 km, on the wrong side); there is no post-burn fit to restart
+    from. (A tail of one or two tracklets is edited out of the night's own fit as an
+    outlier -- under 20 % of the night -- so it never fires the test by itself.)"""
+    burn = "2005-07-04T12:50:00Z"
+    _, night, found = _case((0.0, 0.0, 3.0), burn, LocationConfig(min_post_span=7200.0))
+    k = _break_after(night, burn)
+    assert night.epochs[-1] - night.epochs[k] < 7200.0
+    assert found.best == found.earliest == found.latest == k
+    assert found.post_fit is None and found.pre_fit is not None
 
 
 def test_a_burn_before_the_night_stays_before_it():
@@ -144,10 +162,8 @@ def test_bad_input_is_an_answer_not_an_exception(north_south):
     prior, night, _ = north_south
     shuffled = night.subset(np.arange(len(night))[::-1])
     later = replace(prior, epoch=night.epochs[-1] + 1.0)
-    answers = locate_burns([(NightProblem(prior, shuffled), None),
-                            (NightProblem(later, night), None),
-                            (NightProblem(prior, night), np.ones(3, dtype=bool))], CONFIG)
-    assert [type(a) for a in answers] == [ValueError] * 3
+    answers = locate_burns([NightProblem(prior, shuffled), NightProblem(later, night)], CONFIG)
+    assert [type(a) for a in answers] == [ValueError] * 2
     assert "time order" in str(answers[0]) and "precede" in str(answers[1])
     for bad in ({"boundary_gap": 0.0}, {"min_post_span": -1.0}):
         with pytest.raises(ValueError):

@@ -10,8 +10,8 @@ reported burn interval (the gap before the night) would miss the burn.
 :func:`locate_burns` finds the boundary. A candidate boundary ``k`` is the index of the
 night's first post-burn observation (time order): ``k = 0`` (the burn before the night) and
 every break between two consecutive observations more than ``boundary_gap`` apart (between
-tracklets) whose later part spans at least ``min_post_span`` (so that it can be fitted alone).
-For each candidate the hypothesis "the burn lies in the break before observation k" gives
+tracklets). For each candidate the hypothesis "the burn lies in the break before
+observation k" gives
 
     S(k) = chi2_pre(k) + chi2_post(k),
 
@@ -24,7 +24,12 @@ For each candidate the hypothesis "the burn lies in the break before observation
 
 Under its own hypothesis every ``S(k)`` is chi-square(2 N - p): the same distribution for all
 ``k``, so the ``S`` compare the hypotheses directly (-2 ln of the profile likelihood of the
-boundary, up to one constant). The boundary ``best`` minimises ``S``; the plausible ones are
+boundary, up to one constant). A **tail** -- the part from a break spanning less than
+``min_post_span``, too short to be fitted alone (one or two tracklets of a few minutes do not
+fix a GEO orbit) -- is not fitted: its ``chi2_post`` is taken as its expectation
+``max(2 m - p, 0)`` (m: its observations; exact when ``2 m <= p``, the tail then fitted
+exactly), so that a burn in the night's last hour is still located, not moved to the last
+break that can be fitted. The boundary ``best`` minimises ``S``; the plausible ones are
 those with ``S <= S(best) + chi2.ppf(0.99, 1)`` (the 99 % likelihood interval of one
 parameter, as ``maneuver_estimation``'s epoch window), ``earliest`` and ``latest`` the first
 and last of them. The burn then lies after observation ``earliest - 1`` (or in the gap before
@@ -32,18 +37,21 @@ the night when ``earliest`` is 0) and before observation ``latest``: the observa
 ``latest`` on are post-burn (the restart's), those before ``earliest`` pre-burn, the ones in
 between are in neither fit.
 
-Every hypothesis counts the same observations: those the night's own fit retained (its
-k-sigma editing, ``used``; the outliers of the night are outliers under every boundary), and
-the location's fits do not edit. Linearisation: ``chi2_pre`` is first order in the prior's
+Every hypothesis counts every observation of the night, and the location's fits do not edit:
+the night's own fit (``ManeuverAssessment.post_fit``) must not choose them, because its
+k-sigma editing removes exactly a short post-burn tail (up to 20 % of the night) as outliers.
+Linearisation: ``chi2_pre`` is first order in the prior's
 uncertainty (hundreds of metres against a GEO range of ~38,000 km: second-order terms are
 below 1e-5 of the residuals); the post fits are full Gauss-Newton fits from the bridged
 prior. A candidate whose post fit fails or does not converge is not a hypothesis (reported
 in ``BurnLocation.failed``); ``k = 0`` always is one (else the night cannot be located).
 
 Outputs besides the boundary: ``post_fit``, the fit from ``latest`` (the restart's start and
-post-burn estimate), and ``pre_fit``, a fit of the observations before ``earliest`` with the
-bridged prior as its a priori (the pre-burn estimate updated with the night's pre-burn part,
-for the burn's estimate), both hybrid at ``t_c``.
+post-burn estimate; None when ``latest`` starts a tail: the night has no post-burn part
+that fixes an orbit, and the restart waits for the next night), and ``pre_fit``, a fit of
+the observations before ``earliest`` with the bridged prior as its a priori (the pre-burn
+estimate updated with the night's pre-burn part, for the burn's estimate), both hybrid at
+``t_c``.
 
 Time: epochs are :class:`Epoch`; durations SI seconds; states GCRF (m, m/s).
 """
@@ -84,8 +92,8 @@ class LocationConfig:
         [s] Least interval between consecutive observations that is a break between
         tracklets (longer than a tracklet's cadence, shorter than a scan's revisit).
     min_post_span : float
-        [s] Least span of the observations from a boundary on (a part that short is not
-        fitted alone, so the boundary is not a candidate).
+        [s] Least span of the observations from a boundary on that is fitted alone (a
+        shorter part is a tail: module docstring).
 
     """
 
@@ -108,15 +116,16 @@ class BurnLocation:
     best, earliest, latest : int
         The boundary minimising ``S``, the first and the last plausible one.
     boundaries : ndarray (M,) of int
-        The candidate boundaries that were hypotheses (ascending; 0 first).
+        The candidate boundaries that were hypotheses (ascending; 0 first; tails last).
     statistic : ndarray (M,)
         ``S`` of each (dimensionless), with ``dof`` degrees of freedom.
     dof : int
         ``2 N - p`` (N: the observations counted).
     failed : tuple of (int, str)
         Candidates left out and why (their post fit failed or did not converge).
-    post_fit : FitResult
-        The fit of the observations from ``latest`` on (converged), hybrid at ``t_c``.
+    post_fit : FitResult or None
+        The fit of the observations from ``latest`` on (converged), hybrid at ``t_c``; None
+        when ``latest`` starts a tail.
     pre_fit : FitResult or None
         The fit of the observations before ``earliest`` with the bridged prior as a priori
         (None when ``earliest`` is 0 or that fit did not converge).
@@ -130,7 +139,7 @@ class BurnLocation:
     statistic: NDArray[np.float64]
     dof: int
     failed: tuple[tuple[int, str], ...]
-    post_fit: FitResult
+    post_fit: FitResult | None
     pre_fit: FitResult | None = field(default=None)
 
     def pre_estimate(self, prior: PriorEstimate) -> PriorEstimate:
@@ -141,44 +150,42 @@ class BurnLocation:
         return PriorEstimate(fit.epoch, fit.cartesian, fit.covariance_cartesian, fit.method)
 
 
-def candidate_boundaries(epochs: Sequence[Epoch], config: LocationConfig) -> list[int]:
-    """Return the indices k of ``epochs`` (time-ordered) starting a candidate post part."""
-    last = epochs[-1]
-    return [0] + [k for k in range(1, len(epochs))
-                  if epochs[k] - epochs[k - 1] > config.boundary_gap
-                  and last - epochs[k] >= config.min_post_span]  # fmt: skip
+def candidate_boundaries(epochs: Sequence[Epoch], config: LocationConfig
+                         ) -> tuple[list[int], list[int]]:  # fmt: skip
+    """Return the candidate boundaries of ``epochs`` (time-ordered): fitted ones, tails.
+
+    Fitted: 0 and the breaks whose later part spans ``min_post_span`` or more; tails: the
+    later breaks (module docstring).
+    """
+    breaks = [k for k in range(1, len(epochs)) if epochs[k] - epochs[k - 1] > config.boundary_gap]
+    fitted = [k for k in breaks if epochs[-1] - epochs[k] >= config.min_post_span]
+    return [0, *fitted], breaks[len(fitted):]
 
 
-def _retained(problem: NightProblem, used: NDArray[np.bool_] | None) -> NDArray[np.intp]:
-    """Return the indices of the night's observations counted (``used``; default all)."""
+def _check_order(problem: NightProblem) -> None:
+    """Raise ValueError unless the night's observations are in time order."""
     epochs = problem.observations.epochs
     if any(b - a < 0.0 for a, b in zip(epochs, epochs[1:], strict=False)):
         raise ValueError("the night's observations must be in time order")
-    keep = np.arange(len(epochs)) if used is None else np.flatnonzero(used)
-    if used is not None and len(used) != len(epochs):
-        raise ValueError(f"used has {len(used)} entries for {len(epochs)} observations")
-    return keep
 
 
-def locate_burns(problems: Sequence[tuple[NightProblem, NDArray[np.bool_] | None]],
-                 config: DetectionConfig, location: LocationConfig | None = None, *,
+def locate_burns(problems: Sequence[NightProblem], config: DetectionConfig,
+                 location: LocationConfig | None = None, *,
                  lock_step_min: int = LOCK_STEP_MIN) -> list[BurnLocation | Exception]:
-    """Locate the burn in each detected night (module docstring).
+    """Locate the burn in each detected night (``NightProblem``: prior, night, ``t_c``).
 
-    ``problems``: per night its ``NightProblem`` (the prior, the night, ``t_c``) and the
-    observations its own fit retained (``ManeuverAssessment.post_fit.flags == FLAG_OK``;
-    None: all). The nights sharing ``t_c`` are fitted in one lock-step batch. Never raises
-    for one night: its answer is then the error (ValueError for a night out of time order or
-    a prior that cannot be tested, ElementError/EstimationError from the fits; an
-    EstimationError when not even ``k = 0`` could be fitted).
+    The nights sharing ``t_c`` are fitted in one lock-step batch. Never raises for one
+    night: its answer is then the error (ValueError for a night out of time order or a
+    prior that cannot be tested, ElementError from the bridge; an EstimationError when not
+    even ``k = 0`` could be fitted).
     """
     location = location or LocationConfig()
     out: list[BurnLocation | Exception | None] = [None] * len(problems)
     groups: dict[float, list[int]] = {}
-    for i, (problem, used) in enumerate(problems):
+    for i, problem in enumerate(problems):
         try:
             problem.check()
-            _retained(problem, used)
+            _check_order(problem)
         except ValueError as error:
             out[i] = error
             continue
@@ -194,41 +201,41 @@ def locate_burns(problems: Sequence[tuple[NightProblem, NDArray[np.bool_] | None
 class _Night:
     """One night's hypotheses while its batch is fitted."""
 
-    keep: NDArray[np.intp]  # the observations counted (indices into the night)
+    n: int  # observations in the night
     x_c: NDArray[np.float64]  # bridged prior, GCRF at t_c
     p_c: NDArray[np.float64]  # its hybrid covariance
-    boundaries: list[int]  # candidate k, indices into ``keep``
+    boundaries: list[int]  # candidate k fitted
+    tails: list[int]  # candidate k not fitted (tails)
     first: int  # index of its first post fit in the batch's problem list
 
 
-def _locate_batch(problems: list[tuple[NightProblem, NDArray[np.bool_] | None]],
+def _locate_batch(problems: list[NightProblem],
                   config: DetectionConfig, location: LocationConfig,
                   lock_step_min: int) -> list[BurnLocation | Exception]:
     """:func:`locate_burns` of nights sharing ``t_c`` (checked)."""
-    epoch = problems[0][0].common_epoch()
+    epoch = problems[0].common_epoch()
     window = replace(config.window, apriori_scale=1.0)
-    force = night_force(epoch, [p for p, _ in problems], window)
+    force = night_force(epoch, problems, window)
     settings = replace(window.settings, k_sigma=None)
     out: list[BurnLocation | Exception | None] = [None] * len(problems)
     nights: dict[int, _Night] = {}
     fits: list[FitProblem] = []
-    for i, (problem, used) in enumerate(problems):
+    for i, problem in enumerate(problems):
         try:
             x_c, p_c = bridge_prior(problem.prior, "hybrid", force, window)
         except ElementError as error:
             out[i] = error
             continue
-        keep = _retained(problem, used)
-        obs = problem.observations.subset(keep)
-        boundaries = candidate_boundaries(obs.epochs, location)
-        nights[i] = _Night(keep, x_c, p_c, boundaries, len(fits))  # type: ignore[arg-type]
-        fits += [FitProblem(obs.subset(np.arange(k, len(keep))), x_c) for k in boundaries]
+        obs = problem.observations
+        boundaries, tails = candidate_boundaries(obs.epochs, location)
+        nights[i] = _Night(len(obs), x_c, p_c, boundaries, tails, len(fits))  # type: ignore
+        fits += [FitProblem(obs.subset(np.arange(k, len(obs))), x_c) for k in boundaries]
     answers = fit_batch_many_with_starts(fits, "hybrid", force, epoch, settings,
                                          lock_step_min=lock_step_min)  # fmt: skip
     for i, night in nights.items():
         mine = answers[night.first:night.first + len(night.boundaries)]
         out[i] = _hypotheses(night, mine)
-    pre = {i: _pre_problem(problems[i][0], nights[i], out[i]) for i in nights
+    pre = {i: _pre_problem(problems[i], nights[i], out[i]) for i in nights
            if isinstance(out[i], BurnLocation) and out[i].earliest > 0}  # type: ignore
     if pre:
         fitted = fit_batch_many_with_starts(list(pre.values()), "hybrid", force, epoch,
@@ -246,33 +253,35 @@ def _hypotheses(night: _Night, answers: list[tuple[FitResult | EstimationError,
     full, start = answers[0]
     if not isinstance(start, Evaluation):  # the bridged prior cannot be evaluated
         return start if isinstance(start, Exception) else full  # type: ignore[return-value]
-    n = len(night.keep)
-    ks, s, failed, fits, dof = [], [], [], [], 0
+    n = night.n
+    if isinstance(full, EstimationError) or full.status != STATUS_OK:
+        why = full if isinstance(full, EstimationError) else full.status_name
+        return EstimationError(f"the night's fit (the burn before the night) failed: {why}", n)
+    dof = residual_chi2(full)[1]  # 2 n - p: the same under every hypothesis
+    ks, s, failed, fits = [], [], [], []
     for k, (fit, _) in zip(night.boundaries, answers, strict=True):
         if isinstance(fit, EstimationError) or fit.status != STATUS_OK:
-            failed.append((int(night.keep[k]) if k < n else n,
+            failed.append((k,
                            str(fit) if isinstance(fit, EstimationError) else fit.status_name))
             continue
-        chi2_post, dof_post = residual_chi2(fit)
-        pre = np.arange(n) < k
-        chi2_pre = residual_statistic(start, night.p_c, pre) if k else 0.0
         ks.append(k)
-        s.append(chi2_pre + chi2_post)
+        s.append(residual_chi2(fit)[0])
         fits.append(fit)
-        dof = 2 * k + dof_post
-    if not ks or ks[0] != 0:
-        return EstimationError("the night's fit (the burn before the night) failed: "
-                               f"{failed[0][1] if failed else 'no fit'}", n)
-    stat = np.array(s)
+    for k in night.tails:  # chi2_post: its expectation (module docstring)
+        ks.append(k)
+        s.append(max(dof - 2 * k, 0))
+        fits.append(None)
+    pre = np.arange(n)
+    stat = np.array([value + (residual_statistic(start, night.p_c, pre < k) if k else 0.0)
+                     for k, value in zip(ks, s, strict=True)])  # fmt: skip
     best = int(np.argmin(stat))
     plausible = np.flatnonzero(stat <= stat[best] + PLAUSIBLE_S)
     lo, hi = int(plausible[0]), int(plausible[-1])
-    index = [int(night.keep[k]) for k in ks]
-    return BurnLocation(index[best], index[lo], index[hi], np.array(index, dtype=np.intp),
-                        stat, dof, tuple(failed), fits[hi])
+    return BurnLocation(ks[best], ks[lo], ks[hi], np.array(ks, dtype=np.intp), stat, dof,
+                        tuple(failed), fits[hi])
 
 
 def _pre_problem(problem: NightProblem, night: _Night, found: BurnLocation) -> FitProblem:
     """Return the fit of the observations before ``found.earliest``, the prior as a priori."""
-    before = night.keep[night.keep < found.earliest]
-    return FitProblem(problem.observations.subset(before), night.x_c, night.p_c, night.x_c)
+    before = problem.observations.subset(np.arange(found.earliest))
+    return FitProblem(before, night.x_c, night.p_c, night.x_c)

@@ -56,7 +56,6 @@ from .characterisation import Characterisation, ElementRecord, characterise
 from .fit_workers import FitWorkers
 from .maneuver_detection import DetectionConfig, ManeuverAssessment, NightProblem, assess_nights
 from .post_burn import PostBurnTest
-from .residuals import FLAG_OK
 from .tracking_records import Window
 from .window_batch import WindowJob, observations_of
 from .window_fit import START_IOD, PriorEstimate
@@ -223,17 +222,14 @@ def assess_and_locate(problems: Sequence[NightProblem], config: DetectionConfig,
     or the error of ``assess_nights``. ``location`` None: nothing is searched.
     """
     answers: list[Located | Exception] = []
-    search: list[tuple[int, NightProblem, np.ndarray | None]] = []
-    for k, (problem, a) in enumerate(zip(problems, assess_nights(problems, config),
-                                         strict=True)):  # fmt: skip
+    search: list[int] = []
+    for k, a in enumerate(assess_nights(problems, config)):
         answers.append(a if isinstance(a, Exception) else (a, None))
         if location is not None and not isinstance(a, Exception) and a.detected:
-            fit = a.post_fit
-            used = fit.flags == FLAG_OK if fit is not None and fit.status == STATUS_OK else None
-            search.append((k, problem, used))
+            search.append(k)
     if search:
-        found = locate_burns([(p, used) for _, p, used in search], config, location)
-        for (k, _, _), where in zip(search, found, strict=True):
+        found = locate_burns([problems[k] for k in search], config, location)
+        for k, where in zip(search, found, strict=True):
             answers[k] = (answers[k][0], where)  # type: ignore[index]
     return answers
 

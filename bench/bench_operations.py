@@ -57,6 +57,7 @@ from operations_score import (
 from pipeline_support import pipeline_params
 
 from geosync_estimator.core.association import AssociationConfig
+from geosync_estimator.core.burn_location import LocationConfig
 from geosync_estimator.core.reacquisition import DEFAULT_SIGMA_V
 from geosync_sim_sensor.core.bag_io import read_bag, write_bag
 
@@ -230,6 +231,9 @@ def main() -> None:
     parser.add_argument("--no-reacquire", action="store_true",
                         help="core mode: without the re-acquisition pass (core.reacquisition, "
                              f"burn sigma {DEFAULT_SIGMA_V} m/s RIC)")
+    parser.add_argument("--no-locate", action="store_true",
+                        help="core mode: a detected burn is taken to lie before its night "
+                             "(no core.burn_location search inside it)")
     parser.add_argument("--use-nights", type=int, default=0,
                         help="run over the first N nights of the simulation only (0 = all; "
                              "pipeline mode: a bag of those nights' tracklets)")
@@ -251,8 +255,10 @@ def main() -> None:
           f"withheld (new): {sorted(withheld)}")
     use = args.use_nights
     until = utc_s(EPOCH) + use * DAY_S if use else math.inf
-    run_dir = sim / (("core_no_reacquire" if args.no_reacquire and args.mode == "core"
-                      else args.mode) + (f"_{use}nights" if use else ""))
+    variant = "".join(f"_no_{name}" for name, off in (("reacquire", args.no_reacquire),
+                                                       ("locate", args.no_locate)) if off)
+    run_dir = sim / (args.mode + (variant if args.mode == "core" else "")
+                     + (f"_{use}nights" if use else ""))
     run_dir.mkdir(parents=True, exist_ok=True)
     if args.score_only:
         until = min(until, max(utc_s(r["tracklet_utc"])
@@ -261,10 +267,12 @@ def main() -> None:
     elif args.mode == "core":
         summary = CoreRun(sim / "bag" / "bag", population, spec.forces, withheld, run_dir,
                           args.seed, 0.0 if args.no_reacquire else DEFAULT_SIGMA_V,
-                          None if not use else round(until * 1e9)).run()
+                          None if not use else round(until * 1e9),
+                          None if args.no_locate else LocationConfig()).run()
         print(f"core run: {summary.assessments} object-nights tested, {summary.fits} fits, "
               f"{summary.failures} failures, {summary.reacquired} tracklets re-acquired by "
-              f"the burn hypothesis, {summary.initiated} objects initiated, {summary.matched} "
+              f"the burn hypothesis, {summary.located} burns located inside their night, "
+              f"{summary.initiated} objects initiated, {summary.matched} "
               f"tracklets matched to a catalogued object, "
               f"{summary.rejected} invalid tracklets rejected; wall / CPU s: "
               + ", ".join(f"{k} {w:.0f}/{c:.0f}" for k, (w, c) in summary.seconds.items()))

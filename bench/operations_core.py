@@ -11,8 +11,10 @@ scenario's start, 00:00 UTC, the estimator's fixed windows):
 3. **Update.** Without a detection the object's window (its last ``NIGHTS_PER_WINDOW``
    periods since its last detected burn) is refitted from the estimate
    (``core.window_batch.fit_window``, what ``estimator_node`` runs; ``apriori_scale`` =
-   the window's periods). With a detection the track restarts from the night's own fit
-   (``ManeuverAssessment.post_fit``) and the burn is estimated at once from it
+   the window's periods). With a detection the burn is located inside the night
+   (``core.burn_location``, ``location``; None: the burn is taken to lie before the
+   night), the track restarts from the fit of the night's post-burn part and the burn is
+   estimated at once from it and the prior updated with the night's pre-burn part
    (``core.maneuver_estimation.estimate_burn``, revision 0). The next observed period of a
    restarted track is not tested against that one-night estimate: it is tested by one
    orbit through the post-burn nights and it (``core.post_burn.post_burn_test``, the
@@ -26,7 +28,9 @@ scenario's start, 00:00 UTC, the estimator's fixed windows):
    post-burn data never share a test.
 5. **New objects.** The tracklets still NEW go to a ``core.track_initiation.TrackletPool``
    (what ``association_node`` runs); a promoted object joins the catalogue at once, its
-   tracklets' rows become ``new`` with its id (INITIATED), expired ones ``clutter``.
+   tracklets' rows become ``new`` with its id (INITIATED), expired ones ``clutter``. Its
+   area-to-mass ratio is unknown, so its fits solve C_r (``SOLVED_CR``) and each solved
+   value is its C_r from then on, in its fits, tests and association predictions.
 
 Nights: an object's night runs from local mean noon at its estimated longitude to the next
 (``CoreRun._night_end``), so a site's night is never cut; tracklets are associated in chunks
@@ -71,11 +75,13 @@ from geosync_estimator.core.association import (
     associate,
     tracklet_problems,
 )
-from geosync_estimator.core.batch import BatchSettings, EstimationError
+from geosync_estimator.core.batch import BatchSettings
+from geosync_estimator.core.burn_location import LocationConfig
 from geosync_estimator.core.fit_result import FitResult
 from geosync_estimator.core.initiation_matching import STATE_DOF
-from geosync_estimator.core.maneuver_detection import DetectionConfig, assess_night
+from geosync_estimator.core.maneuver_detection import DetectionConfig, NightProblem
 from geosync_estimator.core.maneuver_estimation import estimate_burn
+from geosync_estimator.core.maneuver_tracking import NightTest, assess_and_locate, located
 from geosync_estimator.core.post_burn import post_burn_test
 from geosync_estimator.core.reacquisition import DEFAULT_SIGMA_V, reacquire
 from geosync_estimator.core.track_initiation import Initiated, TrackletPool
@@ -96,7 +102,10 @@ PERIOD_S = 86_400.0  # s, one night: from an object's local noon to the next
 CHUNK_S = 3 * 3600.0  # s, tracklets associated together (scans never span 3 h)
 NIGHTS_PER_WINDOW = 2  # periods per fitted window (estimator_node's nights_per_window)
 FIT_STEP = 600.0  # s, integration step of the fits (the catalogue benchmarks' setting)
-POST_BURN_MESSAGE = "the detecting night alone (post-burn restart)"
+#: The fits of an initiated object: C_r solved (its area-to-mass ratio is unknown), with the
+#: pipeline bench's weak a priori (``bench_operations.ESTIMATOR``: cr_sigma 50).
+SOLVED_CR = BatchSettings(step=FIT_STEP, solve_cr=True, cr_sigma=50.0)
+POST_BURN_MESSAGE = "the post-burn observations alone (post-burn restart)"
 POST_BURN_TEST = "post-burn: likelihood ratio of one orbit through the post-burn nights"
 ASSESSMENT_COLUMNS = ["object_id", "period", "epoch_utc", "detected", "residual_chi2",
                       "residual_dof", "residual_gate", "chi2_east_west", "chi2_north_south",
@@ -129,6 +138,7 @@ class _Track:
     last_epoch: Epoch | None = None  # its latest observation used
     segment: list[list[TrackedObservation]] = field(default_factory=list)  # per period
     pending: _Pending | None = None
+    awaiting: bool = False  # pending, and no post-burn estimate yet (a located tail)
 
 
 @dataclass(frozen=True)
@@ -143,6 +153,7 @@ class CoreSummary:
     reacquired: int
     initiated: int
     matched: int  # NEW tracklets forwarded to a catalogued object by the initiation's match
+    located: int  # detected burns located inside their night (after its first observation)
     rejected: int
     seconds: dict[str, tuple[float, float]]
 
@@ -219,7 +230,8 @@ class CoreRun:
     def __init__(self, bag: Path, population: list[CatalogueObject], forces: str,
                  withheld: set[str], out: Path, seed: int = 1,
                  reacquire: float | tuple[float, float, float] = DEFAULT_SIGMA_V,
-                 until_ns: int | None = None) -> None:
+                 until_ns: int | None = None,
+                 location: LocationConfig | None = LocationConfig()) -> None:  # noqa: B008
         contents = read_bag(bag)
         contents.raise_if_damaged()
         self.sites = {s.site_id: Site(s.latitude, s.longitude, s.height, s.site_id)
@@ -243,6 +255,7 @@ class CoreRun:
             for k, s in catalogue.items()}  # fmt: skip
         self.config = AssociationConfig(catalogue=replace(CATALOGUE_DYNAMICS, forces=forces))
         self.reacquire = reacquire
+        self.location = location
         self.session: dict[str, list[ObservationRecord]] = {}  # per object, its open night
         self.pool = TrackletPool()
         self.forces = forces
@@ -250,7 +263,7 @@ class CoreRun:
         self.events: dict[tuple[str, str, str], dict[str, object]] = {}  # maneuvers.csv, latest
         self.writer = _Writer(out)
         self.counts = {"assessments": 0, "fits": 0, "failures": 0, "reacquired": 0,
-                       "initiated": 0, "matched": 0}
+                       "initiated": 0, "matched": 0, "located": 0}
         self.seconds = {k: [0.0, 0.0] for k in ("association", "initiation", "assessment", "fit",
                                                   "burn")}
 
@@ -283,7 +296,7 @@ class CoreRun:
         return CoreSummary(len(chunks), len(self.tracklets), self.counts["assessments"],
                            self.counts["fits"], self.counts["failures"],
                            self.counts["reacquired"], self.counts["initiated"],
-                           self.counts["matched"], self.rejected,
+                           self.counts["matched"], self.counts["located"], self.rejected,
                            {k: (v[0], v[1]) for k, v in self.seconds.items()})
 
     def _night_end(self, object_id: str, stamp_ns: int) -> int:
@@ -360,7 +373,7 @@ class CoreRun:
         config = self.pool.config
         self.tracks[new.object_id] = _Track(
             _prior(fit), WindowFitConfig(forces=self.forces, mass=config.mass, area=config.area,
-                                         cr=config.cr, settings=BatchSettings(step=FIT_STEP)),
+                                         cr=config.cr, settings=SOLVED_CR),
             last_epoch=fit.epoch)
         self.counts["initiated"] += 1
         for key in new.tracklets:
@@ -382,13 +395,13 @@ class CoreRun:
         if track.pending is not None:  # restarted: one orbit through the post-burn nights?
             self._post_burn_night(object_id, track, night, period)
             return
-        try:
-            a = self._timed("assessment", assess_night, track.prior,
-                            records_observations(records, self.sites),
-                            DetectionConfig(window=track.config))
-        except (ValueError, ElementError, EstimationError) as err:
-            self._untested(object_id, period, night, err)
+        problem = NightProblem(track.prior, records_observations(records, self.sites))
+        (answer,) = self._timed("assessment", assess_and_locate, [problem],
+                                  DetectionConfig(window=track.config), self.location)
+        if isinstance(answer, Exception):
+            self._untested(object_id, period, night, answer)
             return
+        a, where = answer
         self.counts["assessments"] += 1
         self.writer.row("assessments", [object_id, period, a.epoch.utc_iso(3), a.detected,
                                         a.residual_chi2, a.residual_dof, a.residual_gate,
@@ -396,11 +409,18 @@ class CoreRun:
         if not a.detected:
             self._update(object_id, track, night)
             return
-        post = a.post_fit if a.post_fit is not None and a.post_fit.status == 0 else None
-        self._restart(object_id, track, night, post,
-                      _Pending(track.prior, track.last_epoch or track.prior.epoch,
-                               night[0].epoch, a.residual_chi2, a.residual_gate,
-                               a.element_group, a.epoch))  # fmt: skip
+        test = located(NightTest(a, track.prior, track.last_epoch or track.prior.epoch,
+                                 night[0].epoch, night[-1].epoch), night, where)
+        if test.location_error:
+            print(f"{object_id}: burn not located: {test.location_error}")
+        post = test.assessment.post_fit
+        post = post if post is not None and post.status == 0 else None
+        if test.location is not None and test.location.earliest:
+            self.counts["located"] += 1
+        self._restart(object_id, track, night[test.location.latest if test.location else 0:],
+                      post, _Pending(test.prior, test.last_pre, test.first_post,
+                                     a.residual_chi2, a.residual_gate, a.element_group,
+                                     a.epoch))  # fmt: skip
 
     def _untested(self, object_id: str, period: int, night: list[TrackedObservation],
                   err: Exception) -> None:
@@ -411,23 +431,52 @@ class CoreRun:
 
     def _restart(self, object_id: str, track: _Track, night: list[TrackedObservation],
                  post: FitResult | None, pending: _Pending) -> None:
-        """Restart the track at a detected burn from the night's own fit ``post``.
+        """Restart the track at a detected burn from the fit ``post`` of its post-burn part.
 
-        The burn is estimated from it at once (revision 0); without a converged night fit
-        the track keeps its prior and the burn has no estimate.
+        The burn is estimated from it at once (revision 0). Without one (that fit did not
+        converge, or the post-burn part is a tail too short to fit) the track awaits its
+        next night (``_post_burn_night``), with no estimate of the burn yet.
         """
         track.segment = [night]
         track.last_epoch = night[-1].epoch
+        track.pending, track.awaiting = pending, post is None
         if post is None:
-            track.pending = None
             return
-        track.prior, track.pending = _prior(post), pending
+        track.prior = _prior(post)
+        self._adopt_cr(object_id, track, post)
         self._estimate(object_id, post, night[0].epoch, len(night), POST_BURN_MESSAGE)
         self._burn(object_id, pending, track.prior, track.config, 0)
+
+    def _first_post_burn_fit(self, object_id: str, track: _Track,
+                             night: list[TrackedObservation]) -> None:
+        """Fit the post-burn nights of a track awaiting its first post-burn estimate.
+
+        The fit has no a priori (started from the prior's state); converged, it is the
+        track's estimate and the burn is estimated from it (revision 0), and the next
+        night gets the post-burn test.
+        """
+        track.segment = (track.segment + [night])[-NIGHTS_PER_WINDOW:]
+        track.last_epoch = night[-1].epoch
+        window = [o for n in track.segment for o in n]
+        start = PriorEstimate(track.prior.epoch, track.prior.cartesian, None)
+        outcome = self._timed("fit", fit_window, window, [self.sites[o.site_id] for o in window],
+                              "hybrid", start, track.config)  # fmt: skip
+        self.counts["fits"] += 1
+        if not outcome.converged:
+            self.counts["failures"] += 1
+            return
+        track.prior, track.awaiting = _prior(outcome.result), False
+        self._adopt_cr(object_id, track, outcome.result)
+        self._estimate(object_id, outcome.result, window[0].epoch, len(window),
+                       POST_BURN_MESSAGE)  # fmt: skip
+        self._burn(object_id, track.pending, track.prior, track.config, 0)  # type: ignore
 
     def _post_burn_night(self, object_id: str, track: _Track,
                          night: list[TrackedObservation], period: int) -> None:
         """Test a restarted track's new night by ``post_burn_test``; update or restart."""
+        if track.awaiting:
+            self._first_post_burn_fit(object_id, track, night)
+            return
         segment = [o for n in track.segment for o in n]
         try:
             t = self._timed("assessment", post_burn_test, segment,
@@ -452,6 +501,7 @@ class CoreRun:
         track.segment = (track.segment + [night])[-NIGHTS_PER_WINDOW:]
         track.last_epoch = night[-1].epoch
         track.prior = _prior(t.joint)
+        self._adopt_cr(object_id, track, t.joint)
         self._estimate(object_id, t.joint, segment[0].epoch, len(segment) + len(night))
         self._burn(object_id, pending, track.prior, track.config, 1)
 
@@ -469,7 +519,17 @@ class CoreRun:
             self.counts["failures"] += 1
             return
         track.prior = _prior(outcome.result)
+        self._adopt_cr(object_id, track, outcome.result)
         self._estimate(object_id, outcome.result, window[0].epoch, len(window))
+
+    def _adopt_cr(self, object_id: str, track: _Track, fit: FitResult) -> None:
+        """Adopt the C_r of a fit that solved it (an initiated object's) for the track's next
+        fits and tests and for the association's predictions (not a non-positive one)."""
+        if "cr" not in fit.parameter_names or not fit.parameter("cr")[0] > 0.0:
+            return
+        cr = fit.parameter("cr")[0]
+        track.config = replace(track.config, cr=cr)
+        self.srp[object_id] = (track.config.mass, track.config.area, cr)
 
     def _estimate(self, object_id: str, fit: FitResult, start: Epoch, used: int,
                   message: str = "") -> None:

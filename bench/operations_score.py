@@ -23,7 +23,9 @@ Maneuvers (truth burns of catalogued objects)
     ``t_b`` when ``last_pre_burn_utc - MATCH_SLACK_S <= t_b <= first_post_burn_utc +
     MATCH_SLACK_S`` (each burn and each event matched once, earliest first). A burn is
     *required* when ``|dv| >= REQUIRED_DV`` (0.05 m/s) and the object has a tracklet after it.
-    Detected at the first night: a matching event whose ``first_post_burn_utc`` lies in the
+    Detected at the first night: a matching event whose ``detected_utc`` (the detecting
+    night's last observation; not ``first_post_burn_utc``, which a burn located inside an
+    earlier night puts before the detection) lies in the
     local night of the object's first tracklet after the burn (latency 0 nights; the
     latency in nights is the difference of the two nights' indices). Latency in hours:
     ``detected_utc - t_b``. Δv error: ``|dv_est - dv_true|`` (Euclidean, RIC, m/s) against
@@ -272,7 +274,7 @@ def score_maneuvers(truth: Truth, events: list[dict[str, str]],
         if event is not None:
             remaining.remove(event)
             if after:
-                latency_n = (truth.night(b.object_id, utc_s(event["first_post_burn_utc"]))
+                latency_n = (truth.night(b.object_id, utc_s(event["detected_utc"]))
                              - truth.night(b.object_id, after[0]))
             latency_h = (utc_s(event["detected_utc"]) - b.t) / 3600.0
             dv = np.array([float(event[k]) for k in ("dv_r_mps", "dv_i_mps", "dv_c_mps")])

@@ -24,6 +24,7 @@ from geosync_estimator.core.burn_location import (
     locate_burns,
 )
 from geosync_estimator.core.maneuver_detection import NightProblem, assess_night
+from geosync_estimator.core.maneuver_tracking import assess_and_locate
 from geosync_estimator.core.measurements import Observations
 from geosync_estimator.core.window_fit import PriorEstimate
 from geosync_propagator.core.observation import Site
@@ -168,3 +169,22 @@ def test_bad_input_is_an_answer_not_an_exception(north_south):
     for bad in ({"boundary_gap": 0.0}, {"min_post_span": -1.0}):
         with pytest.raises(ValueError):
             LocationConfig(**bad)
+
+
+def test_a_burn_detected_a_night_late_is_located_in_the_night_before():
+    """The burn (3 m/s cross-track, 10:10 UTC on day 1) lies in the night before the one
+    tested (day 2, against a fit of days 0-1 that absorbed it): searched over days 1-2
+    against the estimate before them (day 0's fit), it is located at its break in day 1."""
+    sim = _simulate((0.0, 0.0, 3.0), "2005-07-03T10:10:00Z")
+    before = _estimate(_fit(_days(sim, (0,))))
+    prior = _estimate(_fit(_days(sim, (0, 1))))
+    night, searched = _days(sim, (2,)), _days(sim, (1, 2))
+    plain = assess_and_locate([NightProblem(prior, night)], CONFIG, LocationConfig())
+    (answer,) = assess_and_locate([NightProblem(prior, night)], CONFIG, LocationConfig(),
+                                  [NightProblem(before, searched)])
+    assessment, found = answer
+    assert assessment.detected and isinstance(found, BurnLocation)
+    k = _break_after(searched, "2005-07-03T10:10:00Z")
+    assert found.best == found.earliest == found.latest == k
+    # without the look-back the burn is put before the tested night (its first break)
+    assert plain[0][1].latest == 0

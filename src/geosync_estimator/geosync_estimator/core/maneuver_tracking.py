@@ -215,11 +215,17 @@ Located = tuple[ManeuverAssessment, BurnLocation | Exception | None]
 
 
 def assess_and_locate(problems: Sequence[NightProblem], config: DetectionConfig,
-                      location: LocationConfig | None) -> list[Located | Exception]:
+                      location: LocationConfig | None,
+                      searches: Sequence[NightProblem | None] | None = None
+                      ) -> list[Located | Exception]:  # fmt: skip
     """``assess_nights``, and the burn of each detected night located (``locate_burns``).
 
-    Each answer: (the assessment, its location or why it failed, None when not searched),
-    or the error of ``assess_nights``. ``location`` None: nothing is searched.
+    ``searches[k]``: where the burn of night k is searched when it is detected (None or
+    absent: the night itself against its prior); e.g. the night before it and it against
+    the estimate that preceded both (a burn late in a night may pass that night's test
+    and be detected only at the next night, after the window fit absorbed its post-burn
+    tail). Each answer: (the assessment, its location or why it failed, None when not
+    searched), or the error of ``assess_nights``. ``location`` None: nothing is searched.
     """
     answers: list[Located | Exception] = []
     search: list[int] = []
@@ -228,7 +234,8 @@ def assess_and_locate(problems: Sequence[NightProblem], config: DetectionConfig,
         if location is not None and not isinstance(a, Exception) and a.detected:
             search.append(k)
     if search:
-        found = locate_burns([problems[k] for k in search], config, location)
+        found = locate_burns([(searches[k] if searches and searches[k] else problems[k])
+                              for k in search], config, location)  # fmt: skip
         for k, where in zip(search, found, strict=True):
             answers[k] = (answers[k][0], where)  # type: ignore[index]
     return answers

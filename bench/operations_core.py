@@ -7,20 +7,22 @@ scenario's start, 00:00 UTC, the estimator's fixed windows):
    the catalogue (``core.association.associate``): each catalogued object's latest
    converged estimate (GCRF state and covariance at its epoch).
 2. **Maneuver test.** Each catalogued object with assigned tracklets is tested against its
-   latest estimate (``core.maneuver_detection.assess_night``, the night alone).
+   latest estimate (``core.maneuver_tracking.assess_and_locate``, the night alone).
 3. **Update.** Without a detection the object's window (its last ``NIGHTS_PER_WINDOW``
    periods since its last detected burn) is refitted from the estimate
-   (``core.window_batch.fit_window``, what ``estimator_node`` runs; ``apriori_scale`` =
-   the window's periods). With a detection the burn is located inside the night
-   (``core.burn_location``, ``location``; None: the burn is taken to lie before the
-   night), the track restarts from the fit of the night's post-burn part and the burn is
-   estimated at once from it and the prior updated with the night's pre-burn part
-   (``core.maneuver_estimation.estimate_burn``, revision 0). The next observed period of a
-   restarted track is not tested against that one-night estimate: it is tested by one
-   orbit through the post-burn nights and it (``core.post_burn.post_burn_test``, the
+   (``core.window_batch.fit_window``, what ``estimator_node`` runs; ``apriori_scale`` = the
+   window's periods). With a detection the burn is located inside the night
+   (``core.burn_location``, ``location``; None: the burn is taken to lie before the night)
+   -- inside the previous night and it, against the estimate before both, when the previous
+   night was an ordinary update (a burn late in a night can pass that night's test, its
+   post-burn tail absorbed by the window fit) -- the track restarts from the fit of the
+   post-burn part and the burn is estimated at once from it and the prior updated with the
+   pre-burn part (``core.maneuver_estimation.estimate_burn``, revision 0). The next observed
+   period of a restarted track is not tested against that one-night estimate: it is tested
+   by one orbit through the post-burn nights and it (``core.post_burn.post_burn_test``, the
    likelihood ratio of one orbit against two); passing, their joint fit is the first
-   converged multi-night post-burn estimate, the track's prior from then on, and the burn
-   is re-estimated from it (revision 1, replacing revision 0 in ``maneuvers.csv``).
+   converged multi-night post-burn estimate, the track's prior from then on, and the burn is
+   re-estimated from it (revision 1, replacing revision 0 in ``maneuvers.csv``).
 4. **Re-acquisition** (``core.reacquisition.reacquire``, burn sigma ``reacquire`` m/s,
    0 = off): a burn moves an object out of its association gate within hours, so the
    tracklets left NEW get a second pass against the left-over catalogued objects with a
@@ -76,7 +78,7 @@ from geosync_estimator.core.association import (
     tracklet_problems,
 )
 from geosync_estimator.core.batch import BatchSettings
-from geosync_estimator.core.burn_location import LocationConfig
+from geosync_estimator.core.burn_location import BurnLocation, LocationConfig
 from geosync_estimator.core.fit_result import FitResult
 from geosync_estimator.core.initiation_matching import STATE_DOF
 from geosync_estimator.core.maneuver_detection import DetectionConfig, NightProblem
@@ -86,7 +88,7 @@ from geosync_estimator.core.post_burn import post_burn_test
 from geosync_estimator.core.reacquisition import DEFAULT_SIGMA_V, reacquire
 from geosync_estimator.core.track_initiation import Initiated, TrackletPool
 from geosync_estimator.core.tracking_records import TrackedObservation
-from geosync_estimator.core.window_batch import fit_window
+from geosync_estimator.core.window_batch import fit_window, observations_of
 from geosync_estimator.core.window_fit import PriorEstimate, WindowFitConfig
 from geosync_propagator.core.constants import TWO_PI
 from geosync_propagator.core.elements import ElementError
@@ -139,6 +141,9 @@ class _Track:
     segment: list[list[TrackedObservation]] = field(default_factory=list)  # per period
     pending: _Pending | None = None
     awaiting: bool = False  # pending, and no post-burn estimate yet (a located tail)
+    #: the estimate before the latest night, the observation before that night and the
+    #: night (where a burn detected at the next night is searched; None after a burn)
+    before: tuple[PriorEstimate, Epoch, list[TrackedObservation]] | None = None
 
 
 @dataclass(frozen=True)
@@ -396,8 +401,15 @@ class CoreRun:
             self._post_burn_night(object_id, track, night, period)
             return
         problem = NightProblem(track.prior, records_observations(records, self.sites))
+        search, searched = None, night
+        if (track.before is not None  # the burn may lie in the previous night (its tail)
+                and track.before[2][0].epoch - track.before[0].epoch > 0.0):
+            searched = track.before[2] + night
+            search = NightProblem(track.before[0], observations_of(
+                searched, [self.sites[o.site_id] for o in searched]))
         (answer,) = self._timed("assessment", assess_and_locate, [problem],
-                                  DetectionConfig(window=track.config), self.location)
+                                DetectionConfig(window=track.config), self.location,
+                                [search])  # fmt: skip
         if isinstance(answer, Exception):
             self._untested(object_id, period, night, answer)
             return
@@ -409,15 +421,19 @@ class CoreRun:
         if not a.detected:
             self._update(object_id, track, night)
             return
-        test = located(NightTest(a, track.prior, track.last_epoch or track.prior.epoch,
-                                 night[0].epoch, night[-1].epoch), night, where)
+        if search is not None and isinstance(where, BurnLocation):
+            prior, last_pre = track.before[:2]  # type: ignore[index]
+        else:  # searched in the night alone, or not at all: the burn before the night
+            prior, last_pre, searched = track.prior, track.last_epoch or track.prior.epoch, night
+        test = located(NightTest(a, prior, last_pre, searched[0].epoch, night[-1].epoch),
+                       searched, where)
         if test.location_error:
             print(f"{object_id}: burn not located: {test.location_error}")
         post = test.assessment.post_fit
         post = post if post is not None and post.status == 0 else None
         if test.location is not None and test.location.earliest:
             self.counts["located"] += 1
-        self._restart(object_id, track, night[test.location.latest if test.location else 0:],
+        self._restart(object_id, track, searched[test.location.latest if test.location else 0:],
                       post, _Pending(test.prior, test.last_pre, test.first_post,
                                      a.residual_chi2, a.residual_gate, a.element_group,
                                      a.epoch))  # fmt: skip
@@ -439,7 +455,7 @@ class CoreRun:
         """
         track.segment = [night]
         track.last_epoch = night[-1].epoch
-        track.pending, track.awaiting = pending, post is None
+        track.pending, track.awaiting, track.before = pending, post is None, None
         if post is None:
             return
         track.prior = _prior(post)
@@ -514,11 +530,14 @@ class CoreRun:
                               replace(track.config,
                                       apriori_scale=float(len(track.segment))))  # fmt: skip
         self.counts["fits"] += 1
+        previous = (track.prior, track.last_epoch or track.prior.epoch, night)
         track.last_epoch = night[-1].epoch
+        track.before = None
         if not outcome.converged:
             self.counts["failures"] += 1
             return
         track.prior = _prior(outcome.result)
+        track.before = previous if track.pending is None else None
         self._adopt_cr(object_id, track, outcome.result)
         self._estimate(object_id, outcome.result, window[0].epoch, len(window))
 

@@ -14,7 +14,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 from scipy.stats import chi2
-from test_maneuver import CONFIG, DAY_S, START, _estimate, _fit
+from test_maneuver import CONFIG, _estimate, _fit, _nights
 
 from geosync_estimator.core.burn_location import (
     PLAUSIBLE_S,
@@ -27,7 +27,6 @@ from geosync_estimator.core.maneuver_detection import NightProblem, assess_night
 from geosync_estimator.core.maneuver_tracking import assess_and_locate
 from geosync_estimator.core.measurements import Observations
 from geosync_estimator.core.window_fit import PriorEstimate
-from geosync_propagator.core.observation import Site
 from geosync_propagator.core.timescales import Epoch
 from geosync_sim_sensor.core.scenario import scenario_from_dict
 from geosync_sim_sensor.core.simulator import Simulation, simulate
@@ -47,26 +46,12 @@ def _simulate(dv: Sequence[float], burn_utc: str) -> Simulation:
                      "track_gap_s": TRACK_GAP_S, "truth_step_s": 300.0}}))  # fmt: skip
 
 
-def _days(sim: Simulation, days: Sequence[int]) -> Observations:
-    """The observations of the UTC days ``days`` (day 0 = 2005-07-02), time-ordered."""
-    sites = {s.id: Site.from_degrees(s.latitude_deg, s.longitude_deg, s.height_m, s.id)
-             for s in sim.scenario.sites}  # fmt: skip
-    picked = sorted(((Epoch.from_utc_posix(o.stamp_sec, o.stamp_nanosec), o)
-                     for o in sim.observations), key=lambda p: p[0] - START)  # fmt: skip
-    picked = [(e, o) for e, o in picked if int((e - START) // DAY_S) in days]
-    return Observations.build([e for e, _ in picked], [o.azimuth for _, o in picked],
-                              [o.elevation for _, o in picked],
-                              [o.sigma_azimuth for _, o in picked],
-                              [o.sigma_elevation for _, o in picked],
-                              [sites[o.site_id] for _, o in picked])  # fmt: skip
-
-
 def _case(dv: Sequence[float], burn_utc: str, location: LocationConfig | None = None
           ) -> tuple[PriorEstimate, Observations, BurnLocation]:  # fmt: skip
     """The prior, the tested night and the location of its detected burn."""
     sim = _simulate(dv, burn_utc)
-    prior = _estimate(_fit(_days(sim, (0, 1))))
-    night = _days(sim, (2,))
+    prior = _estimate(_fit(_nights(sim, (0, 1))))
+    night = _nights(sim, (2,))
     assessment = assess_night(prior, night, CONFIG)
     assert assessment.detected
     (found,) = locate_burns([NightProblem(prior, night)], CONFIG, location)
@@ -176,9 +161,9 @@ def test_a_burn_detected_a_night_late_is_located_in_the_night_before():
     tested (day 2, against a fit of days 0-1 that absorbed it): searched over days 1-2
     against the estimate before them (day 0's fit), it is located at its break in day 1."""
     sim = _simulate((0.0, 0.0, 3.0), "2005-07-03T10:10:00Z")
-    before = _estimate(_fit(_days(sim, (0,))))
-    prior = _estimate(_fit(_days(sim, (0, 1))))
-    night, searched = _days(sim, (2,)), _days(sim, (1, 2))
+    before = _estimate(_fit(_nights(sim, (0,))))
+    prior = _estimate(_fit(_nights(sim, (0, 1))))
+    night, searched = _nights(sim, (2,)), _nights(sim, (1, 2))
     plain = assess_and_locate([NightProblem(prior, night)], CONFIG, LocationConfig())
     (answer,) = assess_and_locate([NightProblem(prior, night)], CONFIG, LocationConfig(),
                                   [NightProblem(before, searched)])

@@ -15,6 +15,10 @@ makes three burn-free tests (CLEAN nights 3 and 4, BURNER night 4 by one orbit t
 post-burn nights 3 and 4), so a spurious event fails it with
 probability <= 3e-4 (union bound), given the chi-square calibration that
 bench/bench_maneuvers.py measures; the seeds are fixed, so a pass is reproducible.
+
+The same harness runs a burn inside an observed night (located at its tracklet break,
+``maneuver_locate``) across a node restart; and the maneuver parameters' bad values and the
+retired ``maneuver_radial_free`` refuse start-up.
 """
 
 from __future__ import annotations

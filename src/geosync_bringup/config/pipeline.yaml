@@ -98,7 +98,7 @@
     maneuver_burn_direction: "auto"  # burn estimate's direction: "free" | "no_radial" (stationkeeping hypothesis) | "auto" (the data choose among free, no radial and one stationkeeping axis) (default "auto")
     maneuver_locate: true       # locate a detected burn inside its night (the break between tracklets that best separates pre- from post-burn observations) (default true)
     maneuver_boundary_gap: 300.0  # s, least interval between consecutive observations that is a break between tracklets, > 0 (default 300.0)
-    maneuver_min_post_span: 3600.0  # s, least span of a night's observations after a candidate break, >= 0 (default 3600.0)
+    maneuver_min_post_span: 3600.0  # s, least span of the night's observations after a break that is fitted alone (a shorter tail counts its expected chi-square), >= 0 (default 3600.0)
     history_span: 5184000.0     # s, converged estimates and detected burns kept per object for its characterisation, [86400, 3.2e9] (default 5184000.0 = 60 days)
     history_max_estimates: 60   # most converged estimates kept per object (the newest), [1, 100000] (default 60)
     max_prior_age: 2592000.0    # s, an older previous estimate is not used as start or a priori; the IOD is (default 2592000.0 = 30 days)

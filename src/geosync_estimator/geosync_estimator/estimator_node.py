@@ -81,15 +81,19 @@ configured). ``/diagnostics``: ``maneuvers_detected``, ``maneuver_nights_clear``
 
 The burn inside the night (``maneuver_locate``, ``core.burn_location``): a detected night is
 searched for the break between tracklets (consecutive observations more than
-``maneuver_boundary_gap`` apart, leaving at least ``maneuver_min_post_span`` of the night
-after it) that best separates pre- from post-burn observations. Located inside the night,
+``maneuver_boundary_gap`` apart) that best separates pre- from post-burn observations; the
+part after a break is fitted alone when it spans ``maneuver_min_post_span`` or more, a
+shorter tail counts its expected chi-square. Located inside the night,
 the burn lies between the last observation before the earliest plausible break and the
 first after the latest one: those are the event's ``last_pre_burn_stamp`` and
 ``first_post_burn_stamp``, the window is fitted from that first post-burn observation on
 (and the track cut there), and the burn is estimated from the pre-burn estimate updated
 with the night's pre-burn part (so the event's ``pre_burn_epoch`` is the night's estimate
-epoch) to the post-burn fit; counted ``maneuvers_located_in_night``. A night that cannot be
-searched keeps the burn before the night (``maneuver_location_failures``, logged).
+epoch) to the post-burn fit; counted ``maneuvers_located_in_night``. Located at a tail, the
+night has no post-burn fit: the restarted window (the tail) starts from the circular GEO
+IOD, and if it does not converge the pre-burn estimate is forgotten as after any failed
+restart. A night that cannot be searched keeps the burn before the night
+(``maneuver_location_failures``, logged).
 
 Callbacks never raise: an unexpected exception is logged with its class, message and
 place (rate-limited), counted as ``callback_errors`` (``worker_errors`` for the fit worker)
@@ -395,8 +399,9 @@ class EstimatorNode(ManeuverWorker, Node):
                 "between consecutive observations that is a break between tracklets",
                 positive),
             min_post_span=self._declare(
-                "maneuver_min_post_span", LocationConfig.min_post_span, "s, least span of a "
-                "night's observations after a candidate break", (0.0, 1e9)))  # fmt: skip
+                "maneuver_min_post_span", LocationConfig.min_post_span, "s, least span of "
+                "the night's observations after a break that is fitted alone (a shorter "
+                "tail counts its expected chi-square)", (0.0, 1e9)))  # fmt: skip
         self._location = location if locate else None
         self._history_span = self._declare(
             "history_span", 60.0 * 86_400.0, "s, converged estimates (and burns) kept per "

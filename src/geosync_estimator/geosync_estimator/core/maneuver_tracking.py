@@ -172,7 +172,8 @@ def assess_window(window: Window, sites: Sequence[Site], prior: PriorEstimate,
 
 def assess_windows(items: Sequence[tuple[Window, Sequence[Site], PriorEstimate]],
                    config: DetectionConfig, workers: FitWorkers | None = None,
-                   location: LocationConfig | None = None
+                   location: LocationConfig | None = None,
+                   searches: Sequence[tuple[PriorEstimate, int] | None] | None = None
                    ) -> list[NightTest | Exception]:  # fmt: skip
     """Test the new night of each (window, its sites, prior) (``assessable`` said yes).
 
@@ -181,29 +182,39 @@ def assess_windows(items: Sequence[tuple[Window, Sequence[Site], PriorEstimate]]
     ``workers`` the windows are dealt round-robin over its processes (a chunk whose process
     failed: a RuntimeError with the reason for each of its windows; an error of one window
     there: a RuntimeError naming the original). ``location``: the burn of a detected night
-    is located inside it (module docstring). Never raises: each answer is the test or what
-    ``assess_night`` would raise.
+    is located inside it (module docstring). ``searches[i]`` (estimate, j): window i's
+    burn is searched over its observations from index j on (the night before the new one
+    and it) against that estimate (the one before them: ``assess_and_locate``'s
+    ``searches``); its epoch must precede observation j. Never raises: each answer is the
+    test or what ``assess_night`` would raise.
     """
-    problems = []
-    for window, sites, prior in items:
+    problems, wide = [], []
+    for i, (window, sites, prior) in enumerate(items):
         k = _night_start(window)
         problems.append(NightProblem(prior, observations_of(window.observations[k:], sites[k:]),
                                      window.fit_epoch))  # fmt: skip
+        search = searches[i] if searches else None
+        wide.append(None if search is None else NightProblem(
+            search[0], observations_of(window.observations[search[1]:], sites[search[1]:]),
+            window.fit_epoch))  # fmt: skip
     if workers is None or workers.count < 2 or len(problems) < 2:
-        answers = assess_and_locate(problems, config, location)
+        answers = assess_and_locate(problems, config, location, wide)
     else:
         count = min(workers.count, len(problems))
-        chunks = [(problems[part::count], config, location) for part in range(count)]
+        chunks = [(problems[part::count], config, location, wide[part::count])
+                  for part in range(count)]  # fmt: skip
         answered = workers.run(_assess_chunk, chunks, _chunk_failed)
         answers = [None] * len(problems)
         for part, chunk in enumerate(answered):
             answers[part::count] = chunk
     tests: list[NightTest | Exception] = []
-    for (window, _, prior), answer in zip(items, answers, strict=True):
+    for i, ((window, _, prior), answer) in enumerate(zip(items, answers, strict=True)):
         if isinstance(answer, Exception):
             tests.append(answer)
             continue
         k = _night_start(window)
+        if wide[i] is not None and isinstance(answer[1], BurnLocation):
+            prior, k = searches[i]  # type: ignore[index]
         last_pre = window.observations[k - 1].epoch if k else prior.epoch
         test = NightTest(answer[0], prior, last_pre, window.observations[k].epoch,
                          window.observations[-1].epoch)
@@ -258,8 +269,8 @@ def located(test: NightTest, night: Sequence, where: BurnLocation | Exception | 
                    last_pre=last_pre, first_post=night[where.latest].epoch, location=where)
 
 
-def _assess_chunk(args: tuple[list[NightProblem], DetectionConfig, LocationConfig | None]
-                  ) -> list[Located | Exception]:  # fmt: skip
+def _assess_chunk(args: tuple[list[NightProblem], DetectionConfig, LocationConfig | None,
+                              list[NightProblem | None]]) -> list[Located | Exception]:
     """``assess_and_locate`` of one chunk in a worker process.
 
     An error comes back as a RuntimeError with the original's type name and text, so that
@@ -278,7 +289,8 @@ def _assess_chunk(args: tuple[list[NightProblem], DetectionConfig, LocationConfi
     return out
 
 
-def _chunk_failed(args: tuple[list[NightProblem], DetectionConfig, LocationConfig | None],
+def _chunk_failed(args: tuple[list[NightProblem], DetectionConfig, LocationConfig | None,
+                              list[NightProblem | None]],
                   reason: str) -> list[Located | Exception]:
     """Return the answers of a chunk whose worker process failed (``reason``)."""
     return [RuntimeError(f"worker process failed: {reason}")] * len(args[0])

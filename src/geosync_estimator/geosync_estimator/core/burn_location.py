@@ -72,7 +72,13 @@ from .batch import STATUS_OK, FitResult
 from .catalogue_fit import LOCK_STEP_MIN, FitProblem, fit_batch_many_with_starts
 from .fit_consistency import residual_chi2
 from .fit_setup import EstimationError
-from .maneuver_detection import DetectionConfig, NightProblem, night_force, residual_statistic
+from .maneuver_detection import (
+    DetectionConfig,
+    NightProblem,
+    by_common_epoch,
+    night_force,
+    residual_statistic,
+)
 from .optimiser import Evaluation
 from .window_fit import PriorEstimate, bridge_prior
 
@@ -180,21 +186,8 @@ def locate_burns(problems: Sequence[NightProblem], config: DetectionConfig,
     even ``k = 0`` could be fitted).
     """
     location = location or LocationConfig()
-    out: list[BurnLocation | Exception | None] = [None] * len(problems)
-    groups: dict[float, list[int]] = {}
-    for i, problem in enumerate(problems):
-        try:
-            problem.check()
-            _check_order(problem)
-        except ValueError as error:
-            out[i] = error
-            continue
-        groups.setdefault(problem.common_epoch().tt_jd(), []).append(i)
-    for indices in groups.values():
-        for i, answer in zip(indices, _locate_batch([problems[i] for i in indices], config,
-                                                    location, lock_step_min), strict=True):
-            out[i] = answer
-    return out  # type: ignore[return-value]
+    return by_common_epoch(problems, lambda group: _locate_batch(group, config, location,
+                                                                 lock_step_min), _check_order)
 
 
 @dataclass

@@ -53,7 +53,7 @@ Time: epochs are :class:`Epoch`, durations SI seconds; states GCRF (m, m/s).
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -82,6 +82,7 @@ __all__ = [
     "NightProblem",
     "assess_night",
     "assess_nights",
+    "by_common_epoch",
     "element_statistics",
     "night_force",
     "residual_statistic",
@@ -291,20 +292,31 @@ def assess_nights(problems: Sequence[NightProblem], config: DetectionConfig | No
 
     """
     config = config or DetectionConfig()
-    out: list[ManeuverAssessment | Exception | None] = [None] * len(problems)
+    return by_common_epoch(problems, lambda group: _assess_batch(group, config, lock_step_min))
+
+
+def by_common_epoch(problems: Sequence[NightProblem], batch: Callable[[list[NightProblem]], list],
+                    check: Callable[[NightProblem], None] | None = None) -> list:
+    """Answer each problem by ``batch`` of the problems sharing its ``t_c``, in order.
+
+    A problem whose ``NightProblem.check`` (then ``check``, if given) raises ValueError is
+    answered by that error and left out of the batches.
+    """
+    out: list = [None] * len(problems)
     groups: dict[float, list[int]] = {}
     for k, problem in enumerate(problems):
         try:
             problem.check()
+            if check is not None:
+                check(problem)
         except ValueError as error:
             out[k] = error
             continue
         groups.setdefault(problem.common_epoch().tt_jd(), []).append(k)
     for indices in groups.values():
-        answers = _assess_batch([problems[k] for k in indices], config, lock_step_min)
-        for k, answer in zip(indices, answers, strict=True):
+        for k, answer in zip(indices, batch([problems[k] for k in indices]), strict=True):
             out[k] = answer
-    return out  # type: ignore[return-value]
+    return out
 
 
 def night_force(epoch: Epoch, problems: Sequence[NightProblem], window: WindowFitConfig

@@ -77,7 +77,8 @@ object's characterisation (``core.characterisation``) over its history (``histor
 ``history_max_estimates``; durable), and C_r A/m (fitted with ``solve_cr``, else
 configured). ``/diagnostics``: ``maneuvers_detected``, ``maneuver_nights_clear``,
 ``maneuver_assessment_failures``, ``maneuver_not_assessed`` (and per reason),
-``maneuvers_located_in_night``, ``maneuver_location_failures``.
+``maneuvers_located_in_night``, ``maneuvers_located_in_previous_night``,
+``maneuver_location_failures``.
 
 The burn inside the night (``maneuver_locate``, ``core.burn_location``): a detected night is
 searched for the break between tracklets (consecutive observations more than
@@ -94,6 +95,22 @@ night has no post-burn fit: the restarted window (the tail) starts from the circ
 IOD, and if it does not converge the pre-burn estimate is forgotten as after any failed
 restart. A night that cannot be searched keeps the burn before the night
 (``maneuver_location_failures``, logged).
+
+The night before (look-back): a burn late in a night often passes that night's test (the
+window fit absorbs its short post-burn tail, or edits it out) and is detected only at the
+next night; searched there alone it would be put in the gap before that night, missing the
+true burn. So when the window holds the previous night (after any cut; a fixed period may
+be empty: then not) and the object has the estimate before its prior (the converged one
+the prior's fit followed, with no burn between: a detection, a restart, the post-burn
+window, a failed fit or a latched estimate replacing the prior forget it; kept in memory
+only, so after a node restart there is no look-back until the next ordinary fit), usable
+for that night as the prior is for the new one, a detected burn is searched over the
+previous night and the new one against it (``maneuver_tracking.assess_windows``'
+``searches``). Located there, the event's stamps, the cut and the restart are that search's;
+placed before the new night (``earliest`` plausible break in the previous night, or before
+it) it is counted ``maneuvers_located_in_previous_night`` (also in
+``maneuvers_located_in_night`` when inside the searched nights) and the log line says "in
+the previous night".
 
 Callbacks never raise: an unexpected exception is logged with its class, message and
 place (rate-limited), counted as ``callback_errors`` (``worker_errors`` for the fit worker)
@@ -669,6 +686,7 @@ class EstimatorNode(ManeuverWorker, Node):
             if history is not None and history.cut is not None and prior.epoch < history.cut:
                 return  # a pre-burn estimate: never a prior after the burn
             self._previous[msg.object_id] = prior
+            self._before.pop(msg.object_id, None)  # what lies between them is not known
         if self._state is not None:
             self._state.save_prior(msg.object_id, prior)
 
@@ -781,7 +799,7 @@ class EstimatorNode(ManeuverWorker, Node):
                 outcomes = [self._report_error("worker", "fit_windows", error)] * len(part)
             for (fit, _), outcome, test, ok in zip(part, outcomes, tests, passed, strict=True):
                 burn = test if test is not None and test.detected else None
-                done = self._publish_fit(fit, outcome, burn)
+                done = self._publish_fit(fit, outcome, burn, ok is not None)
                 done.update(self._after_fit(fit, outcome, burn, ok, config))
                 if self._state is not None:
                     self._state.finish_fit(fit, **done)
@@ -793,11 +811,13 @@ class EstimatorNode(ManeuverWorker, Node):
             self._last_fit_seconds = seconds / len(batch)
 
     def _publish_fit(self, fit: PendingFit, outcome: WindowFitOutcome | str,
-                     restart: NightTest | None = None) -> dict:
+                     restart: NightTest | None = None, post_burn: bool = False) -> dict:
         """Publish the estimate of one fitted window, whatever happens (worker thread).
 
         ``outcome`` is the window's ``fit_windows`` outcome, or the text of an error that
-        stopped its batch; ``restart`` the detection the window was restarted after. An
+        stopped its batch; ``restart`` the detection the window was restarted after;
+        ``post_burn``: the window passed the post-burn test (so neither is followed by the
+        look-back estimate ``_before``: a burn lies before them). An
         exception while turning it into a message is reported (``worker_errors``) and
         published as STATUS_INTERNAL_ERROR with its class and message. Only publishing
         itself can still raise: ``_forget`` reports that from the future, which is always
@@ -831,11 +851,14 @@ class EstimatorNode(ManeuverWorker, Node):
             self._last_message = estimate.message
             if result is not None:
                 self._last_rms = result.rms_rad
-            if estimate.converged:
+            fitted = (PriorEstimate(result.epoch, result.cartesian,
+                                    result.covariance_cartesian, result.method)
+                      if estimate.converged else None)  # fmt: skip
+            self._keep_before(window.object_id, self._previous.get(window.object_id), fitted,
+                              restart is None and not post_burn)  # fmt: skip
+            if fitted is not None:
                 self._fits_converged += 1
-                self._previous[window.object_id] = PriorEstimate(
-                    result.epoch, result.cartesian, result.covariance_cartesian,
-                    result.method)  # fmt: skip
+                self._previous[window.object_id] = fitted
             elif restart is not None:  # never start a later window from the pre-burn prior
                 self._previous.pop(window.object_id, None)
             done["prior"] = self._previous.get(window.object_id)
@@ -929,6 +952,7 @@ class EstimatorNode(ManeuverWorker, Node):
                 "maneuver_assessment_failures": self._maneuvers["failed"],
                 "maneuver_not_assessed": sum(self._maneuvers[r] for r in NOT_ASSESSED),
                 "maneuvers_located_in_night": self._maneuvers["located"],
+                "maneuvers_located_in_previous_night": self._maneuvers["located_previous"],
                 "maneuver_location_failures": self._maneuvers["location_failed"],
                 **{f"maneuver_not_assessed.{r}": self._maneuvers[r] for r in NOT_ASSESSED},
             }

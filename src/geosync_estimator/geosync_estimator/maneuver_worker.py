@@ -10,7 +10,11 @@ the located boundary (``first_post``, ``last_pre``), the pre-burn estimate updat
 night's pre-burn part (``prior``) and the post-burn part's fit (``assessment.post_fit``),
 which the cut, the restart, the burn's estimate and the event take as they are; the located
 and the failed searches are counted (``located``, ``location_failed``) and the detection's
-log line says where the burn was put, or why the search failed. The burn's direction
+log line says where the burn was put, or why the search failed. When the window holds the
+previous night and the object has the estimate before its prior (``_before``, no burn
+between them; :func:`look_back`), the search covers the previous night too, against that
+estimate (``assess_windows``' ``searches``; counted ``located_previous`` when the burn is
+placed before the new night). The burn's direction
 hypothesis is ``maneuver_burn_direction`` (:data:`BURN_DIRECTIONS`). A restarted track's
 next window, while it holds every post-burn observation (``holds_post_burn_segment``), is
 tested by one orbit through its nights instead (``core.post_burn.post_burn_tests``):
@@ -53,11 +57,12 @@ from .core.maneuver_tracking import (
 )
 from .core.post_burn import PostBurnTest, post_burn_tests
 from .core.state_store import PendingFit
+from .core.tracking_records import Window
 from .core.window_batch import WindowJob
 from .core.window_fit import PriorEstimate, WindowFitConfig, WindowFitOutcome
 from .maneuver_messages import maneuver_event
 
-__all__ = ["BURN_DIRECTIONS", "ERROR_LOG_PERIOD_S", "ManeuverWorker", "location_note"]
+__all__ = ["BURN_DIRECTIONS", "ERROR_LOG_PERIOD_S", "ManeuverWorker", "location_note", "look_back"]
 
 ERROR_LOG_PERIOD_S = 5.0  # s, least interval between two logs of one recurring error
 #: ``maneuver_burn_direction`` -> ``estimate_burn(radial_free=...)``: any direction, no
@@ -66,13 +71,16 @@ ERROR_LOG_PERIOD_S = 5.0  # s, least interval between two logs of one recurring 
 BURN_DIRECTIONS: dict[str, bool | None] = {"free": True, "no_radial": False, "auto": None}
 
 
-def location_note(test: NightTest) -> str:
+def location_note(test: NightTest, new_night: int = 0) -> str:
     """Where the burn of the detection ``test`` was located in its night, for the log.
 
-    "" when the night was not searched (``maneuver_locate`` off, or a post-burn test's
-    detection); else the plausible boundaries (indices of the night's observations, time
-    order: the burn lies before the ``latest``-th and after the one before the
-    ``earliest``-th) and the best one's statistic, or why the search failed.
+    ``new_night``: the index of the new night's first observation in the observations
+    searched (> 0: the previous night was searched too, ``look_back``). "" when nothing was
+    searched (``maneuver_locate`` off, or a post-burn test's detection); else the plausible
+    boundaries (indices of the searched observations, time order: the burn lies before the
+    ``latest``-th and after the one before the ``earliest``-th), whether the burn was
+    placed in the previous night (``earliest < new_night``), and the best one's statistic,
+    or why the search failed.
     """
     if test.location_error:
         return (f"; not located inside the night ({test.location_error}): the burn is taken "
@@ -80,13 +88,40 @@ def location_note(test: NightTest) -> str:
     where = test.location
     if where is None:
         return ""
+    nights = "the previous night and the new one" if new_night else "the night"
     if where.latest == 0:
-        return "; located before the night (no break inside it is plausible)"
+        return f"; located before {nights} (no break inside is plausible)"
+    placed = ("in the previous night" if where.earliest < new_night else
+              "inside the new night" if new_night else "inside the night")  # fmt: skip
     s = float(where.statistic.min())
-    return (f"; located inside the night: first post-burn observation #{where.latest} of "
-            f"the night (0-based; plausible breaks before #{where.earliest} to "
-            f"#{where.latest}, best #{where.best}, of {len(where.boundaries)} candidates, "
-            f"{len(where.failed)} more not fitted; S {s:.1f}, {where.dof} dof)")
+    return (f"; located {placed}: first post-burn observation #{where.latest} of {nights} "
+            f"(0-based, the new night from #{new_night}; plausible breaks before "
+            f"#{where.earliest} to #{where.latest}, best #{where.best}, of "
+            f"{len(where.boundaries)} candidates, {len(where.failed)} more not fitted; S "
+            f"{s:.1f}, {where.dof} dof)")
+
+
+def look_back(window: Window, before: PriorEstimate | None, max_prior_age: float
+              ) -> tuple[PriorEstimate, int] | None:  # fmt: skip
+    """Return the search of ``window``'s burn over its previous night too, if it has one.
+
+    ``before``: the object's estimate before the prior (``ManeuverWorker._before``). Returns
+    ``(before, j)``, ``j`` the index of the previous night's first observation in
+    ``window.observations`` (``assess_windows``' ``searches``), when the window (restricted
+    at its object's cut) holds a previous night with observations (a fixed period may be
+    empty) and ``before`` is usable for it as the prior is for the new night
+    (``assessable``: with a covariance, older than that night's first observation, by at
+    most ``max_prior_age`` s); else None.
+    """
+    sizes = window.night_sizes
+    if before is None or len(sizes) < 2 or not sizes[-2]:
+        return None
+    end = len(window.observations) - sizes[-1]
+    previous = replace(window, observations=window.observations[:end],
+                       night_sizes=sizes[:-1])  # fmt: skip
+    if assessable(previous, before, max_prior_age):
+        return None
+    return before, end - sizes[-2]
 
 
 class ManeuverWorker:
@@ -113,9 +148,31 @@ class ManeuverWorker:
         self._histories: dict[str, ObjectHistory] = {}
         self._new_cuts: list[tuple[str, Epoch]] = []  # for the executor: TrackingStore.cut
         self._maneuvers = {"detected": 0, "clear": 0, "failed": 0, "located": 0,
-                           "location_failed": 0, **dict.fromkeys(NOT_ASSESSED, 0)}
+                           "located_previous": 0, "location_failed": 0,
+                           **dict.fromkeys(NOT_ASSESSED, 0)}  # fmt: skip
+        #: per object: the converged estimate before ``_previous``, no burn between them, the
+        #: previous night's search (``look_back``); in memory only: none after a restart
+        self._before: dict[str, PriorEstimate] = {}
+        #: per object: its new night's first index in the observations its latest detection
+        #: searched, when the previous night was searched too (for the event's log line)
+        self._looked_back: dict[str, int] = {}
         #: per object: the detection whose burn awaits its revision 1 (module docstring)
         self._open_burns: dict[str, NightTest] = {}
+
+    def _keep_before(self, object_id: str, previous: PriorEstimate | None,
+                     fitted: PriorEstimate | None, ordinary: bool) -> None:
+        """Update ``_before`` after a fit of ``object_id`` (worker; under the lock).
+
+        ``previous``: the object's estimate before the fit; ``fitted``: the fit's estimate
+        (None: it did not converge); ``ordinary``: not a restart after a detection nor the
+        window that passed the post-burn test (a burn lies before it). An ordinary fit
+        after an older estimate makes that one the look-back estimate; a second state space
+        of the same window (same epoch) leaves it; anything else forgets it.
+        """
+        if fitted is None or previous is None or not ordinary:
+            self._before.pop(object_id, None)
+        elif previous.epoch < fitted.epoch:
+            self._before[object_id] = previous
 
     def _history(self, object_id: str) -> ObjectHistory:
         """Return the history of ``object_id`` (new and empty at first); under the lock."""
@@ -178,11 +235,12 @@ class ManeuverWorker:
         passed: list[PostBurnTest | None] = [None] * len(part)
         if not self._detection:
             return tests, passed
-        items, where, after, after_at = [], [], [], []
+        items, searches, where, after, after_at = [], [], [], [], []
         for k, (fit, sites) in enumerate(part):
             w = fit.window
             with self._lock:
                 prior = self._previous.get(w.object_id)
+                before = self._before.get(w.object_id)
                 opened = self._open_burns.get(w.object_id)
             if (opened is not None and prior is not None
                     and holds_post_burn_segment(w, opened.first_post)):
@@ -197,10 +255,15 @@ class ManeuverWorker:
                     self._maneuvers[reason] += 1
             else:
                 items.append((w, sites, prior))
+                searches.append(look_back(w, before, self._max_prior_age))
                 where.append(k)
         answers = (assess_windows(items, DetectionConfig(self._false_alarm, config),
-                                  self._fit_workers, self._location)
+                                  self._fit_workers, self._location, searches)
                    if items else [])  # fmt: skip
+        # per tested window: its new night's index in the observations its burn is searched
+        # over (the previous night's size; 0: the new night alone)
+        new_night = {k: 0 if look is None else part[k][0].window.night_sizes[-2]
+                     for k, look in zip(where, searches, strict=True)}  # fmt: skip
         verdicts = (post_burn_tests(after, self._false_alarm, config, self._fit_workers or 0)
                     if after else [])  # fmt: skip
         for k, answer in [*zip(where, answers, strict=True),
@@ -224,8 +287,12 @@ class ManeuverWorker:
             with self._lock:
                 self._maneuvers["detected" if answer.detected else "clear"] += 1
                 if answer.detected:
-                    where = answer.location
+                    where, offset = answer.location, new_night.get(k, 0)
                     self._maneuvers["located"] += where is not None and where.earliest > 0
+                    self._maneuvers["located_previous"] += (where is not None
+                                                            and where.earliest < offset)
+                    if where is not None and offset:
+                        self._looked_back[window.object_id] = offset
                     self._maneuvers["location_failed"] += bool(answer.location_error)
                     self._history(window.object_id).add_burn(answer.detected_at,
                                                              answer.first_post)  # fmt: skip
@@ -280,6 +347,8 @@ class ManeuverWorker:
         else:
             note = "; burn not estimated: the post-burn fit did not converge"
         event = maneuver_event(oid, test, burn, fit.window.fit_epoch, revision)
+        with self._lock:
+            new_night = 0 if revision else self._looked_back.pop(oid, 0)
         if self._closing:
             return
         self._events.publish(event)
@@ -289,5 +358,6 @@ class ManeuverWorker:
             f"{revision}) in window {fit.window.sequence} (residual chi2 "
             f"{a.residual_chi2:.1f} / gate {a.residual_gate:.1f}, elements "
             f"{a.element_group or 'n/a'}); burn between {test.last_pre.utc_iso()} and "
-            f"{test.first_post.utc_iso()}{location_note(test) if not revision else ''}, dv_ric "
+            f"{test.first_post.utc_iso()}"
+            f"{location_note(test, new_night) if not revision else ''}, dv_ric "
             f"{np.round(event.dv_ric, 4).tolist()} m/s{note}")  # fmt: skip

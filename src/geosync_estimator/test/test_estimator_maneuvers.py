@@ -17,8 +17,9 @@ probability <= 3e-4 (union bound), given the chi-square calibration that
 bench/bench_maneuvers.py measures; the seeds are fixed, so a pass is reproducible.
 
 The same harness runs a burn inside an observed night (located at its tracklet break,
-``maneuver_locate``) across a node restart; and the maneuver parameters' bad values and the
-retired ``maneuver_radial_free`` refuse start-up.
+``maneuver_locate``) across a node restart, and one late in a night, detected a night later
+and placed in that night by the search over the previous night (the look-back); and the
+maneuver parameters' bad values and the retired ``maneuver_radial_free`` refuse start-up.
 """
 
 from __future__ import annotations
@@ -505,6 +506,63 @@ def test_a_burn_inside_a_night_is_located_there_and_survives_a_restart(ros_conte
     assert later["restored"] != "0" and later["maneuvers_detected"] == "0", later
     assert post.converged and abs(stamp(post.window_start) - first_post) < 1e-6
     assert post.initial_guess == START_PREVIOUS and not post.apriori_weighted
+
+
+#: A 3 m/s cross-track burn 37 min before the last observation of the AMOS night of
+#: 2005-07-04 (night 2, to 14:37 UTC): two tracklets (14:04, 14:34) after it.
+LATE_IN_NIGHT = "2005-07-04T14:00:00Z"
+
+
+@pytest.mark.slow
+def test_a_burn_late_in_a_night_detected_a_night_later_is_placed_in_that_night(ros_context):
+    """BURNER burns at 14:00 UTC in night 2 (``LATE_IN_NIGHT``; ``test_burn_location``'s
+    tracklets). Its window (1, 2) passes the test of night 2 against window (0, 1)'s
+    estimate (the post-burn tail of two tracklets is too little: measured residual chi2 174
+    against the gate 213, elements 16.7 against 21.2, in the core with this schedule); the
+    window (2, 3) detects it at night 3. Night 3 searched alone would put the burn in the
+    gap before night 3, after the true one; the node searches nights 2 and 3 against the
+    estimate before the prior (window (0, 1)'s: no burn between) and places it at the
+    break 13:37 / 14:04 in night 2: one event (nothing after the detection can make a second
+    one: no window follows), counted in the previous night, and the restart fits night 2's
+    tail and night 3."""
+    late = Epoch.from_utc_iso(LATE_IN_NIGHT)
+    sim = simulate(scenario_from_dict(scenario(
+        4, LATE_IN_NIGHT, CADENCE_S, DV_NORTH, track_s=TRACK_S, track_gap_s=TRACK_GAP_S)))
+    burner = [o for o in sim.observations if o.object_id == "BURNER"]
+    night = _epochs(o for o in burner if night_of(o) == 2)
+    after = next(k for k, e in enumerate(night) if e - late > 0.0)
+    first_post, last_pre = night[after], night[after - 1]
+    assert 0 < after < len(night) and first_post - last_pre > LocationConfig().boundary_gap
+    node, peer = _node_and_peer(ros_context, sim, PARAMETERS)
+    try:
+        values = _fit_all(node, peer, sim)
+        peer.spin_until(lambda: len(peer.events) >= 1, 10.0)
+        peer.executor.spin_once(timeout_sec=1.0)  # a second event would have come with it
+    finally:
+        node.destroy_node()
+        peer.node.destroy_node()
+    # night 2 passed (BURNER's and CLEAN's), as did CLEAN's night 3: detected at night 3
+    assert values["maneuvers_detected"] == "1" and values["maneuver_nights_clear"] == "3", values
+    assert values["maneuvers_located_in_previous_night"] == "1", values
+    assert values["maneuvers_located_in_night"] == "1", values
+    assert values["maneuver_location_failures"] == "0", values
+    assert values["fits_converged"] == "6", [e.message for e in peer.estimates]
+    (event,) = peer.events
+    assert event.object_id == "BURNER" and event.revision == 0
+    pre, post = stamp(event.last_pre_burn_stamp), stamp(event.first_post_burn_stamp)
+    assert pre - late < 0.0 < post - late  # the burn between them, inside night 2
+    # At its break exactly (1e-6 s: stamp round-off): one tracklet later leaves the 14:04
+    # tracklet (4-7 min after the burn: 3 m/s x 240-420 s = 0.7-1.3 km, 4-7 arcsec, 2-3.5
+    # sigma per angle, 8 angles) on the pre-burn side, one earlier puts the 13:34 one in the
+    # post-burn fit (~3 m/s x 1,560 s = 4.7 km, ~25 arcsec, off it): S grows by tens, far
+    # beyond the plausible interval's chi2.ppf(0.99, 1) = 6.6.
+    assert abs(pre - last_pre) < 1e-6 and abs(post - first_post) < 1e-6
+    restart = max((e for e in peer.estimates if e.object_id == "BURNER"),
+                  key=lambda e: stamp(e.header.stamp) - late)  # window (2, 3)
+    assert restart.converged and restart.initial_guess.startswith(START_POST_BURN)
+    assert abs(stamp(restart.window_start) - first_post) < 1e-6  # night 2 from the break on
+    assert (restart.observations_used + restart.observations_rejected
+            == len(night) - after + sum(night_of(o) == 3 for o in burner))  # fmt: skip
 
 
 @pytest.mark.parametrize(

@@ -517,8 +517,9 @@ LATE_IN_NIGHT = "2005-07-04T14:00:00Z"
 def test_a_burn_late_in_a_night_detected_a_night_later_is_placed_in_that_night(ros_context):
     """BURNER burns at 14:00 UTC in night 2 (``LATE_IN_NIGHT``; ``test_burn_location``'s
     tracklets). Its window (1, 2) passes the test of night 2 against window (0, 1)'s
-    estimate (the post-burn tail of two tracklets is too little: measured residual chi2 174
-    against the gate 213, elements 16.7 against 21.2, in the core with this schedule); the
+    estimate (the post-burn tail of two tracklets is too little: residual chi2 174 against
+    the gate 213, elements 16.7 against 21.2, measured by the core on test_burn_location's
+    one-object scenario, same schedule and seed; checked here by the counters); the
     window (2, 3) detects it at night 3. Night 3 searched alone would put the burn in the
     gap before night 3, after the true one; the node searches nights 2 and 3 against the
     estimate before the prior (window (0, 1)'s: no burn between) and places it at the

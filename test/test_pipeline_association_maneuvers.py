@@ -61,4 +61,9 @@ def test_a_burn_gives_one_maneuver_row_bracketing_the_truth(tmp_path, ros_domain
     assert since_burn("burn_epoch_min_utc") <= 0.0 <= since_burn("burn_epoch_max_utc"), row
     for axis, true_dv in zip("ric", DV_RIC, strict=True):
         error = float(row[f"dv_{axis}_mps"]) - true_dv
-        assert abs(error) < DV_SIGMAS * float(row[f"sigma_dv_{axis}_mps"]), row
+        sigma = float(row[f"sigma_dv_{axis}_mps"])
+        if sigma == 0.0:  # a component the chosen stationkeeping hypothesis fixes at 0
+            # (maneuver_burn_direction "auto": in-track alone here): right only if it is 0
+            assert float(row[f"dv_{axis}_mps"]) == 0.0 == true_dv, row
+        else:
+            assert abs(error) < DV_SIGMAS * sigma, row

@@ -899,10 +899,13 @@ class EstimatorNode(ManeuverWorker, Node):
         if restart is not None:
             msg.initial_guess = restart_label(outcome.initial_guess)
             # from the estimate tested (still the object's latest: this fit's comes after),
-            # not restart.prior, which a burn located inside the night updated to t_c
+            # not restart.prior, which a burn located inside the night updated to t_c, to the
+            # window's first observation after it (OrbitEstimate.msg): a burn located in the
+            # previous night (the look-back) puts first_post before that estimate
             with self._lock:
                 tested = self._previous.get(window.object_id, restart.prior)
-            msg.gap_since_previous = float(restart.first_post - tested.epoch)
+            after = [o.epoch for o in window.observations if o.epoch - tested.epoch > 0.0]
+            msg.gap_since_previous = float(after[0] - tested.epoch) if after else np.nan
         return msg
 
     # --- messages ------------------------------------------------------------------------

@@ -153,7 +153,7 @@ class BurnLocation:
         fit = self.pre_fit
         if fit is None:
             return prior
-        return PriorEstimate(fit.epoch, fit.cartesian, fit.covariance_cartesian, fit.method)
+        return PriorEstimate.of_fit(fit, prior)
 
 
 def candidate_boundaries(epochs: Sequence[Epoch], config: LocationConfig
@@ -207,7 +207,7 @@ def _locate_batch(problems: list[NightProblem],
                   lock_step_min: int) -> list[BurnLocation | Exception]:
     """:func:`locate_burns` of nights sharing ``t_c`` (checked)."""
     epoch = problems[0].common_epoch()
-    window = replace(config.window, apriori_scale=1.0)
+    window = replace(config.window.for_prior(problems[0].prior), apriori_scale=1.0)
     force = night_force(epoch, problems, window)
     settings = replace(window.settings, k_sigma=None)
     out: list[BurnLocation | Exception | None] = [None] * len(problems)

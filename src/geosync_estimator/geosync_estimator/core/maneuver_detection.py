@@ -279,7 +279,8 @@ def assess_nights(problems: Sequence[NightProblem], config: DetectionConfig | No
     """Test many object-nights; the nights sharing ``t_c`` as one lock-step batch.
 
     Per batch: one force model (``epoch0 = t_c``, its cache covering the longest night and
-    the longest gap), each prior bridged with it, and the nights' own fits in lock-step
+    the longest gap; the priors' C_r, ``by_common_epoch``), each prior bridged with it, and
+    the nights' own fits in lock-step
     (``catalogue_fit.fit_batch_many_with_starts``), whose first evaluations (at the bridged
     priors) give the residual statistics. Each answer equals :func:`assess_night` of the
     same night to round-off (``fit_batch_many``'s bound).
@@ -299,11 +300,14 @@ def by_common_epoch(problems: Sequence[NightProblem], batch: Callable[[list[Nigh
                     check: Callable[[NightProblem], None] | None = None) -> list:
     """Answer each problem by ``batch`` of the problems sharing its ``t_c``, in order.
 
+    The problems of one batch also share their prior's C_r (``PriorEstimate.cr``): a batch
+    has one force model, that of ``WindowFitConfig.for_prior``.
+
     A problem whose ``NightProblem.check`` (then ``check``, if given) raises ValueError is
     answered by that error and left out of the batches.
     """
     out: list = [None] * len(problems)
-    groups: dict[float, list[int]] = {}
+    groups: dict[tuple[float, ...], list[int]] = {}
     for k, problem in enumerate(problems):
         try:
             problem.check()
@@ -312,7 +316,8 @@ def by_common_epoch(problems: Sequence[NightProblem], batch: Callable[[list[Nigh
         except ValueError as error:
             out[k] = error
             continue
-        groups.setdefault(problem.common_epoch().tt_jd(), []).append(k)
+        key = (*problem.common_epoch().tt_jd(), problem.prior.cr or 0.0)
+        groups.setdefault(key, []).append(k)
     for indices in groups.values():
         for k, answer in zip(indices, batch([problems[k] for k in indices]), strict=True):
             out[k] = answer
@@ -337,7 +342,7 @@ def _assess_batch(problems: list[NightProblem], config: DetectionConfig,
                   lock_step_min: int) -> list[ManeuverAssessment | Exception]:
     """:func:`assess_nights` of nights sharing ``t_c`` (checked)."""
     epoch = problems[0].common_epoch()
-    window = replace(config.window, apriori_scale=1.0)
+    window = replace(config.window.for_prior(problems[0].prior), apriori_scale=1.0)
     force = night_force(epoch, problems, window)
     out: list[ManeuverAssessment | Exception | None] = [None] * len(problems)
     bridged: dict[int, tuple[NDArray[np.float64], NDArray[np.float64]]] = {}

@@ -275,7 +275,8 @@ def estimate_burn(
     last_pre, first_post : Epoch
         The last pre-burn and the first post-burn observation: the gap searched.
     config : WindowFitConfig, optional
-        Force model (``forces``, ``mass``, ``area``, ``cr``) and ``gap_step`` (s, RK5).
+        Force model (``forces``, ``mass``, ``area``, ``cr``: ``pre``'s own when it has one,
+        ``WindowFitConfig.for_prior``) and ``gap_step`` (s, RK5).
     points : int
         Grid points over the gap (>= 3) before the refinement.
     radial_free : bool or None
@@ -293,7 +294,7 @@ def estimate_burn(
         An estimate is not a bound prograde orbit.
 
     """
-    config = config or WindowFitConfig()
+    config = (config or WindowFitConfig()).for_prior(pre)
     gap = first_post - last_pre
     if not gap > 0.0:
         raise ValueError(f"the gap must be positive: {gap!r} s")

@@ -323,8 +323,7 @@ def post_burn_detection(window: Window, test: PostBurnTest, false_alarm_probabil
         True, joint.epoch, test.statistic, test.dof, test.gate, np.full(3, np.nan), np.nan,
         "", false_alarm_probability, joint.cartesian, joint.covariance_hybrid, test.night,
         POST_BURN_MESSAGE)  # fmt: skip
-    return NightTest(assessment, PriorEstimate(seg.epoch, seg.cartesian,
-                                               seg.covariance_cartesian, seg.method),
+    return NightTest(assessment, PriorEstimate.of_fit(seg),
                      window.observations[k - 1].epoch, window.observations[k].epoch,
                      window.observations[-1].epoch)  # fmt: skip
 
@@ -358,7 +357,7 @@ def restart_job(window: Window, sites: Sequence[Site], test: NightTest) -> Windo
     state without covariance (so never an a priori), else none (the circular GEO IOD).
     """
     post = test.assessment.post_fit
-    start = (PriorEstimate(post.epoch, post.cartesian, None, post.method)
+    start = (PriorEstimate.of_fit(post, test.prior, covariance=False)
              if post is not None and post.status == STATUS_OK else None)  # fmt: skip
     return WindowJob(window.observations, tuple(sites), start, window.epoch)
 

@@ -35,7 +35,7 @@ Time: epochs are :class:`Epoch`; states GCRF (m, m/s).
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.typing import NDArray
@@ -101,7 +101,7 @@ def _jobs(segment: Sequence[TrackedObservation], segment_sites: Sequence[Site],
           night: Sequence[TrackedObservation], night_sites: Sequence[Site],
           start: PriorEstimate, epoch: Epoch | None) -> list[WindowJob]:
     """Return the three fits of one test: segment, night, joint (no a priori)."""
-    seed = PriorEstimate(start.epoch, start.cartesian, None, start.method)
+    seed = replace(start, covariance=None)
     return [WindowJob(tuple(segment), tuple(segment_sites), seed),
             WindowJob(tuple(night), tuple(night_sites), seed),
             WindowJob((*segment, *night), (*segment_sites, *night_sites), seed, epoch)]

@@ -9,7 +9,8 @@ The model is rosbag2's own sqlite3 storage: WAL journal, one transaction per bat
 - ``sites``: the known sensor sites;
 - ``pending``: windows emitted but not yet fitted (one row per window and state space),
   with their observations (they may already be pruned from ``observations``);
-- ``priors``: the latest converged estimate per object (:class:`~.window_fit.PriorEstimate`);
+- ``priors``: the latest converged estimate per object (:class:`~.window_fit.PriorEstimate`,
+  with the C_r it was fitted with and its sigma: ``cr`` NULL = the configured one);
 - ``cuts``: per object, the first post-burn observation of its latest detected maneuver
   (the track is cut there, :meth:`~.tracking.TrackingStore.cut`; no earlier observation
   enters a window again); ``burns``: the detection epochs of its maneuvers; ``history``: its
@@ -34,7 +35,10 @@ estimate epoch (fixed windows: the closing boundary; NULL: its last observation,
 versions 1 and 2 meant); older files gain the two columns when opened. Version 4 adds
 ``tracks.restarted`` (0 in older files: no track was cut) and the tables ``cuts``, ``burns``
 and ``history`` (empty in older files: no maneuver detected, no history yet). Version 5
-adds ``open_burns`` (empty in older files: no burn awaits its revision 1).
+adds ``open_burns`` (empty in older files: no burn awaits its revision 1). Version 6 adds
+``priors.cr`` and ``priors.cr_sigma`` (NULL and 0 in older files: fitted with the configured
+C_r, what they meant), and the same pair in an open burn's pre-burn estimate (absent from
+older rows: read as None and 0).
 
 Epochs are stored exactly as their TT two-part Julian date (two REAL columns); times within
 the tracking store as its float seconds since the reference, so a restored store compares
@@ -65,7 +69,7 @@ from .tracking import Changes, TrackedObservation, TrackMarks, Window
 from .window_fit import PriorEstimate
 
 #: Version of the layout below (``PRAGMA user_version``); a file with a higher one is refused.
-SCHEMA_VERSION = 5
+SCHEMA_VERSION = 6
 FILE_NAME = "estimator_state.db3"
 #: s, longest a commit waits for a writer outside this store (e.g. an inspection tool holding
 #: the file) before it fails; the node then retries the batch at its next flush.
@@ -93,7 +97,7 @@ CREATE TABLE IF NOT EXISTS pending (
     PRIMARY KEY (object_id, sequence, space));
 CREATE TABLE IF NOT EXISTS priors (
     object_id TEXT PRIMARY KEY, tt1 REAL NOT NULL, tt2 REAL NOT NULL, cartesian TEXT NOT NULL,
-    covariance TEXT, method TEXT NOT NULL);
+    covariance TEXT, method TEXT NOT NULL, cr REAL, cr_sigma REAL NOT NULL DEFAULT 0);
 CREATE TABLE IF NOT EXISTS cuts (object_id TEXT PRIMARY KEY, tt1 REAL NOT NULL, tt2 REAL NOT NULL);
 CREATE TABLE IF NOT EXISTS burns (
     object_id TEXT NOT NULL, tt1 REAL NOT NULL, tt2 REAL NOT NULL,
@@ -122,6 +126,12 @@ ALTER TABLE pending ADD COLUMN tt2 REAL;
 _MIGRATE_3_TO_4 = """
 ALTER TABLE tracks ADD COLUMN restarted INTEGER NOT NULL DEFAULT 0;
 """
+#: Version 5 -> 6: the C_r a prior was fitted with (NULL: the configured one) and its sigma.
+_MIGRATE_5_TO_6 = """
+ALTER TABLE priors ADD COLUMN cr REAL;
+ALTER TABLE priors ADD COLUMN cr_sigma REAL NOT NULL DEFAULT 0;
+"""
+_PRIOR_COLUMNS = "object_id, tt1, tt2, cartesian, covariance, method, cr, cr_sigma"
 _OBSERVATION_COLUMNS = ("object_id, t, site_id, tt1, tt2, azimuth, elevation, sigma_azimuth, "
                         "sigma_elevation, angle_type, reduction, frame, right_ascension, "
                         "declination, sigma_right_ascension, sigma_declination")  # fmt: skip
@@ -169,12 +179,17 @@ def _from_epoch_json(value: list[float]) -> Epoch:
 
 
 def _detection_json(test: NightTest) -> str:
-    """``test`` as JSON (exact: epochs as TT two-part JD, floats as JSON numbers)."""
+    """``test`` as JSON (exact: epochs as TT two-part JD, floats as JSON numbers).
+
+    ``"prior"``: ``[epoch, state, covariance, method, cr, cr_sigma]`` (version 6; the last
+    two absent in older rows).
+    """
     a, p = test.assessment, test.prior
     return json.dumps({
         "prior": [_epoch_json(p.epoch), np.asarray(p.cartesian, float).tolist(),
                   None if p.covariance is None
-                  else np.asarray(p.covariance, float).ravel().tolist(), p.method],
+                  else np.asarray(p.covariance, float).ravel().tolist(), p.method, p.cr,
+                  p.cr_sigma],
         "gap": [_epoch_json(e) for e in (test.last_pre, test.first_post, test.detected_at)],
         "assessment": [a.detected, _epoch_json(a.epoch), a.residual_chi2, a.residual_dof,
                        a.residual_gate, np.asarray(a.element_chi2, float).tolist(),
@@ -186,15 +201,22 @@ def _detection_json(test: NightTest) -> str:
 def _detection(text: str) -> NightTest:
     """Return the NightTest of :func:`_detection_json` (``post_fit``, its night's fit: None)."""
     d = json.loads(text)
-    epoch, state, cov, method = d["prior"]
-    prior = PriorEstimate(_from_epoch_json(epoch), np.array(state),
-                          None if cov is None else np.reshape(cov, (6, 6)), method)
+    epoch, state, cov, method, *srp = d["prior"]
+    prior = _prior(_from_epoch_json(epoch), state, cov, method, *srp)
     detected, t_c, chi2_r, dof, gate_r, element, gate_e, group, p, x, pc, message = (
         d["assessment"])
     assessment = ManeuverAssessment(detected, _from_epoch_json(t_c), chi2_r, dof, gate_r,
                                     np.array(element, float), gate_e, group, p, np.array(x),
                                     np.reshape(pc, (6, 6)), None, message)  # fmt: skip
     return NightTest(assessment, prior, *(_from_epoch_json(e) for e in d["gap"]))
+
+
+def _prior(epoch: Epoch, state: list[float], covariance: list[float] | None, method: str,
+           cr: float | None = None, cr_sigma: float = 0.0) -> PriorEstimate:
+    """Return a stored prior (row-major covariance; ``cr`` absent: the configured one)."""
+    return PriorEstimate(epoch, np.array(state),
+                         None if covariance is None else np.reshape(covariance, (6, 6)),
+                         method, cr, cr_sigma)  # fmt: skip
 
 
 def _finite_or_none(value: float) -> float | None:
@@ -284,7 +306,8 @@ class StateStore:
             self._db.execute("PRAGMA synchronous=NORMAL")
             migration = ((_MIGRATE_1_TO_2 if version == 1 else "")
                          + (_MIGRATE_2_TO_3 if version in (1, 2) else "")
-                         + (_MIGRATE_3_TO_4 if version in (1, 2, 3) else ""))  # fmt: skip
+                         + (_MIGRATE_3_TO_4 if version in (1, 2, 3) else "")
+                         + (_MIGRATE_5_TO_6 if 1 <= version <= 5 else ""))  # fmt: skip
             self._db.executescript(f"BEGIN IMMEDIATE; {migration} {_SCHEMA} "
                                    f"PRAGMA user_version = {SCHEMA_VERSION}; COMMIT;")
             self._keep_settings(dict(settings or {}))
@@ -428,10 +451,11 @@ class StateStore:
     def _write_prior(self, object_id: str, prior: PriorEstimate) -> None:
         covariance = (None if prior.covariance is None
                       else json.dumps(np.asarray(prior.covariance, float).ravel().tolist()))
-        self._db.execute("INSERT OR REPLACE INTO priors VALUES (?, ?, ?, ?, ?, ?)",
+        self._db.execute(f"INSERT OR REPLACE INTO priors ({_PRIOR_COLUMNS}) VALUES "
+                         f"(?, ?, ?, ?, ?, ?, ?, ?)",
                          (object_id, *prior.epoch.tt_jd(),
                           json.dumps(np.asarray(prior.cartesian, float).tolist()),
-                          covariance, prior.method))  # fmt: skip
+                          covariance, prior.method, prior.cr, prior.cr_sigma))  # fmt: skip
 
     # --- reading -------------------------------------------------------------------------
     def load(self) -> SavedState:
@@ -457,10 +481,10 @@ class StateStore:
                     "SELECT object_id, sequence, space, night_sizes, observations, tt1, tt2 "
                     "FROM pending ORDER BY rowid")]  # fmt: skip
             priors = {
-                oid: PriorEstimate(Epoch.from_tt_jd(tt1, tt2), np.array(json.loads(state)),
-                                   None if cov is None
-                                   else np.reshape(json.loads(cov), (6, 6)), method)
-                for oid, tt1, tt2, state, cov, method in db.execute("SELECT * FROM priors")}
+                oid: _prior(Epoch.from_tt_jd(tt1, tt2), json.loads(state),
+                            None if cov is None else json.loads(cov), method, cr, cr_sigma)
+                for oid, tt1, tt2, state, cov, method, cr, cr_sigma in db.execute(
+                    f"SELECT {_PRIOR_COLUMNS} FROM priors")}
             cuts = {oid: Epoch.from_tt_jd(tt1, tt2)
                     for oid, tt1, tt2 in db.execute("SELECT * FROM cuts")}
             burns: dict[str, list[Epoch]] = {}

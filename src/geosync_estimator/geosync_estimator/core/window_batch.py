@@ -190,12 +190,18 @@ def _estimate_epoch(job: WindowJob) -> Epoch | None:
     return job.epoch or (job.observations[-1].epoch if job.observations else None)
 
 
-def _by_epoch(jobs: Sequence[WindowJob]) -> dict[tuple[float, float], list[int]]:
-    """Group the jobs' indices by the epoch of their estimate (empty windows alone)."""
-    groups: dict[tuple[float, float], list[int]] = {}
+def _by_epoch(jobs: Sequence[WindowJob]) -> dict[tuple[float, ...], list[int]]:
+    """Group the jobs' indices by the epoch of their estimate and their prior's C_r.
+
+    Empty windows alone. The C_r (``PriorEstimate.cr``, 0: the configured one) is the
+    batch force model's (``WindowFitConfig.for_prior``): one model per batch.
+    """
+    groups: dict[tuple[float, ...], list[int]] = {}
     for k, job in enumerate(jobs):
         epoch = _estimate_epoch(job)
-        groups.setdefault(epoch.tt_jd() if epoch else (math.nan, float(k)), []).append(k)
+        cr = job.prior.cr if job.prior is not None and job.prior.cr is not None else 0.0
+        key = (*epoch.tt_jd(), cr) if epoch else (math.nan, float(k), 0.0)
+        groups.setdefault(key, []).append(k)
     return groups
 
 
@@ -204,7 +210,8 @@ def _fit_here(jobs: list[WindowJob], space: str,
     """Fit every batch of ``jobs`` in this process."""
     outcomes: list[WindowFitOutcome | None] = [None] * len(jobs)
     for indices in _by_epoch(jobs).values():
-        for k, outcome in zip(indices, _fit_batch([jobs[k] for k in indices], space, config),
+        group = [jobs[k] for k in indices]
+        for k, outcome in zip(indices, _fit_batch(group, space, config.for_prior(group[0].prior)),
                               strict=True):  # fmt: skip
             outcomes[k] = outcome
     return outcomes  # every index is in exactly one group

@@ -43,7 +43,7 @@ Time: epochs are :class:`Epoch`; durations are SI seconds; states GCRF (m, m/s).
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from numpy.typing import NDArray
@@ -58,12 +58,13 @@ from geosync_propagator.core.forces import (
 from geosync_propagator.core.timescales import Epoch
 
 from .batch import (
+    CR_STEP,
     STATUS_OK,
     BatchSettings,
     FitResult,
     fit_space,
 )
-from .stm import map_covariance, propagate_trajectory
+from .stm import SrpScaledForce, map_covariance, propagate_trajectory
 from .tracking import TrackedObservation
 
 __all__ = [
@@ -97,6 +98,14 @@ class PriorEstimate:
         (6, 6) covariance of ``cartesian`` (m^2, m^2/s, m^2/s^2), or None if unknown.
     method : str
         State space of the fit that produced it ("hybrid" or "cartesian").
+    cr : float or None
+        The SRP coefficient C_r the fit solved with the state (``BatchSettings.solve_cr``:
+        with the force model's area and mass fixed it carries the object's area-to-mass
+        ratio), dimensionless; None: the configured one (``WindowFitConfig.cr``). Whatever
+        carries this estimate across a gap uses it (:func:`with_prior_cr`).
+    cr_sigma : float
+        1-sigma of ``cr`` (>= 0; 0 with ``cr`` None): its consider covariance is added to
+        the bridged prior (:func:`bridge_prior`).
 
     """
 
@@ -104,6 +113,8 @@ class PriorEstimate:
     cartesian: NDArray[np.float64]
     covariance: NDArray[np.float64] | None = None
     method: str = "hybrid"
+    cr: float | None = None
+    cr_sigma: float = 0.0
 
     def __post_init__(self) -> None:
         state = np.asarray(self.cartesian, dtype=float)
@@ -113,6 +124,32 @@ class PriorEstimate:
             cov = np.asarray(self.covariance, dtype=float)
             if cov.shape != (6, 6) or not np.all(np.isfinite(cov)):
                 raise ValueError("PriorEstimate.covariance must be a finite 6x6 matrix")
+        if self.cr is not None and not (np.isfinite(self.cr) and self.cr > 0.0):
+            raise ValueError(f"PriorEstimate.cr must be finite and > 0: {self.cr!r}")
+        if not (np.isfinite(self.cr_sigma) and self.cr_sigma >= 0.0) or (
+                self.cr is None and self.cr_sigma):  # fmt: skip
+            raise ValueError(f"PriorEstimate.cr_sigma must be >= 0 (0 without cr): "
+                             f"{self.cr_sigma!r}")  # fmt: skip
+
+    @classmethod
+    def of_fit(cls, fit: FitResult, fitted_with: PriorEstimate | None = None,
+               covariance: bool = True) -> PriorEstimate:
+        """Return the estimate of ``fit``: its GCRF state, covariance and C_r.
+
+        The C_r and its sigma the fit solved, when it solved a positive one; else (not
+        solved, or a non-positive value, not physical) that of ``fitted_with``, the
+        estimate whose C_r the fit's force model had (``WindowFitConfig.for_prior``), or
+        the configured one (None). ``covariance`` False: without the covariance (a start,
+        never an a priori).
+        """
+        cr, sigma = (fit.parameter("cr") if "cr" in fit.parameter_names
+                     else (None, 0.0))  # fmt: skip
+        if cr is None or not (np.isfinite(cr) and cr > 0.0 and np.isfinite(sigma)):
+            cr, sigma = ((None, 0.0) if fitted_with is None
+                         else (fitted_with.cr, fitted_with.cr_sigma))  # fmt: skip
+        return cls(fit.epoch, fit.cartesian,
+                   fit.covariance_cartesian if covariance else None, fit.method, cr,
+                   sigma)  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -159,6 +196,15 @@ class WindowFitConfig:
             raise ValueError(f"apriori_scale must be >= 1: {self.apriori_scale!r}")
         if not self.gap_step > 0.0:
             raise ValueError(f"gap_step must be > 0 s: {self.gap_step!r}")
+
+    def for_prior(self, prior: PriorEstimate | None) -> WindowFitConfig:
+        """Return the configuration with the C_r ``prior`` was fitted with (self: none).
+
+        What carries ``prior`` across a gap (the window fit, the maneuver tests, the burn's
+        estimate) models the object's own SRP: a high area-to-mass object's solved C_r
+        can be 80 times the configured one, an unmodelled 1.7e-5 m/s^2 (60 km in a day).
+        """
+        return self if prior is None or prior.cr is None else replace(self, cr=prior.cr)
 
 
 @dataclass(frozen=True)
@@ -251,12 +297,39 @@ def bridge_prior(prior: PriorEstimate, space: str, force: ForceModel, config: Wi
     x = trajectory.state_at(0.0)[0]
     if prior.covariance is None:
         return x, None
+    p_x = _bridged_covariance(prior, hybrid, trajectory, t_prior, x, config)
+    if prior.cr_sigma > 0.0 and getattr(force, "srp", False):
+        p_x = p_x + _cr_consider(prior, hybrid, force, y_prior, t_prior, x, config)
+    return x, map_covariance(fit_space(space, force).state_jacobian(0.0, x), p_x)
+
+
+def _bridged_covariance(prior: PriorEstimate, hybrid, trajectory, t_prior: float,
+                        x: NDArray[np.float64], config: WindowFitConfig
+                        ) -> NDArray[np.float64]:  # fmt: skip
+    """``apriori_scale Phi P Phi^T + Q`` (GCRF, 6x6) at ``epoch0`` (module docstring)."""
     p_hybrid = map_covariance(hybrid.state_jacobian(t_prior, prior.cartesian), prior.covariance)
     phi = trajectory.stm_at(0.0)[0]
     y = hybrid.from_cartesian(0.0, x)
     p_x = map_covariance(hybrid.cartesian_jacobian(0.0, y), map_covariance(phi, p_hybrid))
-    p_x = config.apriori_scale * p_x + gap_process_noise(t_prior, config.acceleration_psd)
-    return x, map_covariance(fit_space(space, force).state_jacobian(0.0, x), p_x)
+    return config.apriori_scale * p_x + gap_process_noise(t_prior, config.acceleration_psd)
+
+
+def _cr_consider(prior: PriorEstimate, hybrid, force: ForceModel, y_prior: NDArray[np.float64],
+                 t_prior: float, x: NDArray[np.float64], config: WindowFitConfig
+                 ) -> NDArray[np.float64]:  # fmt: skip
+    """``sigma_cr^2 s s^T`` (GCRF, 6x6): the prior's C_r uncertainty carried over the gap.
+
+    ``s = dx(epoch0) / dC_r`` by a forward difference of ``CR_STEP`` (SRP is linear in C_r,
+    so the difference's truncation is second order in the small SRP displacement: as for
+    the fits' C_r column, ``batch``). The correlation of C_r with the state at the prior's
+    epoch is not kept (``PriorEstimate`` holds the state's marginal covariance).
+    """
+    shifted = propagate_trajectory(hybrid, SrpScaledForce(force, float(force.cr) + CR_STEP),
+                                   force.epoch0, y_prior, t_prior, min(t_prior, 0.0),
+                                   max(t_prior, 0.0), stm="two-body",
+                                   step=config.gap_step)  # fmt: skip
+    s = (shifted.state_at(0.0)[0] - x) / CR_STEP
+    return prior.cr_sigma**2 * np.outer(s, s)
 
 
 def failure_text(name: str, error: Exception | FitResult) -> str:

@@ -1,0 +1,149 @@
+"""The maneuver tests of a high area-to-mass object carry the C_r its prior solved.
+
+A piece of GEO debris with C_r A/m ~ 2 m^2/kg feels ~9e-6 m/s^2 of solar radiation
+pressure, 38 times what the configured spacecraft (TDRS 8, C_r A/m 0.052 m^2/kg) does.
+Bridged with the configured C_r, its prior misses the next night by tens of km and every
+night "detects" a burn (session 6's pipeline run: 11 of its 22 false alarms). The prior's
+fit solves C_r (``BatchSettings.solve_cr``; the force model's area and mass fixed, so C_r
+carries the ratio), ``PriorEstimate.of_fit`` keeps it with its sigma, and everything that
+carries the prior across the gap uses it (``WindowFitConfig.for_prior``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from test_maneuver import _nights
+
+from geosync_estimator.core.batch import CR_STEP, STATUS_OK, BatchSettings, FitResult, fit_batch
+from geosync_estimator.core.iod import circular_geo_iod
+from geosync_estimator.core.maneuver_detection import DetectionConfig, NightProblem, assess_nights
+from geosync_estimator.core.measurements import Observations
+from geosync_estimator.core.window_fit import PriorEstimate, WindowFitConfig, bridge_prior
+from geosync_propagator.core.forces import DEFAULT_AREA, DEFAULT_CR, DEFAULT_MASS, ForceModel
+from geosync_sim_sensor.core.scenario import scenario_from_dict
+from geosync_sim_sensor.core.simulator import Simulation, simulate
+
+FORCES = "twobody,srp"
+#: The debris: 30 m^2 on 20 kg, C_r 1.3: C_r A/m = 1.95 m^2/kg.
+MASS, AREA, CR = 20.0, 30.0, 1.3
+#: The C_r that gives the debris' SRP with the configured area and mass (the solved one).
+CR_EQUIVALENT = CR * AREA / MASS / (DEFAULT_AREA / DEFAULT_MASS)
+SETTINGS = BatchSettings(step=60.0, solve_cr=True, cr_sigma=50.0)
+WINDOW = WindowFitConfig(forces=FORCES, settings=SETTINGS)
+CONFIG = DetectionConfig(window=WINDOW)
+
+
+def _debris(nights: int, seed: int) -> Simulation:
+    obj = {"id": "TDRS-8", "forces": FORCES, "mass_kg": MASS, "area_m2": AREA, "cr": CR}
+    return simulate(scenario_from_dict({
+        "objects": [obj], "noise": {"seed": seed},
+        "schedule": {"nights": nights, "cadence_s": 300.0, "truth_step_s": 300.0}}))  # fmt: skip
+
+
+def _force(epoch, cr: float = DEFAULT_CR) -> ForceModel:
+    """The configured spacecraft's force model (TDRS 8's area and mass) with C_r ``cr``."""
+    return ForceModel.from_spec(epoch, FORCES, mass=DEFAULT_MASS, area=DEFAULT_AREA, cr=cr)
+
+
+def _solved_fit(obs: Observations) -> FitResult:
+    """Hybrid fit solving C_r (a priori the configured one, sigma 50: no information)."""
+    epoch = obs.epochs[-1]
+    force = _force(epoch)
+    start = circular_geo_iod(obs, epoch, force.mu).cartesian
+    result = fit_batch(obs, "hybrid", force, epoch, start, SETTINGS)
+    assert result.status == STATUS_OK, result.message
+    return result
+
+
+@pytest.fixture(scope="module")
+def debris() -> tuple[Simulation, PriorEstimate]:
+    sim = _debris(nights=4, seed=21)
+    return sim, PriorEstimate.of_fit(_solved_fit(_nights(sim, (0, 1))))
+
+
+def test_the_estimate_of_a_fit_keeps_the_solved_cr(debris):
+    _, prior = debris
+    # Two nights fix C_r A/m of a 2 m^2/kg object to well under 1 %: the solved value must
+    # be the equivalent C_r within 5 of its own sigmas (a Gaussian estimate, 5.7e-7 odds).
+    assert prior.cr is not None and prior.cr_sigma > 0.0
+    assert abs(prior.cr - CR_EQUIVALENT) < 5.0 * prior.cr_sigma, (prior.cr, prior.cr_sigma)
+    assert WINDOW.for_prior(prior).cr == prior.cr
+    assert WINDOW.for_prior(replace(prior, cr=None, cr_sigma=0.0)) is WINDOW
+
+
+def test_a_fit_that_did_not_solve_cr_keeps_the_cr_it_was_fitted_with(debris):
+    sim, prior = debris
+    obs = _nights(sim, (2,))
+    epoch = obs.epochs[-1]
+    force = _force(epoch, prior.cr)
+    fit = fit_batch(obs, "hybrid", force, epoch, bridge_prior(prior, "hybrid", force,
+                                                               WINDOW)[0],
+                    BatchSettings(step=60.0))  # fmt: skip
+    assert PriorEstimate.of_fit(fit).cr is None  # the configured one
+    kept = PriorEstimate.of_fit(fit, prior, covariance=False)
+    assert (kept.cr, kept.cr_sigma, kept.covariance) == (prior.cr, prior.cr_sigma, None)
+
+
+def test_burn_free_debris_nights_are_clear_with_the_solved_cr(debris):
+    sim, prior = debris
+    nights = [_nights(sim, (day,)) for day in (2, 3)]
+    # Night 3 against the two-night prior, night 4 against the same prior (a two-day gap).
+    # With the gates' budget of 1e-4 per object-night, a correct test raises an alarm here
+    # with probability <= 2e-4; bridged with the configured C_r the same nights miss the
+    # prediction by tens of km and both are detected (asserted below).
+    solved = assess_nights([NightProblem(prior, n) for n in nights], CONFIG)
+    assert not any(a.detected for a in solved), [a.residual_chi2 for a in solved]
+    configured = replace(prior, cr=None, cr_sigma=0.0)
+    wrong = assess_nights([NightProblem(configured, n) for n in nights], CONFIG)
+    assert all(a.detected for a in wrong), [a.residual_chi2 for a in wrong]
+
+
+def test_nights_of_different_cr_in_one_call_equal_each_alone(debris):
+    sim, prior = debris
+    night = _nights(sim, (2,))
+    configured = replace(prior, cr=None, cr_sigma=0.0)
+    together = assess_nights([NightProblem(prior, night), NightProblem(configured, night)],
+                             CONFIG)  # fmt: skip
+    for problem, a in zip((prior, configured), together, strict=True):
+        (alone,) = assess_nights([NightProblem(problem, night)], CONFIG)
+        # The same computation in a batch of its own: one force model per C_r, so the
+        # batched answer is the single one to round-off (assess_nights' bound: the lock-step
+        # fit equals the one-by-one fit to ~1e-9 relative; 1e-6 leaves a wide margin).
+        np.testing.assert_allclose(a.residual_chi2, alone.residual_chi2, rtol=1e-6)
+        np.testing.assert_allclose(a.prior_state, alone.prior_state, rtol=0, atol=1e-6)
+
+
+def test_the_bridge_adds_the_cr_consider_covariance(debris):
+    sim, prior = debris
+    epoch = _nights(sim, (2,)).epochs[-1]
+    config = replace(WINDOW.for_prior(prior), apriori_scale=1.0, acceleration_psd=0.0)
+    force = _force(epoch, prior.cr)
+    x, p_with = bridge_prior(prior, "cartesian", force, config)
+    _, p_without = bridge_prior(replace(prior, cr_sigma=0.0), "cartesian", force, config)
+    # Independent sensitivity: a central difference of the bridged state over C_r +- h, each
+    # side propagated with its own force model. SRP is linear in C_r and its displacement
+    # (~0.6 km per unit C_r after a day) is 1e-5 of the orbit radius, so the second-order
+    # term of the forward difference in the bridge is ~1e-5 h relative; the fixed RK5 grid
+    # is the same on every side, so round-off (~1e-16 of 4e7 m on a ~1 m difference) is
+    # ~1e-8 relative. rtol 1e-4 bounds both.
+    h = 10.0 * CR_STEP
+    sides = [bridge_prior(replace(prior, cr=prior.cr + s, cr_sigma=0.0), "cartesian",
+                          _force(epoch, prior.cr + s), config)[0]
+             for s in (h, -h)]  # fmt: skip
+    s = (sides[0] - sides[1]) / (2.0 * h)
+    expected = prior.cr_sigma**2 * np.outer(s, s)
+    scale = np.sqrt(np.outer(np.diag(expected), np.diag(expected)))
+    np.testing.assert_allclose((p_with - p_without) / scale, expected / scale, rtol=0,
+                               atol=1e-4)  # fmt: skip
+    assert np.allclose(bridge_prior(prior, "cartesian", force, config)[0], x, rtol=0, atol=0)
+
+
+def test_a_bad_cr_is_refused(debris):
+    _, prior = debris
+    for cr, sigma in ((0.0, 0.0), (-1.0, 0.0), (float("nan"), 0.0), (1.0, -1.0),
+                      (1.0, float("inf")), (None, 1.0)):  # fmt: skip
+        with pytest.raises(ValueError, match="cr"):
+            replace(prior, cr=cr, cr_sigma=sigma)

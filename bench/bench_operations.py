@@ -171,7 +171,9 @@ def report(truth: Truth, run_dir: Path, catalogued: set[str], clustered: set[str
                 print(f"  missed or late: {b.burn.object_id} {b.burn.source} at "
                       f"{b.burn.t:.0f} |dv| {np.linalg.norm(b.burn.dv) * 1e3:.1f} mm/s; "
                       f"latency nights {b.latency_nights}")
-        dv = [b for b in req if b.event is not None]
+        dv = [b for b in req if b.event is not None and math.isfinite(b.dv_error)]
+        print(f"detected burns without a dv estimate (a located tail at the run's end, or "
+              f"an estimate that failed): {sum(b.event is not None for b in req) - len(dv)}")
         if dv:
             within = sum(b.dv_error <= b.dv_goal for b in dv)
             worst = max(dv, key=lambda b: b.dv_error / b.dv_goal)

@@ -82,7 +82,7 @@ from geosync_estimator.core.burn_location import BurnLocation, LocationConfig
 from geosync_estimator.core.fit_result import FitResult
 from geosync_estimator.core.initiation_matching import STATE_DOF
 from geosync_estimator.core.maneuver_detection import DetectionConfig, NightProblem
-from geosync_estimator.core.maneuver_estimation import estimate_burn
+from geosync_estimator.core.maneuver_estimation import BurnEstimate, estimate_burn
 from geosync_estimator.core.maneuver_tracking import NightTest, assess_and_locate, located
 from geosync_estimator.core.post_burn import post_burn_test
 from geosync_estimator.core.reacquisition import DEFAULT_SIGMA_V, reacquire
@@ -456,7 +456,8 @@ class CoreRun:
         track.segment = [night]
         track.last_epoch = night[-1].epoch
         track.pending, track.awaiting, track.before = pending, post is None, None
-        if post is None:
+        if post is None:  # the detection is reported now, its burn estimate when it can be
+            self._event(object_id, pending, None, 0)
             return
         track.prior = _prior(post)
         self._adopt_cr(object_id, track, post)
@@ -560,7 +561,8 @@ class CoreRun:
               revision: int) -> None:
         """Estimate burn ``p`` from the post-burn estimate ``post``; its ``maneuvers.csv`` row.
 
-        A later revision of the burn (same object and gap) replaces the earlier row.
+        A later revision of the burn (same object and gap) replaces the earlier row; a burn
+        that cannot be estimated keeps its row without an estimate (:meth:`_event`).
         """
         try:
             est = self._timed("burn", estimate_burn, p.pre, post, p.last_pre, p.first_post,
@@ -568,13 +570,31 @@ class CoreRun:
         except (ValueError, ElementError) as err:
             self.counts["failures"] += 1
             print(f"{object_id}: burn not estimated: {err}")
-            return
-        sigma = np.sqrt(np.diag(est.dv_covariance))
+            est = None
+        self._event(object_id, p, est, revision)
+
+    def _event(self, object_id: str, p: _Pending, est: BurnEstimate | None,
+               revision: int) -> None:
+        """Write (or replace) the ``maneuvers.csv`` row of burn ``p`` with its estimate.
+
+        Without one (``est`` None: a located tail awaiting its next night, or an estimate
+        that failed) the row says the detection and its gap, as the node's ManeuverEvent
+        without a burn estimate does: the epoch at mid-gap with the sigma of a uniform
+        distribution over it, the gap as its window, the dv and its sigmas NaN.
+        """
         key = (object_id, p.last_pre.utc_iso(3), p.first_post.utc_iso(3))
-        row = dict(zip(MANEUVER_COLUMNS, [
-            *key, est.epoch.utc_iso(3), est.sigma, est.window[0].utc_iso(3),
-            est.window[1].utc_iso(3), *est.dv_ric, *sigma, p.statistic, p.gate, p.group,
-            p.detected.utc_iso(3)], strict=False))  # fmt: skip
+        if est is None:
+            if key in self.events:  # an earlier revision's estimate stands
+                return
+            gap = p.first_post - p.last_pre
+            fields = [(p.last_pre + 0.5 * gap).utc_iso(3), gap / math.sqrt(12.0), key[1],
+                      key[2], *[math.nan] * 6]  # fmt: skip
+        else:
+            fields = [est.epoch.utc_iso(3), est.sigma, est.window[0].utc_iso(3),
+                      est.window[1].utc_iso(3), *est.dv_ric,
+                      *np.sqrt(np.diag(est.dv_covariance))]  # fmt: skip
+        row = dict(zip(MANEUVER_COLUMNS, [*key, *fields, p.statistic, p.gate, p.group,
+                                          p.detected.utc_iso(3)], strict=False))  # fmt: skip
         if "revision" in MANEUVER_COLUMNS:
             row["revision"] = revision
         self.events[key] = row

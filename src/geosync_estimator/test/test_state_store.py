@@ -62,17 +62,23 @@ def _store_with_pending_windows(directory: Path) -> tuple[StateStore, list]:
     return state, windows
 
 
-def _prior(seconds: float = 0.0) -> PriorEstimate:
+#: A solved C_r and its sigma with full 53-bit mantissas (an inexact round trip would show).
+SOLVED_CR = (52.81234567890123, 0.7123456789012345)
+
+
+def _prior(seconds: float = 0.0, cr: tuple[float, float] | None = None) -> PriorEstimate:
+    """A prior ``seconds`` after T0, fitted with the configured C_r or ``cr`` (C_r, sigma)."""
     rng = np.random.default_rng(5)
     a = rng.normal(size=(6, 6))
     return PriorEstimate(T0 + seconds, np.array([4.2e7, 1.1e3, -2.5e2, 0.01, 3074.6, 0.3]),
-                         a @ a.T, "cartesian")  # fmt: skip
+                         a @ a.T, "cartesian", *(cr or ()))  # fmt: skip
 
 
 def _equal_prior(a: PriorEstimate, b: PriorEstimate) -> bool:
     return (a.epoch == b.epoch and a.method == b.method
             and np.array_equal(a.cartesian, b.cartesian)
-            and np.array_equal(a.covariance, b.covariance))  # fmt: skip
+            and np.array_equal(a.covariance, b.covariance)
+            and (a.cr, a.cr_sigma) == (b.cr, b.cr_sigma))  # fmt: skip
 
 
 def test_round_trip_is_exact_and_pruned_observations_are_deleted(tmp_path):
@@ -114,15 +120,36 @@ def test_finish_fit_forgets_the_window_and_keeps_the_prior(tmp_path):
     assert loaded.covariance is None and np.array_equal(loaded.cartesian, np.ones(6))
 
 
-def test_an_open_burn_round_trips_exactly_and_is_closed(tmp_path):
-    """The detection awaiting its revision 1 comes back field for field (its night's own
-    fit is not stored: None), and ``close_burn`` deletes it."""
+def test_a_solved_cr_round_trips_exactly_and_is_replaced(tmp_path):
+    """A prior's C_r and its sigma come back bit for bit (REAL columns), in the same file
+    and in a reopened one; a later prior fitted with the configured C_r replaces them."""
     state, windows = _store_with_pending_windows(tmp_path)
+    state.finish_fit(PendingFit(windows[0], "hybrid"), _prior(60.0, SOLVED_CR))
+    assert _equal_prior(state.load().priors["TDRS-8"], _prior(60.0, SOLVED_CR))
+    state.close()
+    state = StateStore(tmp_path)
+    assert _equal_prior(state.load().priors["TDRS-8"], _prior(60.0, SOLVED_CR))
+    state.save_prior("TDRS-8", _prior(120.0))
+    loaded = state.load().priors["TDRS-8"]
+    assert (loaded.cr, loaded.cr_sigma) == (None, 0.0)
+
+
+def _detection(prior: PriorEstimate) -> tuple[NightTest, ManeuverAssessment]:
+    """A detection (its assessment's values with full mantissas, a NaN) against ``prior``."""
     rng = np.random.default_rng(5)
     assessment = ManeuverAssessment(True, T0 + DAY, 123.25, 40, 75.5, np.array([1.0, np.nan,
                                     3.5]), 21.2, "EAST_WEST", 1e-4, rng.normal(size=6),
                                     rng.normal(size=(6, 6)), None, "")  # fmt: skip
-    test = NightTest(assessment, _prior(60.0), T0 + 100.0, T0 + DAY - 1.0, T0 + DAY)
+    return NightTest(assessment, prior, T0 + 100.0, T0 + DAY - 1.0, T0 + DAY), assessment
+
+
+@pytest.mark.parametrize("cr", [None, SOLVED_CR])
+def test_an_open_burn_round_trips_exactly_and_is_closed(tmp_path, cr):
+    """The detection awaiting its revision 1 comes back field for field (its pre-burn
+    estimate's C_r too; its night's own fit is not stored: None), and ``close_burn``
+    deletes it."""
+    state, windows = _store_with_pending_windows(tmp_path)
+    test, assessment = _detection(_prior(60.0, cr))
     state.finish_fit(PendingFit(windows[0], "hybrid"), _prior(60.0), open_burn=test)
     (got,) = state.load().open_burns.values()
     assert _equal_prior(got.prior, test.prior)
@@ -310,7 +337,7 @@ def test_a_version_1_file_is_migrated_to_azel_observations(tmp_path):
     state.commit(tracking.reference, tracking.pop_changes())
     state.close()
     with sqlite3.connect(tmp_path / FILE_NAME) as db:
-        assert db.execute("PRAGMA user_version").fetchone()[0] == SCHEMA_VERSION == 5
+        assert db.execute("PRAGMA user_version").fetchone()[0] == SCHEMA_VERSION == 6
     assert [o for _, o in StateStore(tmp_path).load().observations] == [*old, _radec(1800.0)]
 
 
@@ -353,3 +380,32 @@ def test_a_file_of_the_other_window_mode_is_refused(tmp_path):
     other_period = TrackingConfig(window_mode="fixed", window_period=43_200.0)
     with pytest.raises(StateStoreError, match="window_period"):
         StateStore(tmp_path / "b", settings=other_period.window_settings())
+
+
+def test_a_version_5_file_reads_its_priors_as_fitted_with_the_configured_cr(tmp_path):
+    """A file of version 5 (priors without ``cr``/``cr_sigma``, open burns' pre-burn estimate
+    ``[epoch, state, covariance, method]``) opens: its prior and its open burn's estimate read
+    with C_r None and sigma 0 (what version 5 meant), the file is of the current version
+    afterwards and keeps a solved C_r written into it."""
+    state, windows = _store_with_pending_windows(tmp_path)
+    test, _ = _detection(_prior(60.0))
+    state.finish_fit(PendingFit(windows[0], "hybrid"), _prior(60.0), open_burn=test)
+    state.close()
+    # the version-5 layout: today's file without the columns and JSON entries version 6 added
+    with sqlite3.connect(tmp_path / FILE_NAME) as db:
+        db.executescript("ALTER TABLE priors DROP COLUMN cr; "
+                         "ALTER TABLE priors DROP COLUMN cr_sigma; PRAGMA user_version = 5;")
+        ((text,),) = db.execute("SELECT detection FROM open_burns")
+        row = json.loads(text)
+        row["prior"] = row["prior"][:4]
+        db.execute("UPDATE open_burns SET detection = ?", (json.dumps(row),))
+    state = StateStore(tmp_path)
+    saved = state.load()
+    assert _equal_prior(saved.priors["TDRS-8"], _prior(60.0))  # cr None, sigma 0
+    assert _equal_prior(saved.open_burns["TDRS-8"].prior, _prior(60.0))
+    state.save_prior("TDRS-8", _prior(120.0, SOLVED_CR))
+    state.close()
+    with sqlite3.connect(tmp_path / FILE_NAME) as db:
+        assert db.execute("PRAGMA user_version").fetchone()[0] == SCHEMA_VERSION
+    assert _equal_prior(StateStore(tmp_path).load().priors["TDRS-8"],
+                        _prior(120.0, SOLVED_CR))  # fmt: skip

@@ -74,11 +74,22 @@ nights (``core.post_burn``, a likelihood ratio, not against the one-night restar
 passing, it is fitted without a priori and the burn is estimated again from it and published
 with revision 1 (the burn awaiting it is durable). Every converged estimate carries the
 object's characterisation (``core.characterisation``) over its history (``history_span``,
-``history_max_estimates``; durable), and C_r A/m (fitted with ``solve_cr``, else
-configured). ``/diagnostics``: ``maneuvers_detected``, ``maneuver_nights_clear``,
-``maneuver_assessment_failures``, ``maneuver_not_assessed`` (and per reason),
+``history_max_estimates``; durable), and C_r A/m (fitted with ``solve_cr``, else that of the
+fit's force model: the configured C_r, or its prior's, below). ``/diagnostics``:
+``maneuvers_detected``, ``maneuver_nights_clear``, ``maneuver_assessment_failures``,
+``maneuver_not_assessed`` (and per reason),
 ``maneuvers_located_in_night``, ``maneuvers_located_in_previous_night``,
 ``maneuver_location_failures``.
+
+The object's own C_r (``solve_cr``): a converged estimate keeps the C_r its fit solved and
+its sigma (``PriorEstimate.of_fit``; a fit that solved none, or a non-positive one, keeps its
+start's), durably with the estimate; whatever carries the estimate across a gap models the
+object's SRP with it (``WindowFitConfig.for_prior``): the next window's start and a priori
+(the C_r sigma's consider covariance added to the bridged one), the maneuver tests, the
+burn's location and estimate and the post-burn test. The configured ``cr`` is only the
+first window's (and a C_r a priori's centre, ``cr_sigma``, is the prior's C_r). A latched
+estimate's solved C_r A/m (``srp_cr_area_to_mass_sigma`` > 0) is taken back as C_r for this
+node's ``mass`` and ``area``.
 
 The burn inside the night (``maneuver_locate``, ``core.burn_location``): a detected night is
 searched for the break between tracklets (consecutive observations more than
@@ -160,6 +171,7 @@ Parameters (SI units):
 from __future__ import annotations
 
 import functools
+import math
 import threading
 import time
 import traceback
@@ -280,17 +292,24 @@ def tracked_observation(msg: AngularObservation, epoch: Epoch) -> TrackedObserva
         msg.declination, msg.sigma_right_ascension, msg.sigma_declination)
 
 
-def prior_from_estimate(msg: OrbitEstimate) -> PriorEstimate:
+def prior_from_estimate(msg: OrbitEstimate, mass: float, area: float) -> PriorEstimate:
     """Return the :class:`PriorEstimate` (GCRF state at the stamp) of an estimate.
 
-    The covariance is kept only if ``covariance_cartesian`` holds 36 finite values.
+    The covariance is kept only if ``covariance_cartesian`` holds 36 finite values. A
+    solved C_r (``srp_cr_area_to_mass_sigma`` > 0, a finite positive
+    ``srp_cr_area_to_mass``, m^2/kg) becomes the estimate's C_r for this node's ``mass``
+    (kg) and ``area`` (m^2): ``C_r = (C_r A/m) m / A``, so the SRP acceleration it was
+    fitted with is kept, and its sigma likewise; else the configured C_r (None).
     """
     c = msg.cartesian
     state = np.array([c.position.x, c.position.y, c.position.z,
                       c.velocity.x, c.velocity.y, c.velocity.z])  # fmt: skip
     cov = np.asarray(msg.covariance_cartesian, dtype=float)
     covariance = cov.reshape(6, 6) if cov.size == 36 and np.all(np.isfinite(cov)) else None
-    return PriorEstimate(epoch_from_stamp(msg.header.stamp), state, covariance, msg.method)
+    cram, sigma = msg.srp_cr_area_to_mass, msg.srp_cr_area_to_mass_sigma
+    solved = (math.isfinite(cram) and cram > 0.0 and math.isfinite(sigma) and sigma > 0.0)
+    return PriorEstimate(epoch_from_stamp(msg.header.stamp), state, covariance, msg.method,
+                         *((cram * mass / area, sigma * mass / area) if solved else ()))
 
 
 def _guarded(service: bool = False) -> Callable[[Callable], Callable]:
@@ -677,7 +696,7 @@ class EstimatorNode(ManeuverWorker, Node):
         """Keep a latched estimate (an earlier run's or this node's) if converged and newest."""
         if not msg.converged or shard_of(msg.object_id, self._shard_count) != self._shard_index:
             return
-        prior = prior_from_estimate(msg)
+        prior = prior_from_estimate(msg, self._mass, self._area)
         with self._lock:
             current = self._previous.get(msg.object_id)
             if current is not None and not current.epoch < prior.epoch:
@@ -797,10 +816,11 @@ class EstimatorNode(ManeuverWorker, Node):
                     fit_windows(jobs, space, config, self._fit_workers or 0))
             except Exception as error:  # noqa: BLE001 - never raises, but the node survives
                 outcomes = [self._report_error("worker", "fit_windows", error)] * len(part)
-            for (fit, _), outcome, test, ok in zip(part, outcomes, tests, passed, strict=True):
+            for (fit, _), job, outcome, test, ok in zip(part, jobs, outcomes, tests, passed,
+                                                        strict=True):  # fmt: skip
                 burn = test if test is not None and test.detected else None
-                done = self._publish_fit(fit, outcome, burn, ok is not None)
-                done.update(self._after_fit(fit, outcome, burn, ok, config))
+                done = self._publish_fit(fit, outcome, job.prior, burn, ok is not None)
+                done.update(self._after_fit(fit, outcome, job.prior, burn, ok, config))
                 if self._state is not None:
                     self._state.finish_fit(fit, **done)
         seconds = time.perf_counter() - started
@@ -811,11 +831,15 @@ class EstimatorNode(ManeuverWorker, Node):
             self._last_fit_seconds = seconds / len(batch)
 
     def _publish_fit(self, fit: PendingFit, outcome: WindowFitOutcome | str,
-                     restart: NightTest | None = None, post_burn: bool = False) -> dict:
+                     start: PriorEstimate | None = None, restart: NightTest | None = None,
+                     post_burn: bool = False) -> dict:
         """Publish the estimate of one fitted window, whatever happens (worker thread).
 
         ``outcome`` is the window's ``fit_windows`` outcome, or the text of an error that
-        stopped its batch; ``restart`` the detection the window was restarted after;
+        stopped its batch; ``start`` the estimate the fit was started from (its job's
+        prior: the C_r of the fit's force model, ``WindowFitConfig.for_prior``; the new
+        estimate's C_r when the fit solved none, ``PriorEstimate.of_fit``); ``restart`` the
+        detection the window was restarted after;
         ``post_burn``: the window passed the post-burn test (so neither is followed by the
         look-back estimate ``_before``: a burn lies before them). An
         exception while turning it into a message is reported (``worker_errors``) and
@@ -851,9 +875,7 @@ class EstimatorNode(ManeuverWorker, Node):
             self._last_message = estimate.message
             if result is not None:
                 self._last_rms = result.rms_rad
-            fitted = (PriorEstimate(result.epoch, result.cartesian,
-                                    result.covariance_cartesian, result.method)
-                      if estimate.converged else None)  # fmt: skip
+            fitted = PriorEstimate.of_fit(result, start) if estimate.converged else None
             self._keep_before(window.object_id, self._previous.get(window.object_id), fitted,
                               restart is None and not post_burn)  # fmt: skip
             if fitted is not None:
@@ -888,9 +910,10 @@ class EstimatorNode(ManeuverWorker, Node):
         if outcome.result is None or outcome.force is None:
             msg = self._failure(window, space, outcome.status, outcome.message)
         else:
+            # the C_r of the fit's force model: the prior's (WindowFitConfig.for_prior)
             msg = estimate_message(window.object_id, window.start, window.end,
-                                   outcome.result, outcome.force, self._cr, self._area,
-                                   self._mass)  # fmt: skip
+                                   outcome.result, outcome.force, outcome.force.cr,
+                                   self._area, self._mass)  # fmt: skip
             msg.status, msg.converged = int(outcome.status), outcome.converged
             msg.message = outcome.message
         msg.initial_guess = outcome.initial_guess

@@ -210,9 +210,9 @@ class ManeuverWorker:
                 if t is not None and t.detected:
                     jobs.append(restart_job(w, s, t))
                     continue
-                start = (self._previous.get(w.object_id) if ok is None else
-                         PriorEstimate(ok.joint.epoch, ok.joint.cartesian, None,
-                                       ok.joint.method))  # fmt: skip
+                prior = self._previous.get(w.object_id)
+                start = (prior if ok is None
+                         else PriorEstimate.of_fit(ok.joint, prior, covariance=False))
                 jobs.append(WindowJob(w.observations, s, start, w.epoch))
         return part, tests, passed, jobs
 
@@ -300,18 +300,20 @@ class ManeuverWorker:
         return tests, passed
 
     def _after_fit(self, fit: PendingFit, outcome: WindowFitOutcome | str,
-                   detection: NightTest | None, passed: PostBurnTest | None,
-                   config: WindowFitConfig) -> dict:
+                   start: PriorEstimate | None, detection: NightTest | None,
+                   passed: PostBurnTest | None, config: WindowFitConfig) -> dict:
         """Publish the events of a fitted window (worker): revision 0 or 1 (module docstring).
 
-        ``detection``: the window was restarted after it; ``passed``: its post-burn test
+        ``start``: the estimate the fit was started from (its job's prior, for the C_r of
+        the post-burn estimate, ``PriorEstimate.of_fit``); ``detection``: the window was
+        restarted after it; ``passed``: its post-burn test
         passed, so the open burn of its object is estimated again from this fit. Returns
         the keyword arguments of ``StateStore.finish_fit`` for the open burn.
         """
         oid = fit.window.object_id
         converged = isinstance(outcome, WindowFitOutcome) and outcome.converged
         if detection is not None:
-            self._publish_event(fit, outcome, detection, config)
+            self._publish_event(fit, outcome, start, detection, config)
             with self._lock:
                 if converged:
                     self._open_burns[oid] = detection
@@ -324,20 +326,21 @@ class ManeuverWorker:
         with self._lock:
             opened = self._open_burns.pop(oid, None)
         if opened is not None and converged:
-            self._publish_event(fit, outcome, opened, config, revision=1)
+            self._publish_event(fit, outcome, start, opened, config, revision=1)
         return {"close_burn": True}
 
     def _publish_event(self, fit: PendingFit, outcome: WindowFitOutcome | str,
-                       test: NightTest, config: WindowFitConfig, revision: int = 0) -> None:
+                       start: PriorEstimate | None, test: NightTest, config: WindowFitConfig,
+                       revision: int = 0) -> None:
         """Estimate the burn ``test`` detected and publish its ManeuverEvent (worker).
 
-        ``outcome``: the window's fit, the post-burn estimate; ``revision`` of the event.
+        ``outcome``: the window's fit, the post-burn estimate (fitted from ``start``);
+        ``revision`` of the event.
         """
         oid = fit.window.object_id
         burn, note = None, ""
         if isinstance(outcome, WindowFitOutcome) and outcome.converged:
-            r = outcome.result
-            post = PriorEstimate(r.epoch, r.cartesian, r.covariance_cartesian, r.method)
+            post = PriorEstimate.of_fit(outcome.result, start)
             try:
                 burn = estimate_burn(test.prior, post, test.last_pre, test.first_post, config,
                                      radial_free=self._radial_free)  # fmt: skip

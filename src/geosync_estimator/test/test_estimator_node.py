@@ -549,6 +549,8 @@ def test_state_dir_restores_observations_sites_and_latched_estimates(ros_context
         estimate.header.stamp = stamp_from_epoch(T0)
         estimate.cartesian.position.x, estimate.cartesian.velocity.y = 4.2e7, 3074.7
         estimate.covariance_cartesian = np.eye(6).ravel().tolist()
+        # a solved C_r A/m (m^2/kg; sigma > 0): the prior's C_r for the node's A/m
+        estimate.srp_cr_area_to_mass, estimate.srp_cr_area_to_mass_sigma = 2.0, 0.01
         latched.publish(estimate)
         older = OrbitEstimate(object_id="PRIOR-1", converged=True, method="hybrid")
         older.header.stamp = stamp_from_epoch(T0 - 60.0)
@@ -565,6 +567,8 @@ def test_state_dir_restores_observations_sites_and_latched_estimates(ros_context
         prior = restarted._previous["PRIOR-1"]
         assert prior.epoch == epoch_from_stamp(estimate.header.stamp)
         assert prior.method == "cartesian" and np.array_equal(prior.covariance, np.eye(6))
+        mass, area = restarted._mass, restarted._area  # the arithmetic of the node's own
+        assert (prior.cr, prior.cr_sigma) == (2.0 * mass / area, 0.01 * mass / area)
         restarted._on_close_nights(Trigger.Request(), Trigger.Response())
         assert restarted.fits_pending() == 1  # the restored nights form the window
     finally:

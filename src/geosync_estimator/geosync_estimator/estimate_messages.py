@@ -42,7 +42,9 @@ def estimate_message(object_id: str, start: Epoch, end: Epoch, result: FitResult
     """Return the message of ``result`` over [start, end] (status and text: the caller's).
 
     ``force`` supplies the EOP policy and GM of the hybrid part (and area/mass for a solved
-    C_r); ``cr``, ``area`` (m^2), ``mass`` (kg) the configured SRP product (:func:`fill_srp`).
+    C_r); ``cr``, ``area`` (m^2), ``mass`` (kg) the SRP product of a fit that solved no C_r
+    (:func:`fill_srp`): the C_r its force model used (the estimator's: its prior's, else the
+    configured one).
     """
     msg = estimate_base(object_id, start, end, result.epoch, result.method)
     msg.hybrid.header = msg.header

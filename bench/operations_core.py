@@ -22,7 +22,10 @@ scenario's start, 00:00 UTC, the estimator's fixed windows):
    by one orbit through the post-burn nights and it (``core.post_burn.post_burn_test``, the
    likelihood ratio of one orbit against two); passing, their joint fit is the first
    converged multi-night post-burn estimate, the track's prior from then on, and the burn is
-   re-estimated from it (revision 1, replacing revision 0 in ``maneuvers.csv``).
+   re-estimated from it (revision 1, replacing revision 0 in ``maneuvers.csv``); failing,
+   it is a new burn, located inside that period against the segment's fit (a second burn
+   hours after the first), which restarts the track unless its post-burn part is shorter
+   than ``LocationConfig.min_restart_span`` (then the track awaits its next period).
 4. **Re-acquisition** (``core.reacquisition.reacquire``, burn sigma ``reacquire`` m/s,
    0 = off): a burn moves an object out of its association gate within hours, so the
    tracklets left NEW get a second pass against the left-over catalogued objects with a
@@ -78,13 +81,13 @@ from geosync_estimator.core.association import (
     tracklet_problems,
 )
 from geosync_estimator.core.batch import BatchSettings
-from geosync_estimator.core.burn_location import BurnLocation, LocationConfig
+from geosync_estimator.core.burn_location import BurnLocation, LocationConfig, locate_burns
 from geosync_estimator.core.fit_result import FitResult
 from geosync_estimator.core.initiation_matching import STATE_DOF
 from geosync_estimator.core.maneuver_detection import DetectionConfig, NightProblem
 from geosync_estimator.core.maneuver_estimation import BurnEstimate, estimate_burn
 from geosync_estimator.core.maneuver_tracking import NightTest, assess_and_locate, located
-from geosync_estimator.core.post_burn import post_burn_test
+from geosync_estimator.core.post_burn import PostBurnTest, post_burn_test
 from geosync_estimator.core.reacquisition import DEFAULT_SIGMA_V, reacquire
 from geosync_estimator.core.track_initiation import Initiated, TrackletPool
 from geosync_estimator.core.tracking_records import TrackedObservation
@@ -510,9 +513,7 @@ class CoreRun:
                                         t.detected, t.statistic, t.dof, t.gate,
                                         *[math.nan] * 4, POST_BURN_TEST])
         if t.detected:
-            self._restart(object_id, track, night, t.night,
-                          _Pending(_prior(t.segment), segment[-1].epoch, night[0].epoch,
-                                   t.statistic, t.gate, "", night[-1].epoch))
+            self._post_burn_detection(object_id, track, night, segment, t)
             return
         pending, track.pending = track.pending, None
         track.segment = (track.segment + [night])[-NIGHTS_PER_WINDOW:]
@@ -521,6 +522,32 @@ class CoreRun:
         self._adopt_cr(object_id, track, t.joint)
         self._estimate(object_id, t.joint, segment[0].epoch, len(segment) + len(night))
         self._burn(object_id, pending, track.prior, track.config, 1)
+
+    def _post_burn_detection(self, object_id: str, track: _Track,
+                             night: list[TrackedObservation],
+                             segment: list[TrackedObservation], t: PostBurnTest) -> None:
+        """Restart at a burn the post-burn test detected, located inside ``night``.
+
+        Located against the segment's fit (``core.burn_location``, as the ordinary test's
+        detections); a located post-burn part shorter than ``min_restart_span`` does not
+        restart the track: it awaits its next night (``LocationConfig``).
+        """
+        pre, last_pre, post, k = _prior(t.segment), segment[-1].epoch, t.night, 0
+        if self.location is not None:
+            (where,) = self._timed("assessment", locate_burns, [NightProblem(
+                pre, observations_of(night, [self.sites[o.site_id] for o in night]))],
+                DetectionConfig(window=track.config), self.location)  # fmt: skip
+            if isinstance(where, BurnLocation):
+                k, post, pre = where.latest, where.post_fit, where.pre_estimate(pre)
+                if night[-1].epoch - night[k].epoch < self.location.min_restart_span:
+                    post = None
+                last_pre = night[where.earliest - 1].epoch if where.earliest else last_pre
+                self.counts["located"] += where.earliest > 0
+            else:
+                print(f"{object_id}: burn not located: {where}")
+        self._restart(object_id, track, night[k:], post,
+                      _Pending(pre, last_pre, night[k].epoch, t.statistic, t.gate, "",
+                               night[-1].epoch))  # fmt: skip
 
     def _update(self, object_id: str, track: _Track, night: list[TrackedObservation]) -> None:
         """Refit the object's window with ``night`` from its latest estimate."""

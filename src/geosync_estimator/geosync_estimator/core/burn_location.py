@@ -100,17 +100,26 @@ class LocationConfig:
     min_post_span : float
         [s] Least span of the observations from a boundary on that is fitted alone (a
         shorter part is a tail: module docstring).
+    min_restart_span : float
+        [s] Least span of a located post-burn part whose fit restarts the track at once
+        (where a restart is chosen: the post-burn test's detections). A shorter one-arc
+        fit predicts the next night too poorly to associate it inside a co-located cluster
+        (measured: a 1.5 h arc handed its object's tracklets to a neighbour 0.05 deg away),
+        so the track awaits its next night, predicted from the pre-burn estimate.
 
     """
 
     boundary_gap: float = 300.0
     min_post_span: float = 3600.0
+    min_restart_span: float = 4.0 * 3600.0
 
     def __post_init__(self) -> None:
         if not self.boundary_gap > 0.0:
             raise ValueError(f"boundary_gap must be > 0 s: {self.boundary_gap!r}")
         if not self.min_post_span >= 0.0:
             raise ValueError(f"min_post_span must be >= 0 s: {self.min_post_span!r}")
+        if not self.min_restart_span >= 0.0:
+            raise ValueError(f"min_restart_span must be >= 0 s: {self.min_restart_span!r}")
 
 
 @dataclass(frozen=True)

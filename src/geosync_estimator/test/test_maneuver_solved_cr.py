@@ -15,7 +15,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-from test_maneuver import _nights
+from test_maneuver import BURN_UTC, _nights
 
 from geosync_estimator.core.batch import CR_STEP, STATUS_OK, BatchSettings, FitResult, fit_batch
 from geosync_estimator.core.iod import circular_geo_iod
@@ -36,8 +36,12 @@ WINDOW = WindowFitConfig(forces=FORCES, settings=SETTINGS)
 CONFIG = DetectionConfig(window=WINDOW)
 
 
-def _debris(nights: int, seed: int) -> Simulation:
-    obj = {"id": "TDRS-8", "forces": FORCES, "mass_kg": MASS, "area_m2": AREA, "cr": CR}
+def _debris(nights: int, seed: int, dv: tuple[float, float, float] | None = None
+            ) -> Simulation:  # fmt: skip
+    """The debris observed on ``nights`` nights; ``dv`` (RIC, m/s): a burn at BURN_UTC."""
+    obj: dict = {"id": "TDRS-8", "forces": FORCES, "mass_kg": MASS, "area_m2": AREA, "cr": CR}
+    if dv is not None:
+        obj["maneuvers"] = [{"utc": BURN_UTC, "dv_ric_mps": list(dv)}]
     return simulate(scenario_from_dict({
         "objects": [obj], "noise": {"seed": seed},
         "schedule": {"nights": nights, "cadence_s": 300.0, "truth_step_s": 300.0}}))  # fmt: skip
@@ -92,13 +96,31 @@ def test_burn_free_debris_nights_are_clear_with_the_solved_cr(debris):
     nights = [_nights(sim, (day,)) for day in (2, 3)]
     # Night 3 against the two-night prior, night 4 against the same prior (a two-day gap).
     # With the gates' budget of 1e-4 per object-night, a correct test raises an alarm here
-    # with probability <= 2e-4; bridged with the configured C_r the same nights miss the
-    # prediction by tens of km and both are detected (asserted below).
-    solved = assess_nights([NightProblem(prior, n) for n in nights], CONFIG)
-    assert not any(a.detected for a in solved), [a.residual_chi2 for a in solved]
-    configured = replace(prior, cr=None, cr_sigma=0.0)
-    wrong = assess_nights([NightProblem(configured, n) for n in nights], CONFIG)
+    # with probability <= 2e-4 (union bound) in each of the two cases that model the
+    # object's C_r: its solved one, or an unknown one (a prior without C_r while the fits
+    # solve it: the consider covariance of the fits' a priori sigma, 50). Bridged with the
+    # configured C_r as if it were known, the same nights miss the prediction by tens of
+    # km and both are detected.
+    unknown = replace(prior, cr=None, cr_sigma=0.0)
+    for case in (prior, unknown):
+        clear = assess_nights([NightProblem(case, n) for n in nights], CONFIG)
+        assert not any(a.detected for a in clear), [a.residual_chi2 for a in clear]
+    known = DetectionConfig(window=replace(WINDOW, settings=replace(SETTINGS, cr_sigma=None)))
+    wrong = assess_nights([NightProblem(unknown, n) for n in nights], known)
     assert all(a.detected for a in wrong), [a.residual_chi2 for a in wrong]
+
+
+def test_a_burn_is_still_detected_against_a_prior_of_unknown_cr():
+    # The consider covariance of an unknown C_r removes one direction (the SRP signature)
+    # from the residual test, not its power against a burn: a 10 cm/s in-track burn of the
+    # debris (twice the goal's 5 cm/s) between nights 2 and 3 is detected at night 3
+    # against the two-night prior without C_r, as against the one with it.
+    sim = _debris(nights=3, seed=22, dv=(0.0, 0.1, 0.0))
+    fitted = PriorEstimate.of_fit(_solved_fit(_nights(sim, (0, 1))))
+    night = _nights(sim, (2,))
+    for case in (fitted, replace(fitted, cr=None, cr_sigma=0.0)):
+        (a,) = assess_nights([NightProblem(case, night)], CONFIG)
+        assert a.detected, (case.cr, a.residual_chi2, a.residual_gate, a.element_chi2)
 
 
 def test_nights_of_different_cr_in_one_call_equal_each_alone(debris):

@@ -80,7 +80,7 @@ from .maneuver_detection import (
     residual_statistic,
 )
 from .optimiser import Evaluation
-from .window_fit import PriorEstimate, bridge_prior
+from .window_fit import PriorEstimate, bridge_prior_with_cr
 
 __all__ = ["BurnLocation", "LocationConfig", "locate_burns"]
 
@@ -206,6 +206,7 @@ class _Night:
     n: int  # observations in the night
     x_c: NDArray[np.float64]  # bridged prior, GCRF at t_c
     p_c: NDArray[np.float64]  # its hybrid covariance
+    cr: tuple[NDArray[np.float64], float] | None  # its C_r term (residual_statistic's cr)
     boundaries: list[int]  # candidate k fitted
     tails: list[int]  # candidate k not fitted (tails)
     first: int  # index of its first post fit in the batch's problem list
@@ -224,13 +225,14 @@ def _locate_batch(problems: list[NightProblem],
     fits: list[FitProblem] = []
     for i, problem in enumerate(problems):
         try:
-            x_c, p_c = bridge_prior(problem.prior, "hybrid", force, window)
+            bridged = bridge_prior_with_cr(problem.prior, "hybrid", force, window)
         except ElementError as error:
             out[i] = error
             continue
-        obs = problem.observations
+        obs, x_c = problem.observations, bridged.state
         boundaries, tails = candidate_boundaries(obs.epochs, location)
-        nights[i] = _Night(len(obs), x_c, p_c, boundaries, tails, len(fits))  # type: ignore
+        nights[i] = _Night(len(obs), x_c, bridged.covariance, bridged.cr_term(settings),
+                           boundaries, tails, len(fits))  # type: ignore[arg-type]
         fits += [FitProblem(obs.subset(np.arange(k, len(obs))), x_c) for k in boundaries]
     answers = fit_batch_many_with_starts(fits, "hybrid", force, epoch, settings,
                                          lock_step_min=lock_step_min)  # fmt: skip
@@ -274,8 +276,8 @@ def _hypotheses(night: _Night, answers: list[tuple[FitResult | EstimationError,
         s.append(max(dof - 2 * k, 0))
         fits.append(None)
     pre = np.arange(n)
-    stat = np.array([value + (residual_statistic(start, night.p_c, pre < k) if k else 0.0)
-                     for k, value in zip(ks, s, strict=True)])  # fmt: skip
+    stat = np.array([value + (residual_statistic(start, night.p_c, pre < k, night.cr)
+                              if k else 0.0) for k, value in zip(ks, s, strict=True)])
     best = int(np.argmin(stat))
     plausible = np.flatnonzero(stat <= stat[best] + PLAUSIBLE_S)
     lo, hi = int(plausible[0]), int(plausible[-1])

@@ -70,7 +70,7 @@ from .fit_setup import EstimationError
 from .measurements import Observations
 from .optimiser import Evaluation
 from .residuals import FLAG_OK
-from .window_fit import PriorEstimate, WindowFitConfig, bridge_prior
+from .window_fit import Bridged, PriorEstimate, WindowFitConfig, bridge_prior_with_cr
 
 __all__ = [
     "ECCENTRICITY",
@@ -174,17 +174,29 @@ class ManeuverAssessment:
 
 
 def residual_statistic(start: Evaluation, covariance: NDArray[np.float64],
-                       used: NDArray[np.bool_] | None = None) -> float:
+                       used: NDArray[np.bool_] | None = None,
+                       cr: tuple[NDArray[np.float64], float] | None = None) -> float:
     """Test a: ``r^T (I + D P D^T)^-1 r`` at the bridged prior (module docstring).
 
     ``start`` is the evaluation of the night at that state (the night fit's first one),
     ``covariance`` (6, 6) the state's in the fit's coordinates at its epoch; ``used`` (N,)
-    selects the observations in the statistic (default: all).
+    selects the observations in the statistic (default: all). ``cr`` ``(s, sigma)``: the
+    C_r term of the bridged prior (``window_fit.Bridged.cr_term``) when the night's model
+    solves C_r (its design's last column): ``D`` and ``P`` are then those of (state, C_r),
+    ``P = [[P_x, sigma^2 s], [sigma^2 s^T, sigma^2]]``, so an unknown C_r moves the
+    prediction over the night as well as at ``t_c`` (a 2 m^2/kg object's SRP, 9e-6 m/s^2,
+    bends a night's 8 h arc by ~4 km).
     """
     keep = slice(None) if used is None else used
     r = start.normalised[keep].reshape(-1)
     d = start.design[keep, :, :6].reshape(r.size, 6)
-    s = np.eye(r.size) + d @ covariance @ d.T
+    p = covariance
+    if cr is not None:
+        sens, sigma = cr
+        d = np.hstack([d, start.design[keep, :, -1].reshape(r.size, 1)])
+        p = sigma**2 * np.block([[np.zeros((6, 6)), sens[:, None]], [sens[None, :], 1.0]])
+        p[:6, :6] = covariance
+    s = np.eye(r.size) + d @ p @ d.T
     return float(r @ np.linalg.solve(s, r))
 
 
@@ -345,16 +357,16 @@ def _assess_batch(problems: list[NightProblem], config: DetectionConfig,
     window = replace(config.window.for_prior(problems[0].prior), apriori_scale=1.0)
     force = night_force(epoch, problems, window)
     out: list[ManeuverAssessment | Exception | None] = [None] * len(problems)
-    bridged: dict[int, tuple[NDArray[np.float64], NDArray[np.float64]]] = {}
+    bridged: dict[int, Bridged] = {}
     for k, problem in enumerate(problems):
         try:
-            bridged[k] = bridge_prior(problem.prior, "hybrid", force, window)  # type: ignore
+            bridged[k] = bridge_prior_with_cr(problem.prior, "hybrid", force, window)
         except (ElementError, EstimationError) as error:
             out[k] = error
     ks = list(bridged)
     fits = fit_batch_many_with_starts(
-        [FitProblem(problems[k].observations, bridged[k][0]) for k in ks], "hybrid", force,
-        epoch, window.settings, lock_step_min=lock_step_min)  # fmt: skip
+        [FitProblem(problems[k].observations, bridged[k].state) for k in ks], "hybrid",
+        force, epoch, window.settings, lock_step_min=lock_step_min)  # fmt: skip
     space = fit_space("hybrid", force)
     for k, (post, start) in zip(ks, fits, strict=True):
         if isinstance(start, Exception):  # the starting state cannot be evaluated
@@ -362,14 +374,14 @@ def _assess_batch(problems: list[NightProblem], config: DetectionConfig,
         elif start is None:  # the night cannot be fitted at all (too few observations)
             out[k] = post
         else:
-            out[k] = _assessment(config, epoch, space, *bridged[k], post, start)
+            out[k] = _assessment(config, epoch, space, bridged[k], post, start)
     return out  # type: ignore[return-value]
 
 
-def _assessment(config: DetectionConfig, epoch: Epoch, space, x_c: NDArray[np.float64],
-                p_c: NDArray[np.float64], post: FitResult | EstimationError,
-                start: Evaluation) -> ManeuverAssessment:
+def _assessment(config: DetectionConfig, epoch: Epoch, space, bridged: Bridged,
+                post: FitResult | EstimationError, start: Evaluation) -> ManeuverAssessment:
     """Both tests of one night from its bridged prior, its own fit and its first evaluation."""
+    x_c, p_c = bridged.state, bridged.covariance
     message = ""
     element = np.full(len(ELEMENT_GROUPS), np.nan)
     used = None
@@ -380,7 +392,7 @@ def _assessment(config: DetectionConfig, epoch: Epoch, space, x_c: NDArray[np.fl
         used = post.flags == FLAG_OK
     else:
         message = f"the night's own fit did not converge: {post.status_name}"
-    chi2_r = residual_statistic(start, p_c, used)
+    chi2_r = residual_statistic(start, p_c, used, bridged.cr_term(config.window.settings))
     dof = int(start.normalised.size if used is None else 2 * used.sum())
     gate_r = float(chi2.isf(config.test_probability, dof))
     gate_e = float(chi2.isf(config.test_probability, 2))

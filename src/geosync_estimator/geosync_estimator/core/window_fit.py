@@ -30,6 +30,11 @@ elements, ``gap_step``) and then
   unmodelled acceleration of ``sqrt(q / 1 day)`` ~ 1e-9 m/s^2 sustained over a day
   (0.5 % of TDRS 8's 2.4e-7 m/s^2 of solar radiation pressure): 15 m after a one-day gap,
   90 m after a week.
+* C_r (with SRP): the gap is bridged with the C_r the prior was fitted with
+  (``PriorEstimate.cr``, ``WindowFitConfig.for_prior``), and its uncertainty is added as
+  a consider covariance ``sigma_cr^2 s s^T`` (``s = dx / dC_r`` at the window epoch;
+  :func:`cr_uncertainty`: the prior's ``cr_sigma``, or the fits' C_r a priori sigma for a
+  prior whose C_r is unknown).
 
 Outcome. Whatever happens inside (batch, IOD, force model, propagation), the outcome is
 a status (``batch.STATUS_*``), never an exception: an estimation error is the status of
@@ -44,6 +49,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -73,7 +79,10 @@ __all__ = [
     "PriorEstimate",
     "WindowFitConfig",
     "WindowFitOutcome",
+    "Bridged",
     "bridge_prior",
+    "bridge_prior_with_cr",
+    "cr_uncertainty",
     "failure_text",
     "gap_process_noise",
     "prior_gap",
@@ -105,7 +114,7 @@ class PriorEstimate:
         carries this estimate across a gap uses it (:func:`with_prior_cr`).
     cr_sigma : float
         1-sigma of ``cr`` (>= 0; 0 with ``cr`` None): its consider covariance is added to
-        the bridged prior (:func:`bridge_prior`).
+        the bridged prior (:func:`bridge_prior`, :func:`cr_uncertainty`).
 
     """
 
@@ -279,14 +288,43 @@ def bridge_prior(prior: PriorEstimate, space: str, force: ForceModel, config: Wi
         GCRF state (m, m/s) at ``force.epoch0``, propagated with ``force`` in hybrid
         elements (RK5, ``config.gap_step``).
     apriori_covariance : ndarray (6, 6) or None
-        ``apriori_scale Phi P Phi^T + Q`` in the coordinates of ``batch.fit_space(space,
-        force)`` at ``force.epoch0``; None when the prior has no covariance.
+        ``apriori_scale Phi P Phi^T + Q + sigma_cr^2 s s^T`` in the coordinates of
+        ``batch.fit_space(space, force)`` at ``force.epoch0`` (``s``: the state's
+        sensitivity to C_r, ``sigma_cr``: :func:`cr_uncertainty`, with SRP in ``force``);
+        None when the prior has no covariance.
 
     Raises
     ------
     ElementError
         The prior is not a bound orbit (no hybrid elements).
 
+    """
+    bridged = bridge_prior_with_cr(prior, space, force, config)
+    return bridged.state, bridged.covariance
+
+
+class Bridged(NamedTuple):
+    """:func:`bridge_prior` with the C_r part of its covariance (``bridge_prior_with_cr``)."""
+
+    state: NDArray[np.float64]  # (6,) GCRF, m and m/s, at force.epoch0
+    covariance: NDArray[np.float64] | None  # (6, 6) fit coordinates, with the C_r term
+    cr_sensitivity: NDArray[np.float64] | None  # (6,) s = dx/dC_r, fit coordinates
+    cr_sigma: float  # cr_uncertainty (0: no C_r term, s None)
+
+    def cr_term(self, settings: BatchSettings) -> tuple[NDArray[np.float64], float] | None:
+        """``(s, sigma_cr)`` for a test whose model solves C_r (``settings``), else None."""
+        if self.cr_sensitivity is None or not settings.solve_cr:
+            return None
+        return self.cr_sensitivity, self.cr_sigma
+
+
+def bridge_prior_with_cr(prior: PriorEstimate, space: str, force: ForceModel,
+                         config: WindowFitConfig) -> Bridged:
+    """:func:`bridge_prior`, also returning ``s`` and ``sigma_cr`` of its C_r term.
+
+    What a test of new observations against the bridged prior needs when its model solves
+    C_r too: the joint covariance of (state, C_r) is ``[[P, sigma^2 s], [sigma^2 s^T,
+    sigma^2]]`` (``maneuver_detection.residual_statistic``).
     """
     hybrid = fit_space("hybrid", force)
     t_prior = prior.epoch - force.epoch0
@@ -296,11 +334,31 @@ def bridge_prior(prior: PriorEstimate, space: str, force: ForceModel, config: Wi
                                       step=config.gap_step)  # fmt: skip
     x = trajectory.state_at(0.0)[0]
     if prior.covariance is None:
-        return x, None
+        return Bridged(x, None, None, 0.0)
     p_x = _bridged_covariance(prior, hybrid, trajectory, t_prior, x, config)
-    if prior.cr_sigma > 0.0 and getattr(force, "srp", False):
-        p_x = p_x + _cr_consider(prior, hybrid, force, y_prior, t_prior, x, config)
-    return x, map_covariance(fit_space(space, force).state_jacobian(0.0, x), p_x)
+    jacobian = fit_space(space, force).state_jacobian(0.0, x)
+    sigma = cr_uncertainty(prior, config)
+    if not (sigma > 0.0 and getattr(force, "srp", False)):
+        return Bridged(x, map_covariance(jacobian, p_x), None, 0.0)
+    s = _cr_sensitivity(hybrid, force, y_prior, t_prior, x, config)
+    p_x = p_x + sigma**2 * np.outer(s, s)
+    return Bridged(x, map_covariance(jacobian, p_x), jacobian @ s, sigma)
+
+
+def cr_uncertainty(prior: PriorEstimate, config: WindowFitConfig) -> float:
+    """1-sigma of the C_r ``prior`` is carried with (dimensionless; 0: none).
+
+    The prior's own ``cr_sigma`` when it carries the C_r it was fitted with. A prior
+    without one (a catalogue entry, an initiation) while the fits solve C_r
+    (``BatchSettings.solve_cr``): the object's C_r is unknown, so it gets the fits' own a
+    priori sigma (``cr_sigma``; none given: 0) around the configured one. Its consider
+    covariance then projects the SRP signature out of what is tested against it: a high
+    area-to-mass object's first night is not a burn merely because its A/m differs.
+    """
+    if prior.cr is not None:
+        return prior.cr_sigma
+    settings = config.settings
+    return float(settings.cr_sigma) if settings.solve_cr and settings.cr_sigma else 0.0
 
 
 def _bridged_covariance(prior: PriorEstimate, hybrid, trajectory, t_prior: float,
@@ -314,12 +372,11 @@ def _bridged_covariance(prior: PriorEstimate, hybrid, trajectory, t_prior: float
     return config.apriori_scale * p_x + gap_process_noise(t_prior, config.acceleration_psd)
 
 
-def _cr_consider(prior: PriorEstimate, hybrid, force: ForceModel, y_prior: NDArray[np.float64],
-                 t_prior: float, x: NDArray[np.float64], config: WindowFitConfig
-                 ) -> NDArray[np.float64]:  # fmt: skip
-    """``sigma_cr^2 s s^T`` (GCRF, 6x6): the prior's C_r uncertainty carried over the gap.
+def _cr_sensitivity(hybrid, force: ForceModel, y_prior: NDArray[np.float64], t_prior: float,
+                    x: NDArray[np.float64], config: WindowFitConfig) -> NDArray[np.float64]:
+    """``s = dx(epoch0) / dC_r`` (GCRF, m and m/s per unit C_r) of the bridged state.
 
-    ``s = dx(epoch0) / dC_r`` by a forward difference of ``CR_STEP`` (SRP is linear in C_r,
+    By a forward difference of ``CR_STEP`` (SRP is linear in C_r,
     so the difference's truncation is second order in the small SRP displacement: as for
     the fits' C_r column, ``batch``). The correlation of C_r with the state at the prior's
     epoch is not kept (``PriorEstimate`` holds the state's marginal covariance).
@@ -328,8 +385,7 @@ def _cr_consider(prior: PriorEstimate, hybrid, force: ForceModel, y_prior: NDArr
                                    force.epoch0, y_prior, t_prior, min(t_prior, 0.0),
                                    max(t_prior, 0.0), stm="two-body",
                                    step=config.gap_step)  # fmt: skip
-    s = (shifted.state_at(0.0)[0] - x) / CR_STEP
-    return prior.cr_sigma**2 * np.outer(s, s)
+    return (shifted.state_at(0.0)[0] - x) / CR_STEP
 
 
 def failure_text(name: str, error: Exception | FitResult) -> str:

@@ -57,7 +57,8 @@ string message
 
 # Solar radiation pressure coefficient times area-to-mass ratio used by the fit, m^2/kg:
 # the fitted value with the estimator's solve_cr (its 1-sigma in srp_cr_area_to_mass_sigma),
-# else the configured cr * area / mass (sigma 0). Predictions from this estimate should use it.
+# else the C_r of the fit's force model (the configured cr, or the C_r the object's previous
+# estimate solved) times area / mass (sigma 0). Predictions from this estimate should use it.
 float64 srp_cr_area_to_mass
 float64 srp_cr_area_to_mass_sigma
 

@@ -63,6 +63,22 @@ gated at ``chi2.ppf(0.99, 2)`` (``AXIS_D2``), the smaller of the two axes kept i
 passes, and the estimate conditioned on them being 0 (one-night post-burn estimates leave
 the cross-track part of an east-west burn at ~5 mm/s of noise, the goal's size).
 
+The node ambiguity. A plane change (a north-south burn: dv along the orbit normal, within
+``MIRROR_ANGLE`` of it) rotates the orbit about the line joining the object's position at
+the burn to the Earth's centre, so the pre- and post-burn orbits cross at both ends of that
+line: the same post-burn orbit follows from the opposite normal dv at the other end, half
+an orbit (``pi / n``) away, exactly for a speed-preserving rotation (the stationkeeping
+burn: its in-track part is ``-dv^2 / 2v``) and to second order (``dv^2 / v^2`` of the
+orbit, ~1.6e-6 for 3.85 m/s, tens of metres) otherwise. When both ends lie in the gap the
+data cannot tell them apart: the epoch statistic differs between the two only through how
+far each lies from the data (the propagated covariances grow with it), which is no
+evidence, and chose the wrong end in 2 of 4 such burns of the weeks-long benchmark (session
+6). The estimate then keeps the statistic's choice but reports the other end
+(``BurnEstimate.mirror``: its epoch, the local minimum of the statistic within
+``MIRROR_SEARCH`` of ``t_b +- pi / n``, and its dv, conditioned as the estimate) and widens
+the epoch window to span both, so that a user sees the burn's epoch and the sign of its
+normal dv as the pair they are.
+
 Time: epochs are :class:`Epoch`; durations SI seconds; GCRF (m, m/s); RIC m/s.
 """
 
@@ -85,7 +101,7 @@ from .batch import fit_space, force_cache_size
 from .stm import map_covariance, propagate_trajectory
 from .window_fit import PriorEstimate, WindowFitConfig
 
-__all__ = ["BurnEstimate", "estimate_burn"]
+__all__ = ["MIRROR_ANGLE", "BurnEstimate", "estimate_burn"]
 
 #: d2 above its minimum bounding the 99 % window of the epoch (one parameter).
 WINDOW_D2 = float(chi2.ppf(0.99, 1))
@@ -95,6 +111,12 @@ SELECT_D2 = float(chi2.ppf(0.99, 1))
 #: Largest squared Mahalanobis distance of the two other components from 0 that keeps a
 #: one-axis burn (the test at 1 %, two constraints).
 AXIS_D2 = float(chi2.ppf(0.99, 2))
+#: rad, largest angle of dv from the orbit normal that makes a burn a plane change with a
+#: mirror solution at the other node (module docstring, *The node ambiguity*).
+MIRROR_ANGLE = float(np.radians(20.0))
+#: s, half-width of the search for the mirror epoch around ``t_b +- pi / n`` (the half period
+#: of a near-GEO orbit varies by minutes with its drift rate; eccentricity shifts the nodes).
+MIRROR_SEARCH = 3600.0
 #: ``BurnEstimate.hypothesis``: any direction, no radial part, along one RIC axis.
 FREE, NO_RADIAL, IN_TRACK, CROSS_TRACK = "free", "no radial", "in-track", "cross-track"
 
@@ -123,6 +145,10 @@ class BurnEstimate:
     hypothesis : str
         The burn direction estimated: ``FREE``, ``NO_RADIAL``, ``IN_TRACK`` or
         ``CROSS_TRACK`` (module docstring, *Choosing the hypothesis*).
+    mirror : tuple of (Epoch, ndarray (3,)) or None
+        The other node's solution of a plane change (module docstring, *The node
+        ambiguity*): its epoch and dv (RIC, m/s), when it lies in the gap; ``window`` then
+        spans both. None otherwise.
 
     """
 
@@ -135,6 +161,7 @@ class BurnEstimate:
     last_pre: Epoch
     first_post: Epoch
     hypothesis: str = "free"
+    mirror: tuple[Epoch, NDArray[np.float64]] | None = None
 
 
 class _Leg:
@@ -318,11 +345,13 @@ def estimate_burn(
     else:
         t_b, sigma, window, d2_min = _epoch(legs, gap, points, radial_free)
         hypothesis = FREE if radial_free else NO_RADIAL
-    _, dv, cov, x_pre = _candidates(legs, np.array([t_b]))
-    m = ric_matrix(x_pre[0, :3], x_pre[0, 3:])
-    dv, cov = m @ dv[0], m @ cov[0] @ m.T
-    if radial_free is None and hypothesis == NO_RADIAL:
-        dv, cov, hypothesis = _one_axis(dv, cov)
+    dv, cov, hypothesis = _dv_at(legs, t_b, hypothesis, radial_free is None)
+    mirror = None
+    if np.arccos(min(abs(dv[2]) / max(float(np.linalg.norm(dv)), 1e-300), 1.0)) <= MIRROR_ANGLE:
+        t_m = _mirror_epoch(legs, gap, t_b, hypothesis != FREE)
+        if t_m is not None:
+            mirror = (last_pre + t_m, _dv_at(legs, t_m, hypothesis, radial_free is None)[0])
+            window = (min(window[0], t_m), max(window[1], t_m))
     return BurnEstimate(
         last_pre + t_b,
         sigma,
@@ -333,4 +362,44 @@ def estimate_burn(
         last_pre,
         first_post,
         hypothesis,
+        mirror,
     )
+
+
+def _dv_at(legs: Sequence[_Leg], t: float, hypothesis: str, choose_axis: bool
+           ) -> tuple[NDArray[np.float64], NDArray[np.float64], str]:  # fmt: skip
+    """Return the dv (RIC, m/s), its covariance and hypothesis of a burn at ``t``.
+
+    ``choose_axis``: the hypothesis was chosen by the data (``radial_free`` None), so a kept
+    no-radial burn is tested for one stationkeeping axis (``_one_axis``).
+    """
+    _, dv, cov, x_pre = _candidates(legs, np.array([t]))
+    m = ric_matrix(x_pre[0, :3], x_pre[0, 3:])
+    dv, cov = m @ dv[0], m @ cov[0] @ m.T
+    if choose_axis and hypothesis in (NO_RADIAL, CROSS_TRACK, IN_TRACK):
+        return _one_axis(dv, cov)
+    return dv, cov, hypothesis
+
+
+def _mirror_epoch(legs: Sequence[_Leg], gap: float, t_b: float, no_radial: bool
+                  ) -> float | None:  # fmt: skip
+    """Epoch (s after ``last_pre``) of the other node of a plane change at ``t_b``, or None.
+
+    The local minimum of the epoch statistic within ``MIRROR_SEARCH`` of ``t_b +- pi / n``
+    (``n`` from the pre-burn state at ``t_b``) inside ``[0, gap]``, the nearer to its centre
+    when both signs fit (a gap longer than an orbit).
+    """
+    x = legs[0].trajectory.state_at(np.array([t_b]))[0]
+    r, v2 = float(np.linalg.norm(x[:3])), float(x[3:] @ x[3:])
+    a = 1.0 / (2.0 / r - v2 / legs[0].space.mu)
+    half = np.pi * np.sqrt(a**3 / legs[0].space.mu)
+    found = []
+    for centre in (t_b + half, t_b - half):
+        lo, hi = max(centre - MIRROR_SEARCH, 0.0), min(centre + MIRROR_SEARCH, gap)
+        if not lo < hi:
+            continue
+        best = minimize_scalar(
+            lambda s: float(_statistic(legs, np.array([s]), not no_radial)[0]),
+            bounds=(lo, hi), method="bounded", options={"xatol": 1.0})  # fmt: skip
+        found.append((abs(float(best.x) - centre), float(best.x)))
+    return min(found)[1] if found else None

@@ -127,6 +127,25 @@ def _run_pipeline(bag: Path, catalogue: Path, out: Path, timeout: float) -> floa
     return time.perf_counter() - wall
 
 
+#: h, an epoch window at least this wide spans both nodes of a plane change
+#: (``maneuver_estimation``, *The node ambiguity*: they lie 12 h apart).
+MIRROR_WINDOW_H = 6.0
+
+
+def _other_node_fits(b) -> bool:
+    """Whether burn row ``b``'s event spans both nodes and their other solution fits.
+
+    The other node's dv is the event's with its normal (cross-track) part reversed
+    (``BurnEstimate.mirror``, to the in-track part's ``dv^2 / v``); ``maneuvers.csv`` keeps
+    only the window.
+    """
+    e = b.event
+    span = (utc_s(e["burn_epoch_max_utc"]) - utc_s(e["burn_epoch_min_utc"])) / 3600.0
+    dv = np.array([float(e[k]) for k in ("dv_r_mps", "dv_i_mps", "dv_c_mps")])
+    other = dv * np.array([1.0, 1.0, -1.0])
+    return span >= MIRROR_WINDOW_H and float(np.linalg.norm(other - b.burn.dv)) <= b.dv_goal
+
+
 def _fmt(x: float, digits: int = 5) -> str:
     return "n/a" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{x:.{digits}f}"
 
@@ -183,6 +202,10 @@ def report(truth: Truth, run_dir: Path, catalogued: set[str], clustered: set[str
                   f"{np.linalg.norm(worst.burn.dv) * 1e3:.1f} mm/s (ratio to its goal "
                   f"{worst.dv_error / worst.dv_goal:.2f}); median ratio "
                   f"{np.median([b.dv_error / b.dv_goal for b in dv]):.2f}")
+            mirrored = [b for b in dv if b.dv_error > b.dv_goal and _other_node_fits(b)]
+            print(f"  of those outside the goal, north-south burns with both nodes in the "
+                  f"gap (epoch window >= {MIRROR_WINDOW_H:g} h) whose other node's solution "
+                  f"(the event's dv, normal part reversed) is within it: {len(mirrored)}")
     small = [b for b in m.burns if not b.required]
     print(f"burns below 5 cm/s (or never observed after): {len(small)}, detected "
           f"{sum(b.event is not None for b in small)}")

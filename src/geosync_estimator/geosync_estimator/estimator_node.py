@@ -65,17 +65,23 @@ fitted from its post-burn observations only, started from the night's own fit or
 never with the pre-burn estimate as a priori (``initial_guess`` "post-burn restart ...");
 the object's track is cut at the night's first observation (or the located first post-burn
 one, below; ``TrackingStore.cut``, durable with the estimate: a restart keeps it), so no
-later window holds a pre-burn observation; a failed post-burn fit forgets the pre-burn
-estimate (the next window starts from the IOD); the burn is estimated
+later window holds a pre-burn observation; the burn is estimated
 (``core.maneuver_estimation.estimate_burn``, its direction by ``maneuver_burn_direction``)
 and published as a ``ManeuverEvent`` on ``maneuvers`` (latched, revision 0). The next
 window, while it holds every post-burn observation, is tested by one orbit through its
 nights (``core.post_burn``, a likelihood ratio, not against the one-night restart estimate);
 passing, it is fitted without a priori and the burn is estimated again from it and published
-with revision 1 (the burn awaiting it is durable). Every converged estimate carries the
-object's characterisation (``core.characterisation``) over its history (``history_span``,
-``history_max_estimates``; durable), and C_r A/m (fitted with ``solve_cr``, else that of the
-fit's force model: the configured C_r, or its prior's, below). ``/diagnostics``:
+with revision 1 (the burn awaiting it is durable); failing, it is a new burn, located inside
+the night against the segment's fit. A burn without a converged post-burn fit (a located
+tail, a failed restart), or a post-burn test's detection with less than
+``LocationConfig.min_restart_span`` (4 h) of its night after it, awaits the next night: its
+window is published unfitted (STATUS_INSUFFICIENT_DATA), its event without a dv, and the
+next window, fitted from the pre-burn estimate's state without a priori, estimates the burn
+(revision 1; the post-burn test's pass after it: revision 2) (``maneuver_worker``). Every
+converged estimate carries the object's characterisation (``core.characterisation``) over
+its history (``history_span``, ``history_max_estimates``; durable), and C_r A/m (fitted with
+``solve_cr``, else that of the fit's force model: the configured C_r, or its prior's,
+below). ``/diagnostics``:
 ``maneuvers_detected``, ``maneuver_nights_clear``, ``maneuver_assessment_failures``,
 ``maneuver_not_assessed`` (and per reason),
 ``maneuvers_located_in_night``, ``maneuvers_located_in_previous_night``,
@@ -797,8 +803,9 @@ class EstimatorNode(ManeuverWorker, Node):
         starts from the hybrid estimate of its window, as the node always did). In the
         first space the windows' new nights are tested for a maneuver first (one fit per
         object-night, all of the batch in one call: ``_assess``); a window with a detection
-        is fitted restarted (``maneuver_tracking.restart_job``), the others exactly as
-        without the test.
+        is fitted restarted (``maneuver_tracking.restart_job``), or not fitted when its burn
+        awaits the next night (``_plan``: published with ``_awaiting_outcome``), the others
+        exactly as without the test.
         """
         started = time.perf_counter()
         config = WindowFitConfig(forces=self._forces, mass=self._mass, area=self._area,
@@ -810,17 +817,27 @@ class EstimatorNode(ManeuverWorker, Node):
                     for fit, s in zip(batch, sites, strict=True) if fit.space == space]
             if not part:
                 continue
-            part, tests, passed, jobs = self._plan(part, config, space == self._spaces[0])
+            part, tests, passed, jobs, awaited = self._plan(part, config,
+                                                            space == self._spaces[0])
+            run = [job for job in jobs if job is not None]
             try:
-                outcomes: list[WindowFitOutcome | str] = list(
-                    fit_windows(jobs, space, config, self._fit_workers or 0))
+                fitted: list[WindowFitOutcome | str] = list(
+                    fit_windows(run, space, config, self._fit_workers or 0)) if run else []
             except Exception as error:  # noqa: BLE001 - never raises, but the node survives
-                outcomes = [self._report_error("worker", "fit_windows", error)] * len(part)
-            for (fit, _), job, outcome, test, ok in zip(part, jobs, outcomes, tests, passed,
-                                                        strict=True):  # fmt: skip
+                fitted = [self._report_error("worker", "fit_windows", error)] * len(run)
+            answers = iter(fitted)
+            for (fit, _), job, test, ok, first in zip(part, jobs, tests, passed, awaited,
+                                                      strict=True):  # fmt: skip
                 burn = test if test is not None and test.detected else None
-                done = self._publish_fit(fit, outcome, job.prior, burn, ok is not None)
-                done.update(self._after_fit(fit, outcome, job.prior, burn, ok, config))
+                if job is None:  # a burn awaiting the next night (ManeuverWorker._plan)
+                    with self._lock:
+                        pending = burn or self._open_burns[fit.window.object_id]
+                    outcome, prior = self._awaiting_outcome(fit, pending), None
+                else:
+                    outcome, prior = next(answers), job.prior
+                done = self._publish_fit(fit, outcome, prior, burn,
+                                         ok is not None or first is not None)  # fmt: skip
+                done.update(self._after_fit(fit, outcome, prior, burn, ok, config, first))
                 if self._state is not None:
                     self._state.finish_fit(fit, **done)
         seconds = time.perf_counter() - started

@@ -20,9 +20,19 @@ next window, while it holds every post-burn observation (``holds_post_burn_segme
 tested by one orbit through its nights instead (``core.post_burn.post_burn_tests``):
 passing, it is fitted without a priori (the first converged multi-night post-burn estimate)
 and the burn is estimated again from it and published with revision 1 (same object and gap);
-failing, it is a new detection. The burn awaiting its revision 1 (``_open_burns``) is
-durable with the window's ``finish_fit`` (``StateStore`` table ``open_burns``), so a node
-killed in between publishes it after its restart. It uses the node's state (its lock,
+failing, it is a new detection, located inside the night against the segment's fit
+(``post_burn_detections``, one ``locate_burns`` call for the batch). A detection without a
+converged post-burn fit (a located tail, a restart fit that failed) or a post-burn test's
+detection whose located post-burn part spans less than ``LocationConfig.min_restart_span``
+(``awaits_next_night``) does not restart the track from that part: its window is published
+unfitted (``STATUS_INSUFFICIENT_DATA``, so no short-arc estimate reaches the association),
+the event (revision 0) without a Δv, and the burn stays open, ``awaiting``: the object's
+next window (the post-burn part and the next night) is fitted from the pre-burn estimate's
+state without a priori and not tested; its first converged fit estimates the burn
+(revision 1), and the window after it gets the post-burn test (passing: revision 2). The
+open burn (``_open_burns``, with its state and latest revision) is durable with the
+window's ``finish_fit`` (``StateStore`` table ``open_burns``), so a node killed in between
+publishes it after its restart. It uses the node's state (its lock,
 previous estimates, histories, counters, parameters, logger and the ``maneuvers``
 publisher), set up by ``EstimatorNode.__init__``; the module only keeps the node's module
 short.
@@ -40,6 +50,7 @@ import numpy as np
 from geosync_propagator.core.observation import Site
 from geosync_propagator.core.timescales import Epoch
 
+from .core.batch import STATUS_INSUFFICIENT_DATA
 from .core.burn_location import LocationConfig
 from .core.fit_workers import FitWorkers
 from .core.maneuver_detection import DetectionConfig
@@ -50,8 +61,9 @@ from .core.maneuver_tracking import (
     ObjectHistory,
     assess_windows,
     assessable,
+    awaits_next_night,
     holds_post_burn_segment,
-    post_burn_detection,
+    post_burn_detections,
     restart_job,
     restrict,
 )
@@ -76,7 +88,7 @@ def location_note(test: NightTest, new_night: int = 0) -> str:
 
     ``new_night``: the index of the new night's first observation in the observations
     searched (> 0: the previous night was searched too, ``look_back``). "" when nothing was
-    searched (``maneuver_locate`` off, or a post-burn test's detection); else the plausible
+    searched (``maneuver_locate`` off); else the plausible
     boundaries (indices of the searched observations, time order: the burn lies before the
     ``latest``-th and after the one before the ``earliest``-th), whether the burn was
     placed in the previous night (``earliest < new_night``), and the best one's statistic,
@@ -191,30 +203,48 @@ class ManeuverWorker:
     def _plan(self, part: list[tuple[PendingFit, tuple[Site, ...]]], config: WindowFitConfig,
               test: bool) -> tuple[list[tuple[PendingFit, tuple[Site, ...]]],
                                    list[NightTest | None], list[PostBurnTest | None],
-                                   list[WindowJob]]:  # fmt: skip
-        """Return the windows of ``part`` to fit, their tests and their jobs (worker).
+                                   list[WindowJob | None], list[NightTest | None]]:  # fmt: skip
+        """Return the windows of ``part`` to fit, their tests, jobs and awaited burns (worker).
 
         ``test``: the windows' new nights are tested (the batch's first space). A detected
         window is restricted to its post-burn observations and restarted
-        (``restart_job``); one that passed the post-burn test is fitted without a priori
-        from the test's joint fit; the others from the object's latest estimate.
+        (``restart_job``), unless the detection awaits its next night
+        (``awaits_next_night``: then it comes back ``awaiting`` and its job is None, the
+        window is not fitted); so is a later space of that window. The next window of an
+        object whose open burn is awaiting is fitted from the pre-burn estimate's state
+        (``restart_job`` of the open burn, returned as that window's awaited burn); one
+        that passed the post-burn test is fitted without a priori from the test's joint
+        fit; the others from the object's latest estimate.
         """
         none: list = [None] * len(part)
         tests, passed = self._assess(part, config) if test else (none, none)
         part = [self._restricted(fit, s) if t is not None and t.detected else (fit, s)
                 for (fit, s), t in zip(part, tests, strict=True)]  # fmt: skip
-        jobs = []
+        jobs: list[WindowJob | None] = []
+        awaited: list[NightTest | None] = []
         with self._lock:
-            for (fit, s), t, ok in zip(part, tests, passed, strict=True):
+            for k, ((fit, s), t, ok) in enumerate(zip(part, tests, passed, strict=True)):
                 w = fit.window
+                opened = self._open_burns.get(w.object_id)
                 if t is not None and t.detected:
-                    jobs.append(restart_job(w, s, t))
+                    if awaits_next_night(t, self._location):
+                        tests[k] = replace(t, awaiting=True)
+                        jobs.append(None)
+                    else:
+                        jobs.append(restart_job(w, s, t))
+                    awaited.append(None)
+                    continue
+                if opened is not None and opened.awaiting:
+                    later = w.end - opened.detected_at > 0.0  # holds a night after it
+                    jobs.append(restart_job(w, s, opened) if later else None)
+                    awaited.append(opened if later else None)
                     continue
                 prior = self._previous.get(w.object_id)
                 start = (prior if ok is None
                          else PriorEstimate.of_fit(ok.joint, prior, covariance=False))
                 jobs.append(WindowJob(w.observations, s, start, w.epoch))
-        return part, tests, passed, jobs
+                awaited.append(None)
+        return part, tests, passed, jobs, awaited
 
     def _assess(self, part: list[tuple[PendingFit, tuple[Site, ...]]],
                 config: WindowFitConfig) -> tuple[list[NightTest | None],
@@ -242,6 +272,8 @@ class ManeuverWorker:
                 prior = self._previous.get(w.object_id)
                 before = self._before.get(w.object_id)
                 opened = self._open_burns.get(w.object_id)
+            if opened is not None and opened.awaiting:  # no post-burn estimate to test with
+                continue
             if (opened is not None and prior is not None
                     and holds_post_burn_segment(w, opened.first_post)):
                 j = len(w.observations) - w.night_sizes[-1]
@@ -264,8 +296,16 @@ class ManeuverWorker:
         # over (the previous night's size; 0: the new night alone)
         new_night = {k: 0 if look is None else part[k][0].window.night_sizes[-2]
                      for k, look in zip(where, searches, strict=True)}  # fmt: skip
-        verdicts = (post_burn_tests(after, self._false_alarm, config, self._fit_workers or 0)
-                    if after else [])  # fmt: skip
+        verdicts: list = (post_burn_tests(after, self._false_alarm, config,
+                                          self._fit_workers or 0) if after else [])
+        # the post-burn test's detections, located inside their nights (one call)
+        burns = [i for i, v in enumerate(verdicts) if isinstance(v, PostBurnTest) and v.detected]
+        found = post_burn_detections([(part[after_at[i]][0].window, part[after_at[i]][1],
+                                       verdicts[i], after[i][4]) for i in burns],
+                                     DetectionConfig(self._false_alarm, config),
+                                     self._location) if burns else []  # fmt: skip
+        for i, detection in zip(burns, found, strict=True):
+            verdicts[i] = detection
         for k, answer in [*zip(where, answers, strict=True),
                           *zip(after_at, verdicts, strict=True)]:
             window = part[k][0].window
@@ -276,13 +316,11 @@ class ManeuverWorker:
                                        f"tested for a maneuver: {type(answer).__name__}: "
                                        f"{answer}", throttle_duration_sec=ERROR_LOG_PERIOD_S)
                 continue
-            if isinstance(answer, PostBurnTest):
-                if not answer.detected:
-                    passed[k] = answer
-                    with self._lock:
-                        self._maneuvers["clear"] += 1
-                    continue
-                answer = post_burn_detection(window, answer, self._false_alarm)
+            if isinstance(answer, PostBurnTest):  # passed (the detections are NightTests)
+                passed[k] = answer
+                with self._lock:
+                    self._maneuvers["clear"] += 1
+                continue
             tests[k] = answer
             with self._lock:
                 self._maneuvers["detected" if answer.detected else "clear"] += 1
@@ -301,33 +339,57 @@ class ManeuverWorker:
 
     def _after_fit(self, fit: PendingFit, outcome: WindowFitOutcome | str,
                    start: PriorEstimate | None, detection: NightTest | None,
-                   passed: PostBurnTest | None, config: WindowFitConfig) -> dict:
-        """Publish the events of a fitted window (worker): revision 0 or 1 (module docstring).
+                   passed: PostBurnTest | None, config: WindowFitConfig,
+                   awaited: NightTest | None = None) -> dict:
+        """Publish the events of a fitted window (worker): revision 0, 1 or 2 (module docstring).
 
         ``start``: the estimate the fit was started from (its job's prior, for the C_r of
         the post-burn estimate, ``PriorEstimate.of_fit``); ``detection``: the window was
-        restarted after it; ``passed``: its post-burn test
-        passed, so the open burn of its object is estimated again from this fit. Returns
+        restarted after it (or not fitted: ``awaiting``); ``passed``: its post-burn test
+        passed, so the open burn of its object is estimated again from this fit;
+        ``awaited``: the open burn awaiting its first post-burn estimate, this fit. Returns
         the keyword arguments of ``StateStore.finish_fit`` for the open burn.
         """
         oid = fit.window.object_id
         converged = isinstance(outcome, WindowFitOutcome) and outcome.converged
         if detection is not None:
             self._publish_event(fit, outcome, start, detection, config)
+            # no post-burn estimate yet (awaiting, or the restart fit failed): the burn
+            # stays open, with its pre-burn estimate, for the next window's first fit
+            opened = detection if converged else replace(detection, awaiting=True)
+        elif awaited is not None:
+            if not converged:  # the next window tries again
+                return {}
+            opened = replace(awaited, awaiting=False, revision=awaited.revision + 1)
+            self._publish_event(fit, outcome, start, awaited, config, opened.revision)
+        else:
+            if passed is None:
+                return {}
             with self._lock:
-                if converged:
-                    self._open_burns[oid] = detection
-                    return {"open_burn": detection}
-                # no post-burn estimate to test the next night against
-                self._open_burns.pop(oid, None)
+                opened = self._open_burns.pop(oid, None)
+            if opened is not None and converged:
+                self._publish_event(fit, outcome, start, opened, config, opened.revision + 1)
             return {"close_burn": True}
-        if passed is None:
-            return {}
         with self._lock:
-            opened = self._open_burns.pop(oid, None)
-        if opened is not None and converged:
-            self._publish_event(fit, outcome, start, opened, config, revision=1)
-        return {"close_burn": True}
+            self._open_burns[oid] = opened
+        return {"open_burn": opened}
+
+    def _awaiting_outcome(self, fit: PendingFit, test: NightTest) -> WindowFitOutcome:
+        """Return the outcome of a window not fitted: its burn ``test`` awaits the next night.
+
+        ``STATUS_INSUFFICIENT_DATA`` (no estimate: the post-burn part does not fix an orbit
+        good enough to restart from, ``awaits_next_night``), with why in its message.
+        """
+        span = test.detected_at - test.first_post
+        least = "" if self._location is None else (
+            f" (a restart needs {self._location.min_restart_span:.0f} s after a post-burn "
+            "test's detection)")  # fmt: skip
+        return WindowFitOutcome(
+            STATUS_INSUFFICIENT_DATA,
+            f"not fitted: the post-burn part of the burn detected in this window spans "
+            f"{span:.0f} s{least} or has no converged fit; the track awaits its next night, "
+            "whose first fit estimates the burn", fit.window.fit_epoch, None, "", False,
+            float("nan"), 0.0, None)  # fmt: skip
 
     def _publish_event(self, fit: PendingFit, outcome: WindowFitOutcome | str,
                        start: PriorEstimate | None, test: NightTest, config: WindowFitConfig,
@@ -347,6 +409,8 @@ class ManeuverWorker:
                 note = f" ({burn.hypothesis})"
             except Exception as error:  # noqa: BLE001 - the event is published without it
                 note = f"; burn not estimated: {type(error).__name__}: {error}"
+        elif test.awaiting:
+            note = "; burn not estimated yet: the track awaits its next night"
         else:
             note = "; burn not estimated: the post-burn fit did not converge"
         event = maneuver_event(oid, test, burn, fit.window.fit_epoch, revision)

@@ -8,12 +8,14 @@ durability in the ``StateStore`` (schema version 4).
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
 
 from geosync_estimator.core import maneuver_tracking as mt
 from geosync_estimator.core.batch import BatchSettings
+from geosync_estimator.core.burn_location import LocationConfig
 from geosync_estimator.core.characterisation import ACTIVE, ElementRecord
 from geosync_estimator.core.fit_setup import InsufficientDataError
 from geosync_estimator.core.fit_workers import FitWorkers
@@ -247,6 +249,35 @@ def test_a_post_burn_detection_is_a_night_test_from_the_segment_to_the_night(bur
     assert (test.last_pre, test.first_post, test.detected_at) == (
         segment[-1].epoch, night[0].epoch, night[-1].epoch)
     assert test.prior.epoch == found.segment.epoch and test.prior.covariance is not None
+    assert test.location is None and not mt.awaits_next_night(test, None)
+    # located against the segment's fit (every 300 s step of the night is a candidate
+    # break: its float steps exceed boundary_gap by round-off); the 5 cm/s burn before the
+    # night is plausible there (earliest 0: last_pre, the pre-burn estimate the segment's
+    # fit), the restart starts at the latest plausible break, from the location's fit
+    sites = (site,) * len(window.observations)
+    (where,) = mt.post_burn_detections([(window, sites, found, start)],
+                                       DetectionConfig(1e-4, FIT), LocationConfig())
+    assert where.location is not None and where.location.earliest == 0
+    assert (where.last_pre, where.first_post) == (test.last_pre,
+                                                  night[where.location.latest].epoch)
+    assert where.assessment.post_fit is where.location.post_fit is not None
+    assert where.assessment.residual_chi2 == found.statistic
+    np.testing.assert_array_equal(where.prior.cartesian, test.prior.cartesian)
+    # the hours after first_post restart the track; a longer least span, or no converged
+    # post-burn fit, awaits the next night
+    span = where.detected_at - where.first_post
+    assert span >= LocationConfig().min_restart_span, span
+    assert not mt.awaits_next_night(where, LocationConfig())
+    longer = LocationConfig(min_restart_span=span + 1.0)
+    assert mt.awaits_next_night(where, longer)
+    assert not mt.awaits_next_night(replace(where, assessment=replace(
+        where.assessment, message="")), longer)  # the ordinary test's: a restart
+    tail = replace(where, assessment=replace(where.assessment, post_fit=None))
+    assert mt.awaits_next_night(tail, None)
+    # awaiting, the next window starts from the pre-burn estimate's state, no a priori
+    job = mt.restart_job(window, sites, replace(where, awaiting=True))
+    assert job.prior.covariance is None and job.prior.epoch == where.prior.epoch
+    np.testing.assert_array_equal(job.prior.cartesian, where.prior.cartesian)
 
 
 @pytest.mark.slow

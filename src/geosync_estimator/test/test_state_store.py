@@ -8,6 +8,7 @@ import sqlite3
 import subprocess
 import sys
 import textwrap
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -143,15 +144,25 @@ def _detection(prior: PriorEstimate) -> tuple[NightTest, ManeuverAssessment]:
     return NightTest(assessment, prior, T0 + 100.0, T0 + DAY - 1.0, T0 + DAY), assessment
 
 
-@pytest.mark.parametrize("cr", [None, SOLVED_CR])
-def test_an_open_burn_round_trips_exactly_and_is_closed(tmp_path, cr):
-    """The detection awaiting its revision 1 comes back field for field (its pre-burn
-    estimate's C_r too; its night's own fit is not stored: None), and ``close_burn``
-    deletes it."""
+@pytest.mark.parametrize(("cr", "track"), [(None, (False, 0)), (SOLVED_CR, (True, 1))])
+def test_an_open_burn_round_trips_exactly_and_is_closed(tmp_path, cr, track):
+    """The detection awaiting its revision 1 (or, ``awaiting``, its first post-burn
+    estimate, with the latest revision published) comes back field for field (its pre-burn
+    estimate's C_r too; its night's own fit is not stored: None), a row of an older node
+    (no ``track``) as not awaiting at revision 0, and ``close_burn`` deletes it."""
     state, windows = _store_with_pending_windows(tmp_path)
     test, assessment = _detection(_prior(60.0, cr))
+    test = replace(test, awaiting=track[0], revision=track[1])
     state.finish_fit(PendingFit(windows[0], "hybrid"), _prior(60.0), open_burn=test)
     (got,) = state.load().open_burns.values()
+    assert (got.awaiting, got.revision) == track
+    with sqlite3.connect(tmp_path / FILE_NAME) as db:  # the row as version 6 wrote it
+        ((oid, text),) = db.execute("SELECT * FROM open_burns")
+        older = {k: v for k, v in json.loads(text).items() if k != "track"}
+        db.execute("UPDATE open_burns SET detection = ? WHERE object_id = ?",
+                   (json.dumps(older), oid))  # fmt: skip
+    (old,) = state.load().open_burns.values()
+    assert (old.awaiting, old.revision) == (False, 0) and old.last_pre == test.last_pre
     assert _equal_prior(got.prior, test.prior)
     assert (got.last_pre, got.first_post, got.detected_at) == (
         test.last_pre, test.first_post, test.detected_at)

@@ -28,10 +28,18 @@ The decision logic the estimator node runs around :mod:`~.maneuver_detection` (p
   durable), so every later window holds post-burn observations only. The burn lies
   between ``last_pre`` (the last observation before the new night: the window's previous
   night, else the prior's epoch; or the located one) and ``first_post``.
+* **Awaiting the next night** (:func:`awaits_next_night`). A post-burn part without a
+  converged fit (a located tail), or, for a post-burn test's detection, one spanning less
+  than ``LocationConfig.min_restart_span``, does not restart the track: its window is not
+  fitted, and the next window (the part and the next night) is fitted from the pre-burn
+  estimate's state without a priori (``restart_job`` of the open burn, ``awaiting``); its
+  first converged fit is the post-burn estimate.
 * **After the restart** (:func:`holds_post_burn_segment`): while the window still holds
   every post-burn observation, its new night is tested by one orbit through it and the
   nights before it (``post_burn.post_burn_test``) instead of against the one-night restart
   estimate; the window passing is the first converged multi-night post-burn estimate.
+  Failing, it is a new burn (:func:`post_burn_detections`), located inside the night
+  against the segment's fit as a detection of the ordinary test is against the prior.
 * **History** (:class:`ObjectHistory`): each object's converged estimates (hybrid elements
   and covariance, :class:`~.characterisation.ElementRecord`) and detected burns over the
   last ``span`` seconds (at most ``max_records`` estimates), the input of
@@ -66,6 +74,7 @@ __all__ = [
     "NightTest",
     "ObjectHistory",
     "assessable",
+    "awaits_next_night",
     "restart_job",
     "restart_label",
     "restrict",
@@ -75,6 +84,7 @@ __all__ = [
     "located",
     "holds_post_burn_segment",
     "post_burn_detection",
+    "post_burn_detections",
 ]
 
 #: ``ManeuverAssessment.message`` of a detection by the post-burn test.
@@ -138,6 +148,11 @@ class NightTest:
         The burn located inside the night (module docstring); None when not searched.
     location_error : str
         Why a detected night could not be searched ("" otherwise).
+    awaiting : bool
+        An open burn (the node's) without a post-burn estimate yet: the track awaits its
+        next window, whose first converged fit estimates the burn (:func:`awaits_next_night`).
+    revision : int
+        The latest ``ManeuverEvent.revision`` published for the burn (an open burn's).
 
     """
 
@@ -148,6 +163,8 @@ class NightTest:
     detected_at: Epoch
     location: BurnLocation | None = None
     location_error: str = ""
+    awaiting: bool = False
+    revision: int = 0
 
     @property
     def detected(self) -> bool:
@@ -308,14 +325,19 @@ def holds_post_burn_segment(window: Window, first_post: Epoch) -> bool:
             and window.night_sizes[-1] > 0 and _night_start(window) > 0)  # fmt: skip
 
 
-def post_burn_detection(window: Window, test: PostBurnTest, false_alarm_probability: float
+def post_burn_detection(window: Window, test: PostBurnTest, false_alarm_probability: float,
+                        fitted_with: PriorEstimate | None = None,
+                        where: BurnLocation | Exception | None = None
                         ) -> NightTest:  # fmt: skip
     """Return the detection of ``test`` (detected) on ``window``'s new night as a NightTest.
 
-    The pre-burn estimate is the fit of the nights before the new one (``test.segment``),
+    The pre-burn estimate is the fit of the nights before the new one (``test.segment``,
+    its C_r that of ``fitted_with``, the start of the test's fits, unless it solved one),
     the restart the night's own fit; the statistic and gate go in the residual fields, the
     element fields are NaN, and ``prior_state`` / ``prior_covariance`` are those of the
-    one-orbit fit (``test.joint``, the no-burn hypothesis at the window's epoch).
+    one-orbit fit (``test.joint``, the no-burn hypothesis at the window's epoch), the
+    message ``POST_BURN_MESSAGE``. ``where``: the burn located inside the new night against
+    the segment's fit (:func:`post_burn_detections`; :func:`located`).
     """
     k = _night_start(window)
     seg, joint = test.segment, test.joint
@@ -323,9 +345,51 @@ def post_burn_detection(window: Window, test: PostBurnTest, false_alarm_probabil
         True, joint.epoch, test.statistic, test.dof, test.gate, np.full(3, np.nan), np.nan,
         "", false_alarm_probability, joint.cartesian, joint.covariance_hybrid, test.night,
         POST_BURN_MESSAGE)  # fmt: skip
-    return NightTest(assessment, PriorEstimate.of_fit(seg),
-                     window.observations[k - 1].epoch, window.observations[k].epoch,
-                     window.observations[-1].epoch)  # fmt: skip
+    found = NightTest(assessment, PriorEstimate.of_fit(seg, fitted_with),
+                      window.observations[k - 1].epoch, window.observations[k].epoch,
+                      window.observations[-1].epoch)  # fmt: skip
+    return located(found, window.observations[k:], where)
+
+
+def post_burn_detections(items: Sequence[tuple[Window, Sequence[Site], PostBurnTest,
+                                               PriorEstimate | None]],
+                         config: DetectionConfig, location: LocationConfig | None = None
+                         ) -> list[NightTest]:  # fmt: skip
+    """:func:`post_burn_detection` of each (window, its sites, detected test, start).
+
+    ``location``: each burn is located inside its window's new night against the segment's
+    fit (the pre-burn estimate: ``locate_burns`` of ``NightProblem(segment fit, the night,
+    the window's epoch)``, all in one call; ``config.false_alarm_probability`` is the
+    detections'), as the ordinary test's detections are against the prior (a second burn
+    hours after a restart: the night then holds pre- and post-burn observations). None:
+    the burn is taken to lie before the night.
+    """
+    found: list[BurnLocation | Exception | None] = [None] * len(items)
+    if location is not None and items:
+        found = locate_burns([NightProblem(
+            PriorEstimate.of_fit(test.segment, start),
+            observations_of(w.observations[_night_start(w):], sites[_night_start(w):]),
+            w.fit_epoch) for w, sites, test, start in items], config, location)  # fmt: skip
+    return [post_burn_detection(w, test, config.false_alarm_probability, start, where)
+            for (w, _, test, start), where in zip(items, found, strict=True)]  # fmt: skip
+
+
+def awaits_next_night(test: NightTest, location: LocationConfig | None) -> bool:
+    """Whether the detection ``test`` does not restart its track from a post-burn fit.
+
+    True when the post-burn part has no converged fit (a located tail, or a night whose own
+    fit failed), or, for a post-burn test's detection located inside its night, when that
+    part spans less than ``location.min_restart_span`` (a short arc predicts the next night
+    too poorly to associate it inside a cluster: ``LocationConfig``). The track then awaits
+    its next window, started from the pre-burn estimate; its first converged fit is the
+    post-burn estimate the burn is estimated from.
+    """
+    post = test.assessment.post_fit
+    if post is None or post.status != STATUS_OK:
+        return True
+    return (location is not None and test.location is not None
+            and test.assessment.message == POST_BURN_MESSAGE
+            and test.detected_at - test.first_post < location.min_restart_span)  # fmt: skip
 
 
 def restrict(window: Window, cut: Epoch | None) -> tuple[Window, int]:
@@ -354,11 +418,18 @@ def restart_job(window: Window, sites: Sequence[Site], test: NightTest) -> Windo
 
     ``window`` and ``sites`` are already restricted to the post-burn observations
     (:func:`restrict` at ``test.first_post``). Start: the night's own converged fit as a
-    state without covariance (so never an a priori), else none (the circular GEO IOD).
+    state without covariance (so never an a priori); a detection that awaits its next night
+    (``test.awaiting``, :func:`awaits_next_night`; ``window`` then holds the next night):
+    the pre-burn estimate's state, without covariance (its own short part's fit, if any, is
+    not used); else none (the circular GEO IOD).
     """
     post = test.assessment.post_fit
-    start = (PriorEstimate.of_fit(post, test.prior, covariance=False)
-             if post is not None and post.status == STATUS_OK else None)  # fmt: skip
+    if test.awaiting:
+        start = replace(test.prior, covariance=None)
+    elif post is not None and post.status == STATUS_OK:
+        start = PriorEstimate.of_fit(post, test.prior, covariance=False)
+    else:
+        start = None
     return WindowJob(window.observations, tuple(sites), start, window.epoch)
 
 

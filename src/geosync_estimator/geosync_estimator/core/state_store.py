@@ -17,7 +17,9 @@ The model is rosbag2's own sqlite3 storage: WAL journal, one transaction per bat
   converged estimates (epoch, hybrid elements, covariance) for the characterisation,
   bounded by the node (:mod:`~.maneuver_tracking`); ``open_burns``: per object, the
   detection whose burn awaits its re-estimate from the first converged multi-night
-  post-burn window (``ManeuverEvent`` revision 1; its night's own fit is not kept);
+  post-burn window (``ManeuverEvent`` revision 1; its night's own fit is not kept), or
+  awaits its first post-burn estimate (``NightTest.awaiting``; with the latest revision
+  published, ``NightTest.revision``, in the same JSON row: absent from older rows);
 - ``meta``: the tracking store's reference epoch and, in fixed-window mode, the index of
   its latest closed boundary (``closed_boundary``; :mod:`~.tracking`).
 
@@ -182,7 +184,8 @@ def _detection_json(test: NightTest) -> str:
     """``test`` as JSON (exact: epochs as TT two-part JD, floats as JSON numbers).
 
     ``"prior"``: ``[epoch, state, covariance, method, cr, cr_sigma]`` (version 6; the last
-    two absent in older rows).
+    two absent in older rows); ``"track"``: ``[awaiting, revision]`` (absent in older rows:
+    not awaiting, revision 0).
     """
     a, p = test.assessment, test.prior
     return json.dumps({
@@ -191,6 +194,7 @@ def _detection_json(test: NightTest) -> str:
                   else np.asarray(p.covariance, float).ravel().tolist(), p.method, p.cr,
                   p.cr_sigma],
         "gap": [_epoch_json(e) for e in (test.last_pre, test.first_post, test.detected_at)],
+        "track": [test.awaiting, test.revision],
         "assessment": [a.detected, _epoch_json(a.epoch), a.residual_chi2, a.residual_dof,
                        a.residual_gate, np.asarray(a.element_chi2, float).tolist(),
                        a.element_gate, a.element_group, a.false_alarm_probability,
@@ -208,7 +212,9 @@ def _detection(text: str) -> NightTest:
     assessment = ManeuverAssessment(detected, _from_epoch_json(t_c), chi2_r, dof, gate_r,
                                     np.array(element, float), gate_e, group, p, np.array(x),
                                     np.reshape(pc, (6, 6)), None, message)  # fmt: skip
-    return NightTest(assessment, prior, *(_from_epoch_json(e) for e in d["gap"]))
+    awaiting, revision = d.get("track", (False, 0))
+    return NightTest(assessment, prior, *(_from_epoch_json(e) for e in d["gap"]),
+                     awaiting=bool(awaiting), revision=int(revision))  # fmt: skip
 
 
 def _prior(epoch: Epoch, state: list[float], covariance: list[float] | None, method: str,

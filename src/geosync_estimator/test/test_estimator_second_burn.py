@@ -19,7 +19,8 @@ the tracklet breaks around it are its located boundary (a tracklet one break off
   part (12:04-14:37, 2.6 h) is shorter than ``LocationConfig.min_restart_span`` (4 h), so
   window (2, 3) is not fitted, the event is published without a dv, and window (3, 4)
   (that part and night 4), fitted from the pre-burn estimate's state without a priori, is
-  the burn's first post-burn estimate (revision 1).
+  the burn's first post-burn estimate (revision 1), across a node restart between nights 3
+  and 4 (the open burn and its state are durable, ``state_dir``).
 
 False alarms: the one clear test here is SECOND's post-burn test of window (3, 4) (windows
 (0, 1) have no prior, SHORT's window (3, 4) awaits its estimate, the others detect), at
@@ -30,9 +31,11 @@ is reproducible. One graph serves the module's tests (each asserts one behaviour
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
+from rclpy.parameter import Parameter
 from test_burn_location import CADENCE_S, TRACK_GAP_S, TRACK_S
 from test_estimator_maneuvers import (
     DV_NORTH,
@@ -47,6 +50,7 @@ from test_estimator_maneuvers import (
 
 from geosync_estimator.core.burn_location import LocationConfig
 from geosync_estimator.core.maneuver_tracking import START_POST_BURN
+from geosync_estimator.estimator_node import EstimatorNode
 from geosync_msgs.msg import ManeuverEvent, OrbitEstimate
 from geosync_propagator.core.timescales import Epoch
 from geosync_sim_sensor.core.scenario import scenario_from_dict
@@ -88,28 +92,41 @@ _RUN: list[tuple] = []
 
 
 @pytest.fixture
-def run(ros_context) -> tuple[object, dict[str, str], list[OrbitEstimate], list[ManeuverEvent]]:
-    """The five nights through one node: (simulation, diagnostics, estimates, events).
+def run(ros_context, tmp_path) -> tuple[object, list[dict[str, str]], list[OrbitEstimate],
+                                        list[ManeuverEvent]]:  # fmt: skip
+    """The five nights through the node: (simulation, its two diagnostics, estimates, events).
 
     Run once, in the first test's own domain (``ros_context``); the others reuse its
     outcome (they start no node).
     """
     if not _RUN:
-        _RUN.append(_graph(ros_context))
+        _RUN.append(_graph(ros_context, tmp_path))
     return _RUN[0]
 
 
-def _graph(ros_context) -> tuple:
+def _graph(ros_context, state_dir: Path) -> tuple:
+    """Nights 0-3 through a node, then nights 4 through a new one on the same ``state_dir``
+    (SHORT's burn awaits its estimate across the restart; SECOND's its revision 1)."""
     sim = simulate(scenario_from_dict(_scenario()))
-    node, peer = _node_and_peer(ros_context, sim, PARAMETERS)
+    parameters = {**PARAMETERS, "state_dir": str(state_dir)}
+    node, peer = _node_and_peer(ros_context, sim, parameters)
     try:
-        values = _fit_all(node, peer, sim, FITS)
-        peer.spin_until(lambda: len(peer.events) >= 5, 10.0)
-        peer.executor.spin_once(timeout_sec=1.0)  # a sixth event would have come with them
+        early = _fit_all(node, peer, sim, FITS - 2,
+                         [o for o in sim.observations if night_of(o) < NIGHTS - 1])
+        peer.spin_until(lambda: len(peer.events) == 4, 10.0)  # both objects' two detections
+        node.destroy_node()
+        peer.executor.remove_node(node)
+        node = EstimatorNode(context=ros_context, parameter_overrides=[
+            Parameter(k, value=v) for k, v in parameters.items()])  # fmt: skip
+        peer.executor.add_node(node)
+        later = _fit_all(node, peer, sim, 2,
+                         [o for o in sim.observations if night_of(o) == NIGHTS - 1])
+        peer.spin_until(lambda: len(peer.events) >= 6, 10.0)  # the two revisions 1
+        peer.executor.spin_once(timeout_sec=1.0)  # a seventh event would have come with them
     finally:
         node.destroy_node()
         peer.node.destroy_node()
-    return sim, values, list(peer.estimates), list(peer.events)
+    return sim, [early, later], list(peer.estimates), list(peer.events)
 
 
 def _of(items, object_id: str) -> list:
@@ -144,15 +161,19 @@ def _assert_dv(event: ManeuverEvent, burn: Epoch) -> None:
 
 
 def test_the_counts_say_four_burns_located_in_their_nights(run):
-    _, values, estimates, _ = run
-    assert values["maneuvers_detected"] == "4", values
-    assert values["maneuvers_located_in_night"] == "4", values
-    assert values["maneuver_location_failures"] == "0", values
-    assert values["maneuver_assessment_failures"] == "0", values
-    # no window mixes pre- and post-burn observations: each converged one passes the
-    # residual chi-square test at 1e-4 (7 of them: <= 7e-4 by the union bound)
-    assert values["fits_inconsistent"] == "0", [e.message for e in estimates]
-    assert values["fits_converged"] == str(FITS - 1), [e.message for e in estimates]
+    _, (early, later), estimates, _ = run
+    assert early["maneuvers_detected"] == "4", early
+    assert early["maneuvers_located_in_night"] == "4", early
+    assert later["restored"] != "0" and later["maneuvers_detected"] == "0", later
+    for values in (early, later):
+        assert values["maneuver_location_failures"] == "0", values
+        assert values["maneuver_assessment_failures"] == "0", values
+        # no window mixes pre- and post-burn observations: each converged one passes the
+        # residual chi-square test at 1e-4 (7 of them: <= 7e-4 by the union bound)
+        assert values["fits_inconsistent"] == "0", [e.message for e in estimates]
+    # all but SHORT's window (2, 3), which awaits the next night
+    assert (early["fits_converged"], later["fits_converged"]) == (str(FITS - 3), "2"), [
+        e.message for e in estimates]
 
 
 def test_a_second_burn_in_the_night_after_a_restart_is_located_there(run):
@@ -208,6 +229,7 @@ def test_a_burn_with_too_little_night_left_is_estimated_from_the_next_night(run)
     assert np.isnan(detected.dv_ric).all()
     _assert_gap(detected, gaps[1])
     _assert_gap(estimated, gaps[1])
+    assert estimated.residual_chi2 == detected.residual_chi2  # the detection, restored
     windows = _of(estimates, "SHORT")
     assert len(windows) == NIGHTS - 1
     waiting, post = windows[2], windows[3]

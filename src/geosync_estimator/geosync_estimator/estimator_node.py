@@ -74,7 +74,7 @@ passing, it is fitted without a priori and the burn is estimated again from it a
 with revision 1 (the burn awaiting it is durable); failing, it is a new burn, located inside
 the night against the segment's fit. A burn without a converged post-burn fit (a located
 tail, a failed restart), or a post-burn test's detection with less than
-``LocationConfig.min_restart_span`` (4 h) of its night after it, awaits the next night: its
+``maneuver_min_restart_span`` (4 h) of its night after it, awaits the next night: its
 window is published unfitted (STATUS_INSUFFICIENT_DATA), its event without a dv, and the
 next window, fitted from the pre-burn estimate's state without a priori, estimates the burn
 (revision 1; the post-burn test's pass after it: revision 2) (``maneuver_worker``). Every
@@ -166,10 +166,11 @@ Parameters (SI units):
   ("free" | "no_radial" | "auto", "auto": any direction, no radial component (stationkeeping),
   or chosen by the data among free, no radial and one stationkeeping axis), maneuver_locate
   (bool, true), maneuver_boundary_gap (s, 300.0, > 0), maneuver_min_post_span (s, 3600.0,
-  >= 0), history_span (s, 5184000.0 = 60 days), history_max_estimates (int, 60),
-  state_dir (str, "",
-  memory only), eop_file (str, finals2000A path; "" = the table shipped by
-  astropy-iers-data; a bad file refuses start-up, exit code 2). A retired parameter still
+  >= 0), maneuver_min_restart_span (s, 14400.0, >= 0: a post-burn test's detection whose
+  located post-burn part spans less awaits the next night), history_span (s, 5184000.0 =
+  60 days), history_max_estimates (int, 60), state_dir (str, "", memory only), eop_file
+  (str, finals2000A path; "" = the table shipped by astropy-iers-data; a bad file refuses
+  start-up, exit code 2). A retired parameter still
   given (``maneuver_radial_free``, now ``maneuver_burn_direction``) refuses start-up, as
   does a bad value of any (exit code 2).
 """
@@ -443,7 +444,12 @@ class EstimatorNode(ManeuverWorker, Node):
             min_post_span=self._declare(
                 "maneuver_min_post_span", LocationConfig.min_post_span, "s, least span of "
                 "the night's observations after a break that is fitted alone (a shorter "
-                "tail counts its expected chi-square)", (0.0, 1e9)))  # fmt: skip
+                "tail counts its expected chi-square)", (0.0, 1e9)),
+            min_restart_span=self._declare(
+                "maneuver_min_restart_span", LocationConfig.min_restart_span, "s, least span "
+                "of a post-burn test's located post-burn part that restarts the track (a "
+                "shorter one awaits the next night for the burn's estimate)",
+                (0.0, 1e9)))  # fmt: skip
         self._location = location if locate else None
         self._history_span = self._declare(
             "history_span", 60.0 * 86_400.0, "s, converged estimates (and burns) kept per "

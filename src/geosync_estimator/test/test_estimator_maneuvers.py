@@ -572,6 +572,7 @@ def test_a_burn_late_in_a_night_detected_a_night_later_is_placed_in_that_night(r
         ({"maneuver_burn_direction": "sideways"}, "maneuver_burn_direction.*sideways"),
         ({"maneuver_boundary_gap": 0.0}, "maneuver_boundary_gap"),
         ({"maneuver_min_post_span": -1.0}, "maneuver_min_post_span"),
+        ({"maneuver_min_restart_span": -1.0}, "maneuver_min_restart_span"),
         ({"maneuver_radial_free": True}, "maneuver_radial_free.*retired.*burn_direction"),
     ],
 )

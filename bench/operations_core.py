@@ -81,16 +81,22 @@ from geosync_estimator.core.association import (
     tracklet_problems,
 )
 from geosync_estimator.core.batch import BatchSettings
-from geosync_estimator.core.burn_location import BurnLocation, LocationConfig, locate_burns
+from geosync_estimator.core.burn_location import BurnLocation, LocationConfig
 from geosync_estimator.core.fit_result import FitResult
 from geosync_estimator.core.initiation_matching import STATE_DOF
 from geosync_estimator.core.maneuver_detection import DetectionConfig, NightProblem
 from geosync_estimator.core.maneuver_estimation import BurnEstimate, estimate_burn
-from geosync_estimator.core.maneuver_tracking import NightTest, assess_and_locate, located
+from geosync_estimator.core.maneuver_tracking import (
+    NightTest,
+    assess_and_locate,
+    awaits_next_night,
+    located,
+    post_burn_detections,
+)
 from geosync_estimator.core.post_burn import PostBurnTest, post_burn_test
 from geosync_estimator.core.reacquisition import DEFAULT_SIGMA_V, reacquire
 from geosync_estimator.core.track_initiation import Initiated, TrackletPool
-from geosync_estimator.core.tracking_records import TrackedObservation
+from geosync_estimator.core.tracking_records import TrackedObservation, Window
 from geosync_estimator.core.window_batch import fit_window, observations_of
 from geosync_estimator.core.window_fit import PriorEstimate, WindowFitConfig
 from geosync_propagator.core.constants import TWO_PI
@@ -472,7 +478,8 @@ class CoreRun:
         """Fit the post-burn nights of a track awaiting its first post-burn estimate.
 
         The fit has no a priori (started from the prior's state); converged, it is the
-        track's estimate and the burn is estimated from it (revision 0), and the next
+        track's estimate and the burn is estimated from it (revision 1: the detection's row,
+        revision 0, had no dv, as the node's event), and the next
         night gets the post-burn test.
         """
         track.segment = (track.segment + [night])[-NIGHTS_PER_WINDOW:]
@@ -489,11 +496,16 @@ class CoreRun:
         self._adopt_cr(object_id, track, outcome.result)
         self._estimate(object_id, outcome.result, window[0].epoch, len(window),
                        POST_BURN_MESSAGE)  # fmt: skip
-        self._burn(object_id, track.pending, track.prior, track.config, 0)  # type: ignore
+        # revision 1: the event (revision 0) was reported at detection, without a dv
+        self._burn(object_id, track.pending, track.prior, track.config, 1)  # type: ignore
 
     def _post_burn_night(self, object_id: str, track: _Track,
                          night: list[TrackedObservation], period: int) -> None:
-        """Test a restarted track's new night by ``post_burn_test``; update or restart."""
+        """Test a restarted track's new night by ``post_burn_test``; update or restart.
+
+        A track awaiting its first post-burn estimate is fitted with the night untested
+        (``_first_post_burn_fit``, as the node's next window).
+        """
         if track.awaiting:
             self._first_post_burn_fit(object_id, track, night)
             return
@@ -528,26 +540,23 @@ class CoreRun:
                              segment: list[TrackedObservation], t: PostBurnTest) -> None:
         """Restart at a burn the post-burn test detected, located inside ``night``.
 
-        Located against the segment's fit (``core.burn_location``, as the ordinary test's
-        detections); a located post-burn part shorter than ``min_restart_span`` does not
-        restart the track: it awaits its next night (``LocationConfig``).
+        ``maneuver_tracking.post_burn_detections`` (as the node): located against the
+        segment's fit, as the ordinary test's detections against the prior; a located
+        post-burn part shorter than ``min_restart_span``, or one without a converged fit,
+        does not restart the track: it awaits its next night (``awaits_next_night``).
         """
-        pre, last_pre, post, k = _prior(t.segment), segment[-1].epoch, t.night, 0
-        if self.location is not None:
-            (where,) = self._timed("assessment", locate_burns, [NightProblem(
-                pre, observations_of(night, [self.sites[o.site_id] for o in night]))],
-                DetectionConfig(window=track.config), self.location)  # fmt: skip
-            if isinstance(where, BurnLocation):
-                k, post, pre = where.latest, where.post_fit, where.pre_estimate(pre)
-                if night[-1].epoch - night[k].epoch < self.location.min_restart_span:
-                    post = None
-                last_pre = night[where.earliest - 1].epoch if where.earliest else last_pre
-                self.counts["located"] += where.earliest > 0
-            else:
-                print(f"{object_id}: burn not located: {where}")
+        window = Window(object_id, tuple(segment + night), (len(segment), len(night)), 0)
+        (test,) = self._timed("assessment", post_burn_detections, [
+            (window, [self.sites[o.site_id] for o in window.observations], t, track.prior)],
+            DetectionConfig(window=track.config), self.location)  # fmt: skip
+        if test.location_error:
+            print(f"{object_id}: burn not located: {test.location_error}")
+        k = 0 if test.location is None else test.location.latest
+        self.counts["located"] += test.location is not None and test.location.earliest > 0
+        post = None if awaits_next_night(test, self.location) else test.assessment.post_fit
         self._restart(object_id, track, night[k:], post,
-                      _Pending(pre, last_pre, night[k].epoch, t.statistic, t.gate, "",
-                               night[-1].epoch))  # fmt: skip
+                      _Pending(test.prior, test.last_pre, test.first_post, t.statistic,
+                               t.gate, "", test.detected_at))  # fmt: skip
 
     def _update(self, object_id: str, track: _Track, night: list[TrackedObservation]) -> None:
         """Refit the object's window with ``night`` from its latest estimate."""

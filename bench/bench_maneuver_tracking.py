@@ -14,9 +14,11 @@ without a burn. The prior of each is the fit of its window (1, 2); then, for the
   ``--workers N`` over N fit worker processes).
 
 All windows share one estimate epoch (a fixed window boundary: 1 h after the latest last
-observation), as the node's fixed-window batches. Printed: wall and CPU time (of this
-process: the workers' CPU is not in it) of each, per object-night, and the ratio of the
-test to the window fits; the detections (expected 0: no burn). Usage:
+observation), as the node's fixed-window batches; ``--distinct-cr``: each prior carries a
+C_r of its own, as the node's priors do with ``solve_cr``, so the batches fall apart into
+one object each (one force model per C_r: ``WindowFitConfig.for_prior``). Printed: wall
+and CPU time (of this process: the workers' CPU is not in it) of each, per object-night,
+and the ratio of the test to the window fits; the detections (expected 0: no burn). Usage:
 
     .venv/bin/python bench/bench_maneuver_tracking.py --objects 64 --forces twobody
 """
@@ -33,6 +35,7 @@ from geosync_estimator.core.maneuver_tracking import assess_window, assess_windo
 from geosync_estimator.core.tracking import TrackedObservation, Window
 from geosync_estimator.core.window_batch import WindowJob, fit_window, fit_windows
 from geosync_estimator.core.window_fit import PriorEstimate, WindowFitConfig
+from geosync_propagator.core.forces import DEFAULT_CR
 from geosync_propagator.core.observation import Site
 from geosync_propagator.core.timescales import Epoch
 from geosync_sim_sensor.core.scenario import scenario_from_dict
@@ -75,6 +78,9 @@ def main() -> None:
     parser.add_argument("--workers", type=int, default=0, help="fit worker processes (0)")
     parser.add_argument("--skip-one-by-one", action="store_true",
                         help="only the batched test (the one-at-a-time one is slow)")
+    parser.add_argument("--distinct-cr", action="store_true",
+                        help="each prior carries its own C_r (as with solve_cr), so every "
+                             "object is a batch of its own (one force model per C_r)")
     args = parser.parse_args()
     config = WindowFitConfig(forces=args.forces, settings=BatchSettings(step=60.0))
     objects = [_nights(k, args.forces, args.cadence, args.seed) for k in range(args.objects)]
@@ -84,7 +90,9 @@ def main() -> None:
     for nights, site in objects:
         first = fit_window(nights[0] + nights[1], [site] * (len(nights[0]) + len(nights[1])),
                            "hybrid", None, config).result  # fmt: skip
-        priors.append(PriorEstimate(first.epoch, first.cartesian, first.covariance_cartesian))
+        priors.append(PriorEstimate(first.epoch, first.cartesian, first.covariance_cartesian,
+                                    cr=DEFAULT_CR * (1.0 + 1e-3 * len(priors))
+                                    if args.distinct_cr else None))  # fmt: skip
         windows.append((Window(nights[1][0].object_id, nights[1] + nights[2],
                                (len(nights[1]), len(nights[2])), 2, boundary), site))  # fmt: skip
     jobs = [WindowJob(w.observations, (s,) * len(w.observations), p, w.epoch)

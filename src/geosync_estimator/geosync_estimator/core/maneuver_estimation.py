@@ -92,7 +92,7 @@ from numpy.typing import NDArray
 from scipy.optimize import minimize_scalar
 from scipy.stats import chi2
 
-from geosync_propagator.core.elements import convert
+from geosync_propagator.core.elements import convert, hub_from_cartesian
 from geosync_propagator.core.forces import ForceModel
 from geosync_propagator.core.frames import ric_matrix
 from geosync_propagator.core.timescales import Epoch
@@ -389,10 +389,9 @@ def _mirror_epoch(legs: Sequence[_Leg], gap: float, t_b: float, no_radial: bool
     (``n`` from the pre-burn state at ``t_b``) inside ``[0, gap]``, the nearer to its centre
     when both signs fit (a gap longer than an orbit).
     """
-    x = legs[0].trajectory.state_at(np.array([t_b]))[0]
-    r, v2 = float(np.linalg.norm(x[:3])), float(x[3:] @ x[3:])
-    a = 1.0 / (2.0 / r - v2 / legs[0].space.mu)
-    half = np.pi * np.sqrt(a**3 / legs[0].space.mu)
+    mu = legs[0].space.mu
+    a = hub_from_cartesian(legs[0].trajectory.state_at(np.array([t_b]))[0], mu)[1]
+    half = np.pi * np.sqrt(a**3 / mu)
     found = []
     for centre in (t_b + half, t_b - half):
         lo, hi = max(centre - MIRROR_SEARCH, 0.0), min(centre + MIRROR_SEARCH, gap)

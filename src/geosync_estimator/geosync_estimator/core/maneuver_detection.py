@@ -194,8 +194,8 @@ def residual_statistic(start: Evaluation, covariance: NDArray[np.float64],
     if cr is not None:
         sens, sigma = cr
         d = np.hstack([d, start.design[keep, :, -1].reshape(r.size, 1)])
-        p = sigma**2 * np.block([[np.zeros((6, 6)), sens[:, None]], [sens[None, :], 1.0]])
-        p[:6, :6] = covariance
+        cross = sigma**2 * sens[:, None]
+        p = np.block([[covariance, cross], [cross.T, np.array([[sigma**2]])]])
     s = np.eye(r.size) + d @ p @ d.T
     return float(r @ np.linalg.solve(s, r))
 

@@ -111,7 +111,7 @@ class PriorEstimate:
         The SRP coefficient C_r the fit solved with the state (``BatchSettings.solve_cr``:
         with the force model's area and mass fixed it carries the object's area-to-mass
         ratio), dimensionless; None: the configured one (``WindowFitConfig.cr``). Whatever
-        carries this estimate across a gap uses it (:func:`with_prior_cr`).
+        carries this estimate across a gap uses it (:meth:`WindowFitConfig.for_prior`).
     cr_sigma : float
         1-sigma of ``cr`` (>= 0; 0 with ``cr`` None): its consider covariance is added to
         the bridged prior (:func:`bridge_prior`, :func:`cr_uncertainty`).

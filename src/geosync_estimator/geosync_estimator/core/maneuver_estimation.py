@@ -101,7 +101,7 @@ from .batch import fit_space, force_cache_size
 from .stm import map_covariance, propagate_trajectory
 from .window_fit import PriorEstimate, WindowFitConfig
 
-__all__ = ["MIRROR_ANGLE", "BurnEstimate", "estimate_burn"]
+__all__ = ["MIRROR_ANGLE", "BurnEstimate", "continuity_statistic", "estimate_burn"]
 
 #: d2 above its minimum bounding the 99 % window of the epoch (one parameter).
 WINDOW_D2 = float(chi2.ppf(0.99, 1))
@@ -219,9 +219,9 @@ def _candidates(legs: Sequence[_Leg], t: NDArray[np.float64]) -> tuple[NDArray[n
 
 
 def _widened(t: NDArray[np.float64], d2: NDArray[np.float64], level: float,
-             bracket: tuple[float, float], coarse: float, fine: float, gap: float
-             ) -> tuple[float, float]:  # fmt: skip
-    """Return the span of the samples with ``d2 <= level``, widened and clipped to the gap.
+             bracket: tuple[float, float], coarse: float, fine: float,
+             searched: tuple[float, float]) -> tuple[float, float]:  # fmt: skip
+    """Return the span of the samples with ``d2 <= level``, widened and clipped to ``searched``.
 
     Each edge is widened by its grid's spacing: ``fine`` inside ``bracket``, else ``coarse``.
     """
@@ -231,7 +231,7 @@ def _widened(t: NDArray[np.float64], d2: NDArray[np.float64], level: float,
     def spacing(edge: float) -> float:
         return fine if bracket[0] < edge < bracket[1] else coarse
 
-    return max(lo - spacing(lo), 0.0), min(hi + spacing(hi), gap)
+    return max(lo - spacing(lo), searched[0]), min(hi + spacing(hi), searched[1])
 
 
 def _one_axis(dv: NDArray[np.float64], cov: NDArray[np.float64]
@@ -257,10 +257,13 @@ def _one_axis(dv: NDArray[np.float64], cov: NDArray[np.float64]
     return (dv, cov, NO_RADIAL) if best is None else best[1:]
 
 
-def _epoch(legs: Sequence[_Leg], gap: float, points: int, radial_free: bool
-           ) -> tuple[float, float, tuple[float, float], float]:  # fmt: skip
-    """Return the burn epoch (s after ``last_pre``), its sigma, 99 % window and statistic."""
-    t = np.linspace(0.0, gap, points)
+def _minimum(legs: Sequence[_Leg], searched: tuple[float, float], points: int,
+             radial_free: bool) -> tuple[float, float, tuple[float, float], NDArray, NDArray]:
+    """Return the statistic's minimum over ``searched``: epoch, value, bracket, grid, values.
+
+    Epochs in s since the legs' ``epoch0``; the bracket the refinement searched.
+    """
+    t = np.linspace(*searched, points)
     d2 = _statistic(legs, t, radial_free)
     k = int(np.argmin(d2))
     lo, hi = t[max(k - 1, 0)], t[min(k + 1, points - 1)]
@@ -268,7 +271,16 @@ def _epoch(legs: Sequence[_Leg], gap: float, points: int, radial_free: bool
                            bounds=(lo, hi), method="bounded",
                            options={"xatol": 1e-3 * (t[1] - t[0])})  # fmt: skip
     t_b = float(best.x) if best.fun < d2[k] else float(t[k])
-    d2_min = min(float(best.fun), float(d2[k]))
+    return t_b, min(float(best.fun), float(d2[k])), (float(lo), float(hi)), t, d2
+
+
+def _epoch(legs: Sequence[_Leg], searched: tuple[float, float], points: int, radial_free: bool
+           ) -> tuple[float, float, tuple[float, float], float]:  # fmt: skip
+    """Return the burn epoch, its sigma, 99 % window and statistic over ``searched``.
+
+    Epochs in s since the legs' ``epoch0``; ``searched`` the interval of candidate epochs.
+    """
+    t_b, d2_min, (lo, hi), t, d2 = _minimum(legs, searched, points, radial_free)
     # Intervals on the coarse grid plus a fine one across the refinement's bracket (a sharp
     # minimum may have no coarse point within d2_min + 1); each edge is widened by the
     # spacing of the grid it lies on, so the sampled interval covers the true one.
@@ -276,11 +288,38 @@ def _epoch(legs: Sequence[_Leg], gap: float, points: int, radial_free: bool
     t_all = np.concatenate([t, fine, [t_b]])
     d2_all = np.concatenate([d2, _statistic(legs, fine, radial_free), [d2_min]])
     one = _widened(t_all, d2_all, d2_min + 1.0, (lo, hi), float(t[1] - t[0]),
-                   float(fine[1] - fine[0]), gap)  # fmt: skip
+                   float(fine[1] - fine[0]), searched)  # fmt: skip
     window = _widened(t_all, d2_all, d2_min + WINDOW_D2, (lo, hi), float(t[1] - t[0]),
-                      float(fine[1] - fine[0]), gap)  # fmt: skip
+                      float(fine[1] - fine[0]), searched)  # fmt: skip
     sigma = 0.5 * (one[1] - one[0])
     return t_b, sigma, window, d2_min
+
+
+def continuity_statistic(pre: PriorEstimate, post: PriorEstimate, force: ForceModel,
+                         lo: Epoch, hi: Epoch, step: float, points: int = 65
+                         ) -> tuple[Epoch, float]:  # fmt: skip
+    """Return the burn epoch in ``[lo, hi]`` that best joins ``pre`` to ``post``, and its d2.
+
+    The direction-free epoch statistic of :func:`estimate_burn` (the position mismatch
+    ``d2``, module docstring) minimised over ``[lo, hi]``: to first order, the excess of the
+    chi-square of one fit of both sides' data -- the pre-burn orbit, and after the burn
+    that orbit plus an impulsive dv solve-for -- over the two separate fits (for linear
+    models, combining the two estimates' quadratic forms under the constraint "positions
+    equal at ``t_b``" adds exactly the constraint's Mahalanobis distance; the velocity
+    jump is free). chi-square(3) at a known true epoch; the minimum over the interval is
+    at most that.
+
+    ``force`` propagates both (its ``epoch0`` the time origin, its cache covering both
+    estimates' epochs and the interval); ``step`` (s) the RK5 step; ``points`` the grid over
+    the interval before the refinement (>= 3). Raises ValueError for an empty interval or an
+    estimate without covariance, ElementError when one is not a bound prograde orbit.
+    """
+    searched = (lo - force.epoch0, hi - force.epoch0)
+    if not searched[1] > searched[0]:
+        raise ValueError(f"the interval must be positive: {searched[1] - searched[0]!r} s")
+    legs = [_Leg(e, force, *searched, step) for e in (pre, post)]
+    t_b, d2_min = _minimum(legs, searched, points, True)[:2]
+    return force.epoch0 + t_b, d2_min
 
 
 def estimate_burn(
@@ -338,12 +377,12 @@ def estimate_burn(
     )
     legs = [_Leg(e, force, 0.0, gap, config.gap_step) for e in (pre, post)]
     if radial_free is None:  # the simpler hypothesis unless the data reject it (docstring)
-        free, tangential = (_epoch(legs, gap, points, h) for h in (True, False))
+        free, tangential = (_epoch(legs, (0.0, gap), points, h) for h in (True, False))
         simpler = tangential[3] - free[3] <= SELECT_D2
         t_b, sigma, window, d2_min = tangential if simpler else free
         hypothesis = NO_RADIAL if simpler else FREE
     else:
-        t_b, sigma, window, d2_min = _epoch(legs, gap, points, radial_free)
+        t_b, sigma, window, d2_min = _epoch(legs, (0.0, gap), points, radial_free)
         hypothesis = FREE if radial_free else NO_RADIAL
     dv, cov, hypothesis = _dv_at(legs, t_b, hypothesis, radial_free is None)
     mirror = None

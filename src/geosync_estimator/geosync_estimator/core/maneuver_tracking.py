@@ -153,6 +153,12 @@ class NightTest:
         next window, whose first converged fit estimates the burn (:func:`awaits_next_night`).
     revision : int
         The latest ``ManeuverEvent.revision`` published for the burn (an open burn's).
+    refine_left : int
+        Converged post-burn windows the open burn is still refined with
+        (``burn_refinement``; 0: not refining).
+    dv_trace : float
+        [m^2/s^2] Trace of the RIC dv covariance of the latest revision published with a dv
+        (inf: none yet).
 
     """
 
@@ -165,6 +171,8 @@ class NightTest:
     location_error: str = ""
     awaiting: bool = False
     revision: int = 0
+    refine_left: int = 0
+    dv_trace: float = float("inf")
 
     @property
     def detected(self) -> bool:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import pickle
 
 import numpy as np
 import pytest
@@ -16,6 +17,7 @@ from geosync_estimator.core.batch import (
     InsufficientDataError,
     fit_batch,
     fit_space,
+    force_cache_size,
 )
 from geosync_estimator.core.batch_dynamics import hybrid_rates_many, srp_parameters
 from geosync_estimator.core.batch_trajectory import propagate_trajectories
@@ -25,9 +27,10 @@ from geosync_estimator.core.catalogue_fit import (
     _LockStep,
     fit_batch_many,
 )
-from geosync_estimator.core.fit_setup import CR_STEP, FitSetup
+from geosync_estimator.core.fit_setup import CR_STEP, FitSetup, with_cr
 from geosync_estimator.core.measurements import ARCSEC
 from geosync_estimator.core.stm import SrpScaledForce, propagate_trajectory
+from geosync_propagator.core.forces import ForceModel
 
 EPS = float(np.finfo(np.float64).eps)
 RHO_MIN = 3.5e7  # m, least range from a ground site to a GEO satellite
@@ -224,6 +227,44 @@ def test_fit_batch_many_empty_and_all_insufficient(twobody_scenario):
     assert isinstance(out[0], InsufficientDataError)
 
 
+def _cr_epsilon(sc) -> float:
+    """eps_c: the relative error of a C_r column (``test_fit_batch_many_with_cr_...``)."""
+    space = fit_space("hybrid", sc.force)
+    t0 = sc.epoch - sc.force.epoch0
+    t = np.array([e - sc.force.epoch0 for e in sc.observations.epochs])
+    y0 = space.from_cartesian(t0, sc.truth)
+    ends = [propagate_trajectory(space, SrpScaledForce(sc.force, cr), sc.force.epoch0, y0, t0,
+                                 t.min() - 1.0, t.max()).state_at(t)[:, :3]
+            for cr in (sc.force.cr, sc.force.cr + CR_STEP)]  # fmt: skip
+    d_r_min = np.linalg.norm(ends[1] - ends[0], axis=1).min() / CR_STEP
+    return 2 * RECOVERY_M / (CR_STEP * d_r_min)
+
+
+def _assert_same_cr_fit(one: FitResult, many: FitResult, space, settings: BatchSettings,
+                        eps_c: float) -> None:
+    """A hybrid fit (``space``) with C_r solved or considered equals the one-object fit.
+
+    The bound: ``test_fit_batch_many_with_cr_equals_fit_batch``.
+    """
+    assert (one.status, one.iterations, one.parameter_names) == (
+        many.status, many.iterations, many.parameter_names)
+    n = one.residuals.shape[0]
+    kappa = one.condition_number
+    r_max = np.abs(one.residuals / SIGMA).max()
+    bound = (2 * math.sqrt(2 * n) * angle_round_off(space.default_step) / SIGMA
+             + math.sqrt(kappa) * eps_c * math.sqrt(2 * n) * r_max)  # fmt: skip
+    full = one.covariance_full
+    dx = np.concatenate([space.difference(many.state, one.state),
+                         many.parameters - one.parameters])
+    if settings.solve_cr:
+        assert math.sqrt(dx @ np.linalg.solve(full, dx)) <= bound
+    else:  # the considered C_r is fixed: the state alone, in its own covariance
+        assert math.sqrt(dx[:6] @ np.linalg.solve(one.covariance, dx[:6])) <= bound
+    d = np.sqrt(np.diag(full))
+    assert (np.abs(many.covariance_full - full) / np.outer(d, d)).max() <= (
+        2 * kappa * (eps_c + position_round_off(space.default_step) / R_MAX + 64 * EPS))
+
+
 @pytest.mark.parametrize("settings", [BatchSettings(solve_cr=True, cr_sigma=0.5),
                                       BatchSettings(consider_cr=True, cr_sigma=0.3)])
 def test_fit_batch_many_with_cr_equals_fit_batch(scenario_factory, start_factory, settings):
@@ -240,35 +281,106 @@ def test_fit_batch_many_with_cr_equals_fit_batch(scenario_factory, start_factory
     sc = scenario_factory("srp", spacing_s=600.0, noise_arcsec=2.0, seed=4)
     problems = [FitProblem(sc.observations, start_factory(sc.truth, seed=s)) for s in (1, 2)]
     many = fit_batch_many(problems, "hybrid", sc.force, sc.epoch, settings, lock_step_min=1)
-    space = fit_space("hybrid", sc.force)
-    t0 = sc.epoch - sc.force.epoch0
-    t = np.array([e - sc.force.epoch0 for e in sc.observations.epochs])
-    y0 = space.from_cartesian(t0, sc.truth)
-    ends = [propagate_trajectory(space, SrpScaledForce(sc.force, cr), sc.force.epoch0, y0, t0,
-                                 t.min() - 1.0, t.max()).state_at(t)[:, :3]
-            for cr in (sc.force.cr, sc.force.cr + CR_STEP)]  # fmt: skip
-    d_r_min = np.linalg.norm(ends[1] - ends[0], axis=1).min() / CR_STEP
-    eps_c = 2 * RECOVERY_M / (CR_STEP * d_r_min)
-    n = len(sc.observations)
+    space, eps_c = fit_space("hybrid", sc.force), _cr_epsilon(sc)
     for p, result in zip(problems, many, strict=True):
         one = fit_batch(p.observations, "hybrid", sc.force, sc.epoch, p.initial_cartesian,
                         settings)  # fmt: skip
-        assert (one.status, one.iterations, one.parameter_names) == (
-            result.status, result.iterations, result.parameter_names)
-        kappa = one.condition_number
-        r_max = np.abs(one.residuals / SIGMA).max()
-        bound = (2 * math.sqrt(2 * n) * angle_round_off(space.default_step) / SIGMA
-                 + math.sqrt(kappa) * eps_c * math.sqrt(2 * n) * r_max)  # fmt: skip
-        full = one.covariance_full
-        dx = np.concatenate([space.difference(result.state, one.state),
-                             result.parameters - one.parameters])
-        if settings.solve_cr:
-            assert math.sqrt(dx @ np.linalg.solve(full, dx)) <= bound
-        else:  # the considered C_r is fixed: the state alone, in its own covariance
-            assert math.sqrt(dx[:6] @ np.linalg.solve(one.covariance, dx[:6])) <= bound
-        d = np.sqrt(np.diag(full))
-        assert (np.abs(result.covariance_full - full) / np.outer(d, d)).max() <= (
-            2 * kappa * (eps_c + position_round_off(space.default_step) / R_MAX + 64 * EPS))
+        _assert_same_cr_fit(one, result, space, settings, eps_c)
+
+
+#: Each object's own C_r in one batch: the configured one (None), lower, higher and far higher
+#: (C_r A/m from 0.04 to 0.57 m^2/kg with TDRS 8's area and mass: up to 2.6e-6 m/s^2 of SRP,
+#: km after a day, so a C_r that is not each object's own fails every bound below).
+OWN_CR = (None, 1.0, 2.5, 15.0)
+
+
+def _force_of(sc, cr: float | None) -> ForceModel:
+    """The scenario's force model with C_r ``cr`` (None: its own), the reference of a fit."""
+    if cr is None:
+        return sc.force
+    return ForceModel.from_spec(sc.epoch, "srp", mass=sc.force.mass, area=sc.force.area,
+                                cr=cr, cache_size=force_cache_size(SPAN_S))  # fmt: skip
+
+
+@pytest.mark.parametrize("lock_step_min", [1, LOCK_STEP_MIN])
+def test_objects_of_different_fixed_cr_share_a_batch(scenario_factory, start_factory,
+                                                     lock_step_min):
+    """Each object's own C_r (FitProblem.cr) in one batch = fit_batch with a force model of
+    that C_r, in lock-step (1) and one at a time (LOCK_STEP_MIN > the 4 objects).
+
+    Lock-step: each object's C_r A / m in the batched SRP term is the force model's own
+    product (the same two roundings, batch_dynamics.srp_parameters), so the paths differ
+    only in the order of sums, ``_assert_same_fit``'s bound. One at a time: SrpScaledForce
+    adds (C_r / C_r0 - 1) times the SRP term to the force model's, which differs from the
+    product with C_r by a few eps of the SRP acceleration (<= 2.6e-6 m/s^2): over the two
+    days' 1.7e5 s that is < 1e-20 x 3e10 = 1e-10 m, far inside the same bound.
+    """
+    sc = scenario_factory("srp", spacing_s=600.0, noise_arcsec=2.0, seed=4)
+    problems = [FitProblem(sc.observations, start_factory(sc.truth, seed=s), cr=c)
+                for s, c in enumerate(OWN_CR)]  # fmt: skip
+    many = fit_batch_many(problems, "hybrid", sc.force, sc.epoch, BatchSettings(),
+                          lock_step_min=lock_step_min)  # fmt: skip
+    step = fit_space("hybrid", sc.force).default_step
+    states = []
+    for p, result in zip(problems, many, strict=True):
+        one = fit_batch(p.observations, "hybrid", _force_of(sc, p.cr), sc.epoch,
+                        p.initial_cartesian)  # fmt: skip
+        _assert_same_fit(one, result, step)
+        assert result.converged, result.message
+        states.append(result.cartesian)
+    # the C_r was honoured: the highest one's orbit is not the configured one's
+    assert np.linalg.norm(states[3][:3] - states[0][:3]) > 1e3
+
+
+@pytest.mark.parametrize("lock_step_min", [1, LOCK_STEP_MIN])
+def test_objects_solving_cr_from_their_own_share_a_batch(scenario_factory, start_factory,
+                                                         lock_step_min):
+    """Solved C_r with each object's own as a priori and start (its sigma 0.1: information
+    that moves the solution) = fit_batch with a force model of that C_r, whose a priori
+    that is (``_assert_same_cr_fit``'s bound; one at a time as argued above)."""
+    sc = scenario_factory("srp", spacing_s=600.0, noise_arcsec=2.0, seed=4)
+    settings = BatchSettings(solve_cr=True, cr_sigma=0.1)
+    problems = [FitProblem(sc.observations, start_factory(sc.truth, seed=s), cr=c)
+                for s, c in enumerate(OWN_CR[:3])]  # fmt: skip
+    many = fit_batch_many(problems, "hybrid", sc.force, sc.epoch, settings,
+                          lock_step_min=lock_step_min)  # fmt: skip
+    space, eps_c = fit_space("hybrid", sc.force), _cr_epsilon(sc)
+    for p, result in zip(problems, many, strict=True):
+        one = fit_batch(p.observations, "hybrid", _force_of(sc, p.cr), sc.epoch,
+                        p.initial_cartesian, settings)  # fmt: skip
+        _assert_same_cr_fit(one, result, space, settings, eps_c)
+    # each a priori was its own: with sigma 0.1 the solved values stay apart
+    solved = [r.parameter("cr")[0] for r in many]
+    assert solved[1] < solved[0] < solved[2], solved
+
+
+def test_an_own_cr_equal_to_the_force_models_or_without_srp_changes_nothing(twobody_scenario,
+                                                                            scenario_factory):
+    """FitSetup.own_cr is None for the force model's own C_r and for a force without SRP
+    (whose C_r changes nothing); a C_r not finite and positive is refused."""
+    sc = scenario_factory("srp")
+    of = {c: FitSetup.of(sc.observations, "hybrid", sc.force, sc.epoch, sc.truth, cr=c)
+          for c in (None, sc.force.cr, 2.0)}  # fmt: skip
+    assert (of[None].own_cr, of[sc.force.cr].own_cr, of[2.0].own_cr) == (None, None, 2.0)
+    plain = twobody_scenario
+    assert FitSetup.of(plain.observations, "hybrid", plain.force, plain.epoch, plain.truth,
+                       cr=2.0).own_cr is None  # fmt: skip
+    for bad in (0.0, -1.0, math.nan, math.inf):
+        with pytest.raises(EstimationError, match="C_r"):
+            FitSetup.of(sc.observations, "hybrid", sc.force, sc.epoch, sc.truth, cr=bad)
+
+
+def test_the_force_model_of_an_own_cr_survives_pickle(scenario_factory):
+    """with_cr's model travels back from a fit worker (WindowFitOutcome.force): rebuilt
+    from the same force model and C_r, it computes the very same bits."""
+    sc = scenario_factory("srp")
+    assert with_cr(sc.force, None) is sc.force and with_cr(sc.force, sc.force.cr) is sc.force
+    model = with_cr(sc.force, 2.0)
+    restored = pickle.loads(pickle.dumps(model))
+    assert restored.cr == 2.0 and restored.mass == sc.force.mass
+    r, v = sc.truth[:3], sc.truth[3:]
+    np.testing.assert_array_equal(restored.perturbation(600.0, r, v),
+                                  model.perturbation(600.0, r, v))
 
 
 def test_start_outside_the_state_space_is_an_error_in_its_slot(twobody_scenario):

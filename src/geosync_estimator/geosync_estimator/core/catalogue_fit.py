@@ -22,11 +22,12 @@ stage combination, perturbation recovery, light-time iteration count), see
 each object is propagated also with ``C_r + CR_STEP`` (in the same run, sharing the
 per-call cost), its partial the difference as in ``FitSetup.evaluate``; SRP is linear in
 C_r, so each object's ``C_r A / m`` in the batched SRP term plays ``stm.SrpScaledForce``'s
-part. With the full-force STM or a RIC acceleration in the force model, the objects still
-iterate in lock-step but each trial is evaluated one object at a time
-(``FitSetup.evaluate``). Cartesian batches are
-propagated in chunks of at most ``CARTESIAN_CHUNK`` objects (their STM needs every stage's
-A, ``batch_trajectory``).
+part. Each object's own C_r (``FitProblem.cr``: a fixed value, or the a priori and start
+of a solved one) enters the same way, so objects of different C_r share one batch and one
+force model. With the full-force STM or a RIC acceleration in the force model, the objects
+still iterate in lock-step but each trial is evaluated one object at a time
+(``FitSetup.evaluate``). Cartesian batches are propagated in chunks of at most
+``CARTESIAN_CHUNK`` objects (their STM needs every stage's A, ``batch_trajectory``).
 
 ``FitResult.fit_seconds`` of a lock-step fit is the wall time from the start of the call to
 that object's result.
@@ -77,6 +78,9 @@ class FitProblem:
         A priori covariance in ``fit_space`` coordinates at the epoch.
     apriori_cartesian : array_like (6,), optional
         A priori GCRF state (default ``initial_cartesian``).
+    cr : float, optional
+        The object's own SRP coefficient, dimensionless (None: the force model's): its fit
+        is ``fit_batch``'s with a force model of that C_r (``FitSetup.of``).
 
     """
 
@@ -84,6 +88,7 @@ class FitProblem:
     initial_cartesian: ArrayLike
     apriori_covariance: ArrayLike | None = None
     apriori_cartesian: ArrayLike | None = None
+    cr: float | None = None
 
 
 class _OneByOne:
@@ -117,6 +122,9 @@ class _LockStep:
         self._space, self._force, self._t0 = first.space, first.force, first.t0
         self._step, self._chunk = first.step, chunk
         self._with_cr = first.settings.solve_cr or first.settings.consider_cr
+        # each object's C_r in the SRP term: solved or considered, or an object's own
+        self._per_object_cr = self._with_cr or any(s.own_cr is not None
+                                                   for s in setups.values())  # fmt: skip
         ids = list(setups)
         sizes = [len(setups[i].observations) for i in ids]
         ends = np.cumsum(sizes)
@@ -193,8 +201,11 @@ class _LockStep:
         return out
 
     def _cr(self, part: list[int], trials: dict[int, NDArray[np.float64]]) -> NDArray | None:
-        """C_r of each object of ``part`` (solved: its trial's; else the force model's)."""
-        if not self._with_cr:
+        """C_r of each object of ``part`` (``FitSetup.cr``; None there: the force model's).
+
+        None (the force model's for all) when no object has a C_r of its own.
+        """
+        if not self._per_object_cr:
             return None
         crs = [self._setups[i].cr(trials[i]) for i in part]
         return np.array([float(self._force.cr) if c is None else c for c in crs])
@@ -227,7 +238,8 @@ def fit_batch_many(problems: Sequence[FitProblem], space_name: str, force, epoch
         State space of every fit.
     force : ForceModel
         The force model of every object (its ``epoch0`` the time origin; give it a
-        ``cache_size`` covering the union of the windows, ``batch.force_cache_size``).
+        ``cache_size`` covering the union of the windows, ``batch.force_cache_size``), with
+        each problem's own C_r (``FitProblem.cr``) in place of its ``cr``.
     epoch : Epoch
         The estimates' shared epoch.
     settings : BatchSettings, optional
@@ -267,7 +279,7 @@ def fit_batch_many_with_starts(
         try:
             setups[i] = FitSetup.of(p.observations, space_name, force, epoch,
                                     p.initial_cartesian, settings, p.apriori_covariance,
-                                    p.apriori_cartesian)  # fmt: skip
+                                    p.apriori_cartesian, p.cr)  # fmt: skip
         except EstimationError as err:
             out[i] = err
     if setups:

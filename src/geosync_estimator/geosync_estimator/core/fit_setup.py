@@ -43,6 +43,7 @@ __all__ = [
     "Layout",
     "check_observations",
     "fit_space",
+    "with_cr",
 ]
 
 MIN_OBSERVATIONS = 4  # 8 angles for 6 (+ biases) parameters, with margin
@@ -167,6 +168,40 @@ class BatchSettings:
 
 
 
+def _changed_cr(force, cr: float | None) -> float | None:
+    """Return ``cr`` (dimensionless) if it changes ``force``'s dynamics, else None.
+
+    It does when ``force`` has SRP and ``cr`` is another C_r than ``force.cr``; without SRP
+    a force model's C_r changes nothing.
+    """
+    if cr is None or not getattr(force, "srp", False) or float(cr) == float(force.cr):
+        return None
+    return float(cr)
+
+
+def with_cr(force, cr: float | None):
+    """Return ``force`` with the SRP coefficient ``cr`` (None: ``force`` itself).
+
+    ``stm.SrpScaledForce`` sharing ``force``'s memoised environment (``force`` itself when
+    ``cr`` changes nothing: no SRP, or ``force.cr``): a force model of that C_r, to round-off.
+    """
+    own = _changed_cr(force, cr)
+    return force if own is None else _PicklableSrpScaledForce(force, own)
+
+
+class _PicklableSrpScaledForce(SrpScaledForce):
+    """``stm.SrpScaledForce`` that pickles (a fit worker returns it in its outcomes).
+
+    ``SrpScaledForce`` forwards unknown attributes to its force model, so pickle's default
+    rebuild (``__setstate__`` looked up before ``_force`` is set) recurses without end; this
+    one is rebuilt from its arguments.
+    """
+
+    def __reduce__(self) -> tuple[type, tuple[object, float]]:
+        """Rebuild from the force model and the C_r."""
+        return type(self), (self._force, self.cr)
+
+
 def fit_space(space_name: str, force) -> StateSpace:
     """Return the state space ``fit_batch`` solves in with ``force`` (clock: G at epoch0)."""
     clock = SiderealClock(greenwich_sidereal_angle(force.epoch0, eop_policy=force.eop_policy))
@@ -184,14 +219,19 @@ class Layout:
     time_bias_labels: tuple[str, ...]
     cr: int  # index of C_r (== size when not solved)
     size: int
-    apriori: NDArray[np.float64]  # (size - 6,) a priori values (0; C_r: force.cr)
+    apriori: NDArray[np.float64]  # (size - 6,) a priori values (0; C_r: the model's C_r)
     names: tuple[str, ...]  # of the parameters after the state
     n_sites: int
-    cr_apriori: float  # force.cr (NaN without SRP)
+    cr_apriori: float  # the model's C_r: ``cr``, else force.cr (NaN without SRP)
 
     @classmethod
-    def of(cls, observations: Observations, settings: BatchSettings, force) -> Layout:
-        """Lay out the parameters of ``settings`` (C_r needs SRP in ``force``)."""
+    def of(cls, observations: Observations, settings: BatchSettings, force,
+           cr: float | None = None) -> Layout:
+        """Lay out the parameters of ``settings`` (C_r needs SRP in ``force``).
+
+        ``cr``: the problem's own C_r (dimensionless; None: ``force.cr``), the a priori of a
+        solved C_r and the value of a considered one.
+        """
         sites = [s.name or str(k) for k, s in enumerate(observations.sites)]
         n_ab = 2 * len(sites) if settings.solve_biases else 0
         if settings.time_bias == "track":
@@ -201,20 +241,22 @@ class Layout:
         else:
             index, labels = np.zeros(len(observations), dtype=np.intp), ()
         start = 6 + n_ab
-        cr = start + len(labels)
-        if (settings.solve_cr or settings.consider_cr) and not getattr(force, "srp", False):
+        cr_index = start + len(labels)
+        srp = getattr(force, "srp", False)
+        if (settings.solve_cr or settings.consider_cr) and not srp:
             raise EstimationError("C_r needs a force model with SRP", "srp=False")
-        size = cr + (1 if settings.solve_cr else 0)
+        size = cr_index + (1 if settings.solve_cr else 0)
         apriori = np.zeros(size - 6)
         names = [f"{axis}_bias[{site}]" for site in (sites if n_ab else ())
                  for axis in ("angle_1", "angle_2")]  # fmt: skip
         names += [f"time_bias[{label}]" for label in labels]
+        model_cr = (float(force.cr) if cr is None else float(cr)) if srp else math.nan
         if settings.solve_cr:
-            apriori[cr - 6] = force.cr
+            apriori[cr_index - 6] = model_cr
             names.append("cr")
-        return cls(slice(6, start), slice(start, cr), np.asarray(index, dtype=np.intp),
-                   tuple(labels), cr, size, apriori, tuple(names), len(sites),
-                   float(force.cr) if getattr(force, "srp", False) else math.nan)  # fmt: skip
+        return cls(slice(6, start), slice(start, cr_index), np.asarray(index, dtype=np.intp),
+                   tuple(labels), cr_index, size, apriori, tuple(names), len(sites),
+                   model_cr)  # fmt: skip
 
 
 def check_observations(obs: Observations) -> None:
@@ -237,6 +279,9 @@ class FitSetup:
     ``force.epoch0``; ``params0`` the starting parameters (state in ``space``, then the
     solve-fors' a priori values), ``apriori`` / ``information`` the a priori parameters and
     their information matrix (zeros: none); ``observed`` / ``sigma`` (N, 2) rad.
+    ``own_cr`` is the problem's own C_r (dimensionless) when it differs from ``force.cr``
+    and ``force`` has SRP: the trajectories then use ``stm.SrpScaledForce(force, own_cr)``,
+    the fit is ``batch.fit_batch``'s with a force model of that C_r; None: ``force``'s.
     """
 
     observations: Observations
@@ -254,6 +299,7 @@ class FitSetup:
     information: NDArray[np.float64]
     observed: NDArray[np.float64]
     sigma: NDArray[np.float64]
+    own_cr: float | None = None
 
     @classmethod
     def of(
@@ -266,8 +312,14 @@ class FitSetup:
         settings: BatchSettings | None = None,
         apriori_covariance: ArrayLike | None = None,
         apriori_cartesian: ArrayLike | None = None,
+        cr: float | None = None,
     ) -> FitSetup:
         """Validate and prepare the inputs of ``batch.fit_batch`` (same meaning, same errors).
+
+        ``cr`` is the problem's own SRP coefficient (dimensionless; None: ``force.cr``): the
+        fit is ``fit_batch``'s with ``force`` of that C_r (its propagation, and the a priori
+        and start of a solved C_r, the value of a considered one). Without SRP in ``force``
+        it changes nothing, as the C_r of such a force model does not.
 
         Raises
         ------
@@ -275,7 +327,7 @@ class FitSetup:
             Fewer than ``MIN_OBSERVATIONS`` observations or all at one instant.
         EstimationError
             Non-finite or non-elliptic starting or a priori state, bad a priori covariance,
-            C_r without SRP.
+            C_r without SRP, a ``cr`` not finite and positive.
 
         """
         settings = settings or BatchSettings()
@@ -291,7 +343,10 @@ class FitSetup:
             y_start = space.from_cartesian(t0, x_start)
         except ElementError as err:
             raise EstimationError("initial state outside the state space", x_start) from err
-        layout = Layout.of(observations, settings, force)
+        if cr is not None and not (math.isfinite(cr) and cr > 0.0):
+            raise EstimationError("C_r must be finite and positive", cr)
+        own_cr = _changed_cr(force, cr)
+        layout = Layout.of(observations, settings, force, own_cr)
         information = np.zeros((layout.size, layout.size))
         apriori = np.concatenate([y_start, layout.apriori])
         if apriori_covariance is not None:
@@ -307,7 +362,7 @@ class FitSetup:
             information[layout.cr, layout.cr] = settings.cr_sigma**-2
         return cls(observations, settings, force, epoch, space, layout, step, t0, t_obs,
                    x_start, np.concatenate([y_start, layout.apriori]), apriori, information,
-                   observations.values(), observations.sigmas())  # fmt: skip
+                   observations.values(), observations.sigmas(), own_cr)  # fmt: skip
 
     @property
     def span(self) -> tuple[float, float]:
@@ -315,8 +370,11 @@ class FitSetup:
         return float(self.t_obs.min()) - 1.0, float(self.t_obs.max())
 
     def cr(self, params: NDArray[np.float64]) -> float | None:
-        """Return the solved C_r of ``params``; None when C_r is not solved for."""
-        return float(params[self.layout.cr]) if self.settings.solve_cr else None
+        """Return the C_r ``params`` are propagated with; None: the force model's.
+
+        The solved C_r of ``params``; not solved, the problem's own (:attr:`own_cr`).
+        """
+        return float(params[self.layout.cr]) if self.settings.solve_cr else self.own_cr
 
     def trajectory(self, params: NDArray[np.float64], cr: float | None, stm: str) -> Trajectory:
         """Propagate the state of ``params`` over :attr:`span` (C_r ``cr``; None: force's)."""

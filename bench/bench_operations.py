@@ -58,6 +58,7 @@ from pipeline_support import pipeline_params
 
 from geosync_estimator.core.association import AssociationConfig
 from geosync_estimator.core.burn_location import LocationConfig
+from geosync_estimator.core.burn_refinement import REFINE_WINDOWS
 from geosync_estimator.core.reacquisition import DEFAULT_SIGMA_V
 from geosync_sim_sensor.core.bag_io import read_bag, write_bag
 
@@ -259,6 +260,10 @@ def main() -> None:
     parser.add_argument("--no-locate", action="store_true",
                         help="core mode: a detected burn is taken to lie before its night "
                              "(no core.burn_location search inside it)")
+    parser.add_argument("--refine-windows", type=int, default=REFINE_WINDOWS,
+                        help="core mode: converged post-burn windows that refine a burn after "
+                             f"its first multi-night estimate (core.burn_refinement; "
+                             f"{REFINE_WINDOWS}; 0: off)")
     parser.add_argument("--use-nights", type=int, default=0,
                         help="run over the first N nights of the simulation only (0 = all; "
                              "pipeline mode: a bag of those nights' tracklets)")
@@ -281,7 +286,9 @@ def main() -> None:
     use = args.use_nights
     until = utc_s(EPOCH) + use * DAY_S if use else math.inf
     variant = "".join(f"_no_{name}" for name, off in (("reacquire", args.no_reacquire),
-                                                       ("locate", args.no_locate)) if off)
+                                                       ("locate", args.no_locate),
+                                                       ("refine", not args.refine_windows))
+                      if off)
     run_dir = sim / (args.mode + (variant if args.mode == "core" else "")
                      + (f"_{use}nights" if use else ""))
     run_dir.mkdir(parents=True, exist_ok=True)
@@ -293,10 +300,12 @@ def main() -> None:
         summary = CoreRun(sim / "bag" / "bag", population, spec.forces, withheld, run_dir,
                           args.seed, 0.0 if args.no_reacquire else DEFAULT_SIGMA_V,
                           None if not use else round(until * 1e9),
-                          None if args.no_locate else LocationConfig()).run()
+                          None if args.no_locate else LocationConfig(),
+                          args.refine_windows).run()
         print(f"core run: {summary.assessments} object-nights tested, {summary.fits} fits, "
               f"{summary.failures} failures, {summary.reacquired} tracklets re-acquired by "
               f"the burn hypothesis, {summary.located} burns located inside their night, "
+              f"{summary.refined} burn estimates refined by later windows, "
               f"{summary.initiated} objects initiated, {summary.matched} "
               f"tracklets matched to a catalogued object, "
               f"{summary.rejected} invalid tracklets rejected; wall / CPU s: "

@@ -26,6 +26,11 @@ scenario's start, 00:00 UTC, the estimator's fixed windows):
    it is a new burn, located inside that period against the segment's fit (a second burn
    hours after the first), which restarts the track unless its post-burn part is shorter
    than ``LocationConfig.min_restart_span`` (then the track awaits its next period).
+   After that first multi-night estimate the burn is refined
+   (``core.burn_refinement``, ``refine_windows`` periods, as the node's
+   ``maneuver_refine_windows``): each later converged update re-estimates it from the new
+   estimate, and the estimate replaces the row (the next revision) when its dv covariance
+   is tighter.
 4. **Re-acquisition** (``core.reacquisition.reacquire``, burn sigma ``reacquire`` m/s,
    0 = off): a burn moves an object out of its association gate within hours, so the
    tracklets left NEW get a second pass against the left-over catalogued objects with a
@@ -82,6 +87,7 @@ from geosync_estimator.core.association import (
 )
 from geosync_estimator.core.batch import BatchSettings
 from geosync_estimator.core.burn_location import BurnLocation, LocationConfig
+from geosync_estimator.core.burn_refinement import REFINE_WINDOWS, refined, refining
 from geosync_estimator.core.fit_result import FitResult
 from geosync_estimator.core.initiation_matching import STATE_DOF
 from geosync_estimator.core.maneuver_detection import DetectionConfig, NightProblem
@@ -134,6 +140,7 @@ class _Pending:
     gate: float
     group: str
     detected: Epoch  # t_c of the detecting night
+    test: NightTest  # the detection (its refinement state, ``core.burn_refinement``)
 
 
 @dataclass
@@ -150,6 +157,8 @@ class _Track:
     segment: list[list[TrackedObservation]] = field(default_factory=list)  # per period
     pending: _Pending | None = None
     awaiting: bool = False  # pending, and no post-burn estimate yet (a located tail)
+    #: the latest burn while later post-burn windows refine it (``core.burn_refinement``)
+    refining: tuple[_Pending, NightTest] | None = None
     #: the estimate before the latest night, the observation before that night and the
     #: night (where a burn detected at the next night is searched; None after a burn)
     before: tuple[PriorEstimate, Epoch, list[TrackedObservation]] | None = None
@@ -168,6 +177,7 @@ class CoreSummary:
     initiated: int
     matched: int  # NEW tracklets forwarded to a catalogued object by the initiation's match
     located: int  # detected burns located inside their night (after its first observation)
+    refined: int  # burn estimates replaced by a later post-burn window's (core.burn_refinement)
     rejected: int
     seconds: dict[str, tuple[float, float]]
 
@@ -245,7 +255,8 @@ class CoreRun:
                  withheld: set[str], out: Path, seed: int = 1,
                  reacquire: float | tuple[float, float, float] = DEFAULT_SIGMA_V,
                  until_ns: int | None = None,
-                 location: LocationConfig | None = LocationConfig()) -> None:  # noqa: B008
+                 location: LocationConfig | None = LocationConfig(),  # noqa: B008
+                 refine_windows: int = REFINE_WINDOWS) -> None:
         contents = read_bag(bag)
         contents.raise_if_damaged()
         self.sites = {s.site_id: Site(s.latitude, s.longitude, s.height, s.site_id)
@@ -270,6 +281,7 @@ class CoreRun:
         self.config = AssociationConfig(catalogue=replace(CATALOGUE_DYNAMICS, forces=forces))
         self.reacquire = reacquire
         self.location = location
+        self.refine_windows = refine_windows
         self.session: dict[str, list[ObservationRecord]] = {}  # per object, its open night
         self.pool = TrackletPool()
         self.forces = forces
@@ -277,7 +289,7 @@ class CoreRun:
         self.events: dict[tuple[str, str, str], dict[str, object]] = {}  # maneuvers.csv, latest
         self.writer = _Writer(out)
         self.counts = {"assessments": 0, "fits": 0, "failures": 0, "reacquired": 0,
-                       "initiated": 0, "matched": 0, "located": 0}
+                       "initiated": 0, "matched": 0, "located": 0, "refined": 0}
         self.seconds = {k: [0.0, 0.0] for k in ("association", "initiation", "assessment", "fit",
                                                   "burn")}
 
@@ -310,7 +322,8 @@ class CoreRun:
         return CoreSummary(len(chunks), len(self.tracklets), self.counts["assessments"],
                            self.counts["fits"], self.counts["failures"],
                            self.counts["reacquired"], self.counts["initiated"],
-                           self.counts["matched"], self.counts["located"], self.rejected,
+                           self.counts["matched"], self.counts["located"],
+                           self.counts["refined"], self.rejected,
                            {k: (v[0], v[1]) for k, v in self.seconds.items()})
 
     def _night_end(self, object_id: str, stamp_ns: int) -> int:
@@ -445,7 +458,7 @@ class CoreRun:
         self._restart(object_id, track, searched[test.location.latest if test.location else 0:],
                       post, _Pending(test.prior, test.last_pre, test.first_post,
                                      a.residual_chi2, a.residual_gate, a.element_group,
-                                     a.epoch))  # fmt: skip
+                                     a.epoch, test))  # fmt: skip
 
     def _untested(self, object_id: str, period: int, night: list[TrackedObservation],
                   err: Exception) -> None:
@@ -465,6 +478,7 @@ class CoreRun:
         track.segment = [night]
         track.last_epoch = night[-1].epoch
         track.pending, track.awaiting, track.before = pending, post is None, None
+        track.refining = None
         if post is None:  # the detection is reported now, its burn estimate when it can be
             self._event(object_id, pending, None, 0)
             return
@@ -533,7 +547,10 @@ class CoreRun:
         track.prior = _prior(t.joint)
         self._adopt_cr(object_id, track, t.joint)
         self._estimate(object_id, t.joint, segment[0].epoch, len(segment) + len(night))
-        self._burn(object_id, pending, track.prior, track.config, 1)
+        revision = self._revision(object_id, pending) + 1
+        est = self._burn(object_id, pending, track.prior, track.config, revision)
+        opened = refining(pending.test, est, revision, self.refine_windows)
+        track.refining = None if opened is None else (pending, opened)
 
     def _post_burn_detection(self, object_id: str, track: _Track,
                              night: list[TrackedObservation],
@@ -556,7 +573,7 @@ class CoreRun:
         post = None if awaits_next_night(test, self.location) else test.assessment.post_fit
         self._restart(object_id, track, night[k:], post,
                       _Pending(test.prior, test.last_pre, test.first_post, t.statistic,
-                               t.gate, "", test.detected_at))  # fmt: skip
+                               t.gate, "", test.detected_at, test))  # fmt: skip
 
     def _update(self, object_id: str, track: _Track, night: list[TrackedObservation]) -> None:
         """Refit the object's window with ``night`` from its latest estimate."""
@@ -577,6 +594,18 @@ class CoreRun:
         track.before = previous if track.pending is None else None
         self._adopt_cr(object_id, track, outcome.result)
         self._estimate(object_id, outcome.result, window[0].epoch, len(window))
+        if track.refining is not None:
+            self._refine(object_id, track)
+
+    def _refine(self, object_id: str, track: _Track) -> None:
+        """Re-estimate the refining burn from the track's new estimate (``burn_refinement``)."""
+        pending, opened = track.refining  # type: ignore[misc]
+        est = self._estimate_burn(object_id, pending, track.prior, track.config)
+        publish, after = refined(opened, est)
+        if publish:
+            self.counts["refined"] += 1
+            self._event(object_id, pending, est, opened.revision + 1)
+        track.refining = None if after is None else (pending, after)
 
     def _adopt_cr(self, object_id: str, track: _Track, fit: FitResult) -> None:
         """Adopt the C_r of a fit that solved it (an initiated object's) for the track's next
@@ -594,20 +623,32 @@ class CoreRun:
         self.writer.row("estimates", row)
 
     def _burn(self, object_id: str, p: _Pending, post: PriorEstimate, config: WindowFitConfig,
-              revision: int) -> None:
+              revision: int) -> BurnEstimate | None:
         """Estimate burn ``p`` from the post-burn estimate ``post``; its ``maneuvers.csv`` row.
 
         A later revision of the burn (same object and gap) replaces the earlier row; a burn
         that cannot be estimated keeps its row without an estimate (:meth:`_event`).
+        Returns the estimate (None: it failed).
         """
+        est = self._estimate_burn(object_id, p, post, config)
+        self._event(object_id, p, est, revision)
+        return est
+
+    def _estimate_burn(self, object_id: str, p: _Pending, post: PriorEstimate,
+                       config: WindowFitConfig) -> BurnEstimate | None:
+        """``estimate_burn`` of burn ``p`` from ``post`` (None, counted, when it fails)."""
         try:
-            est = self._timed("burn", estimate_burn, p.pre, post, p.last_pre, p.first_post,
-                              config, radial_free=None)  # fmt: skip
+            return self._timed("burn", estimate_burn, p.pre, post, p.last_pre, p.first_post,
+                               config, radial_free=None)  # fmt: skip
         except (ValueError, ElementError) as err:
             self.counts["failures"] += 1
             print(f"{object_id}: burn not estimated: {err}")
-            est = None
-        self._event(object_id, p, est, revision)
+            return None
+
+    def _revision(self, object_id: str, p: _Pending) -> int:
+        """The latest revision written for burn ``p`` (-1: none)."""
+        row = self.events.get((object_id, p.last_pre.utc_iso(3), p.first_post.utc_iso(3)))
+        return -1 if row is None else int(row.get("revision", 0))
 
     def _event(self, object_id: str, p: _Pending, est: BurnEstimate | None,
                revision: int) -> None:

@@ -6,7 +6,8 @@ Bridged with the configured C_r, its prior misses the next night by tens of km a
 night "detects" a burn (session 6's pipeline run: 11 of its 22 false alarms). The prior's
 fit solves C_r (``BatchSettings.solve_cr``; the force model's area and mass fixed, so C_r
 carries the ratio), ``PriorEstimate.of_fit`` keeps it with its sigma, and everything that
-carries the prior across the gap uses it (``WindowFitConfig.for_prior``).
+carries the prior across the gap uses it (``fit_setup.with_cr``). Objects of different C_r
+share one batch: each fit carries its own (``catalogue_fit.FitProblem.cr``).
 """
 
 from __future__ import annotations
@@ -18,9 +19,18 @@ import pytest
 from test_maneuver import BURN_UTC, _nights
 
 from geosync_estimator.core.batch import CR_STEP, STATUS_OK, BatchSettings, FitResult, fit_batch
+from geosync_estimator.core.burn_location import locate_burns
+from geosync_estimator.core.catalogue_fit import LOCK_STEP_MIN
 from geosync_estimator.core.iod import circular_geo_iod
-from geosync_estimator.core.maneuver_detection import DetectionConfig, NightProblem, assess_nights
+from geosync_estimator.core.maneuver_detection import (
+    DetectionConfig,
+    NightProblem,
+    assess_nights,
+    by_common_epoch,
+)
 from geosync_estimator.core.measurements import Observations
+from geosync_estimator.core.tracking import TrackedObservation
+from geosync_estimator.core.window_batch import WindowJob, _by_epoch, fit_windows
 from geosync_estimator.core.window_fit import PriorEstimate, WindowFitConfig, bridge_prior
 from geosync_propagator.core.forces import DEFAULT_AREA, DEFAULT_CR, DEFAULT_MASS, ForceModel
 from geosync_sim_sensor.core.scenario import scenario_from_dict
@@ -123,19 +133,71 @@ def test_a_burn_is_still_detected_against_a_prior_of_unknown_cr():
         assert a.detected, (case.cr, a.residual_chi2, a.residual_gate, a.element_chi2)
 
 
-def test_nights_of_different_cr_in_one_call_equal_each_alone(debris):
+@pytest.mark.parametrize("lock_step_min", [1, LOCK_STEP_MIN])
+def test_nights_of_different_cr_in_one_call_equal_each_alone(debris, lock_step_min):
     sim, prior = debris
     night = _nights(sim, (2,))
     configured = replace(prior, cr=None, cr_sigma=0.0)
-    together = assess_nights([NightProblem(prior, night), NightProblem(configured, night)],
-                             CONFIG)  # fmt: skip
+    problems = [NightProblem(prior, night), NightProblem(configured, night)]
+    # one batch for both C_r (each problem's own in the lock-step fit, FitProblem.cr)
+    batches: list[int] = []
+    by_common_epoch(problems, lambda group: batches.append(len(group)) or [None] * len(group))
+    assert batches == [2]
+    together = assess_nights(problems, CONFIG, lock_step_min=lock_step_min)
     for problem, a in zip((prior, configured), together, strict=True):
-        (alone,) = assess_nights([NightProblem(problem, night)], CONFIG)
-        # The same computation in a batch of its own: one force model per C_r, so the
-        # batched answer is the single one to round-off (assess_nights' bound: the lock-step
-        # fit equals the one-by-one fit to ~1e-9 relative; 1e-6 leaves a wide margin).
+        # alone with a force model of its own C_r (WindowFitConfig.for_prior), not the
+        # shared one: the batch's SrpScaledForce differs from it by a few eps of the SRP
+        # term (9e-6 m/s^2 here: < 1e-9 m after a day), the lock-step fit from the one-by-one
+        # fit by round-off (assess_nights' bound: ~1e-9 relative); 1e-6 leaves a wide margin.
+        own = DetectionConfig(window=WINDOW.for_prior(problem))
+        (alone,) = assess_nights([NightProblem(problem, night)], own)
         np.testing.assert_allclose(a.residual_chi2, alone.residual_chi2, rtol=1e-6)
         np.testing.assert_allclose(a.prior_state, alone.prior_state, rtol=0, atol=1e-6)
+    # and the C_r was each one's own: the configured one misses the night by tens of km
+    assert np.linalg.norm(together[0].prior_state[:3] - together[1].prior_state[:3]) > 1e4
+
+
+def test_burn_locations_of_different_cr_in_one_call_equal_each_alone(debris):
+    sim, prior = debris
+    night = _nights(sim, (2,))
+    problems = [NightProblem(prior, night), NightProblem(replace(prior, cr=None, cr_sigma=0.0),
+                                                         night)]  # fmt: skip
+    together = locate_burns(problems, CONFIG, lock_step_min=1)
+    for problem, a in zip(problems, together, strict=True):
+        own = DetectionConfig(window=WINDOW.for_prior(problem.prior))
+        (alone,) = locate_burns([problem], own, lock_step_min=1)
+        # as above: round-off of the lock-step fits and of SrpScaledForce
+        assert (a.best, a.earliest, a.latest) == (alone.best, alone.earliest, alone.latest)
+        np.testing.assert_allclose(a.statistic, alone.statistic, rtol=1e-6)
+
+
+def _tracked(obs: Observations) -> tuple[tuple[TrackedObservation, ...], tuple]:
+    """The window's TrackedObservation and site of each of ``obs``."""
+    return tuple(TrackedObservation("TDRS-8", site.name, epoch, a1, a2, s1, s2)
+                 for epoch, a1, a2, s1, s2, site in zip(
+                     obs.epochs, obs.angle_1, obs.angle_2, obs.sigma_1, obs.sigma_2,
+                     obs.site_list, strict=True)), tuple(obs.site_list)  # fmt: skip
+
+
+def test_windows_of_different_fixed_cr_are_one_batch_each_with_its_own(debris):
+    sim, prior = debris
+    fixed = replace(WINDOW, settings=BatchSettings(step=60.0))
+    window = _tracked(_nights(sim, (2, 3)))
+    # the solved C_r and 3 % more: C_r A/m 1.95 and 2.01 m^2/kg, 2.6e-7 m/s^2 apart
+    jobs = [WindowJob(*window, p) for p in (prior, replace(prior, cr=1.03 * prior.cr))]
+    assert list(_by_epoch(jobs).values()) == [[0, 1]]
+    together = fit_windows(jobs, "hybrid", fixed)
+    for job, a in zip(jobs, together, strict=True):
+        (alone,) = fit_windows([job], "hybrid", fixed.for_prior(job.prior))
+        assert a.converged and alone.converged, (a.message, alone.message)
+        assert a.force.cr == alone.force.cr == job.prior.cr
+        # each fit stops within step_tol formal sigmas of its minimum, and the two minima
+        # differ by round-off only (the lock-step fit, SrpScaledForce): 2 step_tol sigma
+        sigma = np.sqrt(np.diag(alone.result.covariance_cartesian))
+        bound = 2.0 * fixed.settings.step_tol * sigma
+        assert np.all(np.abs(a.result.cartesian - alone.result.cartesian) <= bound)
+    gap = np.abs(together[0].result.cartesian - together[1].result.cartesian)
+    assert np.any(gap > 1e3 * fixed.settings.step_tol * sigma), gap / sigma  # C_r honoured
 
 
 def test_the_bridge_adds_the_cr_consider_covariance(debris):

@@ -217,8 +217,8 @@ def _locate_batch(problems: list[NightProblem],
                   lock_step_min: int) -> list[BurnLocation | Exception]:
     """:func:`locate_burns` of nights sharing ``t_c`` (checked)."""
     epoch = problems[0].common_epoch()
-    window = replace(config.window.for_prior(problems[0].prior), apriori_scale=1.0)
-    force = night_force(epoch, problems, window)
+    window = replace(config.window, apriori_scale=1.0)
+    force = night_force(epoch, problems, window)  # each night with its prior's C_r
     settings = replace(window.settings, k_sigma=None)
     out: list[BurnLocation | Exception | None] = [None] * len(problems)
     nights: dict[int, _Night] = {}
@@ -233,7 +233,8 @@ def _locate_batch(problems: list[NightProblem],
         boundaries, tails = candidate_boundaries(obs.epochs, location)
         nights[i] = _Night(len(obs), x_c, bridged.covariance, bridged.cr_term(settings),
                            boundaries, tails, len(fits))  # type: ignore[arg-type]
-        fits += [FitProblem(obs.subset(np.arange(k, len(obs))), x_c) for k in boundaries]
+        fits += [FitProblem(obs.subset(np.arange(k, len(obs))), x_c, cr=problem.prior.cr)
+                 for k in boundaries]
     answers = fit_batch_many_with_starts(fits, "hybrid", force, epoch, settings,
                                          lock_step_min=lock_step_min)  # fmt: skip
     for i, night in nights.items():
@@ -288,4 +289,4 @@ def _hypotheses(night: _Night, answers: list[tuple[FitResult | EstimationError,
 def _pre_problem(problem: NightProblem, night: _Night, found: BurnLocation) -> FitProblem:
     """Return the fit of the observations before ``found.earliest``, the prior as a priori."""
     before = problem.observations.subset(np.arange(found.earliest))
-    return FitProblem(before, night.x_c, night.p_c, night.x_c)
+    return FitProblem(before, night.x_c, night.p_c, night.x_c, problem.prior.cr)

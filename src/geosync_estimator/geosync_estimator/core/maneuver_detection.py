@@ -291,8 +291,8 @@ def assess_nights(problems: Sequence[NightProblem], config: DetectionConfig | No
     """Test many object-nights; the nights sharing ``t_c`` as one lock-step batch.
 
     Per batch: one force model (``epoch0 = t_c``, its cache covering the longest night and
-    the longest gap; the priors' C_r, ``by_common_epoch``), each prior bridged with it, and
-    the nights' own fits in lock-step
+    the longest gap), each prior bridged with it with its own C_r (``PriorEstimate.cr``),
+    and the nights' own fits in lock-step, each with its prior's C_r
     (``catalogue_fit.fit_batch_many_with_starts``), whose first evaluations (at the bridged
     priors) give the residual statistics. Each answer equals :func:`assess_night` of the
     same night to round-off (``fit_batch_many``'s bound).
@@ -312,8 +312,8 @@ def by_common_epoch(problems: Sequence[NightProblem], batch: Callable[[list[Nigh
                     check: Callable[[NightProblem], None] | None = None) -> list:
     """Answer each problem by ``batch`` of the problems sharing its ``t_c``, in order.
 
-    The problems of one batch also share their prior's C_r (``PriorEstimate.cr``): a batch
-    has one force model, that of ``WindowFitConfig.for_prior``.
+    Whatever their priors' C_r (``PriorEstimate.cr``): a batch has one force model, and
+    each problem is bridged and fitted with its own C_r (``catalogue_fit.FitProblem.cr``).
 
     A problem whose ``NightProblem.check`` (then ``check``, if given) raises ValueError is
     answered by that error and left out of the batches.
@@ -328,7 +328,7 @@ def by_common_epoch(problems: Sequence[NightProblem], batch: Callable[[list[Nigh
         except ValueError as error:
             out[k] = error
             continue
-        key = (*problem.common_epoch().tt_jd(), problem.prior.cr or 0.0)
+        key = problem.common_epoch().tt_jd()
         groups.setdefault(key, []).append(k)
     for indices in groups.values():
         for k, answer in zip(indices, batch([problems[k] for k in indices]), strict=True):
@@ -354,7 +354,7 @@ def _assess_batch(problems: list[NightProblem], config: DetectionConfig,
                   lock_step_min: int) -> list[ManeuverAssessment | Exception]:
     """:func:`assess_nights` of nights sharing ``t_c`` (checked)."""
     epoch = problems[0].common_epoch()
-    window = replace(config.window.for_prior(problems[0].prior), apriori_scale=1.0)
+    window = replace(config.window, apriori_scale=1.0)
     force = night_force(epoch, problems, window)
     out: list[ManeuverAssessment | Exception | None] = [None] * len(problems)
     bridged: dict[int, Bridged] = {}
@@ -365,8 +365,9 @@ def _assess_batch(problems: list[NightProblem], config: DetectionConfig,
             out[k] = error
     ks = list(bridged)
     fits = fit_batch_many_with_starts(
-        [FitProblem(problems[k].observations, bridged[k].state) for k in ks], "hybrid",
-        force, epoch, window.settings, lock_step_min=lock_step_min)  # fmt: skip
+        [FitProblem(problems[k].observations, bridged[k].state, cr=problems[k].prior.cr)
+         for k in ks], "hybrid", force, epoch, window.settings,
+        lock_step_min=lock_step_min)  # fmt: skip
     space = fit_space("hybrid", force)
     for k, (post, start) in zip(ks, fits, strict=True):
         if isinstance(start, Exception):  # the starting state cannot be evaluated

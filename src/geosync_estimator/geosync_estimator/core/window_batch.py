@@ -3,7 +3,8 @@
 :func:`fit_windows` does for many windows what :mod:`~.window_fit` describes for one (the
 start bridged from the prior, else the circular GEO IOD; statuses, never an exception): the
 windows whose estimates share an epoch (fixed windows closed at one boundary,
-:mod:`~.tracking`) are one batch with one force model, fitted in lock-step by
+:mod:`~.tracking`) are one batch with one force model (each window with its prior's C_r,
+``PriorEstimate.cr``, in the batched SRP term), fitted in lock-step by
 ``catalogue_fit.fit_batch_many`` -- round 1 from the priors, round 2 from the IOD for those
 without a usable prior or whose round 1 failed. :func:`fit_window` is the batch of one.
 With ``workers`` the batches are spread over processes (:mod:`~.fit_workers`).
@@ -36,6 +37,7 @@ from .batch import (
     force_cache_size,
 )
 from .catalogue_fit import FitProblem, fit_batch_many
+from .fit_setup import with_cr
 from .fit_workers import FitWorkers
 from .iod import circular_geo_iod
 from .measurements import Observations
@@ -120,10 +122,12 @@ def fit_windows(jobs: Sequence[WindowJob], space: str, config: WindowFitConfig,
     """Fit many windows as batches; each outcome means what :func:`fit_window`'s does.
 
     The windows sharing an epoch are one batch: one force model (``epoch0`` = that epoch,
-    its cache covering the longest window and the longest gap) and one lock-step
-    ``catalogue_fit.fit_batch_many`` per round. Round 1 fits the windows with a usable
-    prior from it (bridged across the gap, module docstring); round 2 fits the rest, and
-    those whose round 1 failed, from the circular GEO IOD. Never raises.
+    its cache covering the longest window and the longest gap; each window bridged and
+    fitted with its prior's C_r, ``WindowFitOutcome.force`` that model of its C_r,
+    ``fit_setup.with_cr``) and one lock-step ``catalogue_fit.fit_batch_many`` per round.
+    Round 1 fits the windows with a usable prior from it (bridged across the gap, module
+    docstring); round 2 fits the rest, and those whose round 1 failed, from the circular GEO
+    IOD. Never raises.
 
     Parameters
     ----------
@@ -191,16 +195,14 @@ def _estimate_epoch(job: WindowJob) -> Epoch | None:
 
 
 def _by_epoch(jobs: Sequence[WindowJob]) -> dict[tuple[float, ...], list[int]]:
-    """Group the jobs' indices by the epoch of their estimate and their prior's C_r.
+    """Group the jobs' indices by the epoch of their estimate (empty windows alone).
 
-    Empty windows alone. The C_r (``PriorEstimate.cr``, 0: the configured one) is the
-    batch force model's (``WindowFitConfig.for_prior``): one model per batch.
+    Whatever their priors' C_r: each window is fitted with its own (``FitProblem.cr``).
     """
     groups: dict[tuple[float, ...], list[int]] = {}
     for k, job in enumerate(jobs):
         epoch = _estimate_epoch(job)
-        cr = job.prior.cr if job.prior is not None and job.prior.cr is not None else 0.0
-        key = (*epoch.tt_jd(), cr) if epoch else (math.nan, float(k), 0.0)
+        key = epoch.tt_jd() if epoch else (math.nan, float(k))
         groups.setdefault(key, []).append(k)
     return groups
 
@@ -211,8 +213,7 @@ def _fit_here(jobs: list[WindowJob], space: str,
     outcomes: list[WindowFitOutcome | None] = [None] * len(jobs)
     for indices in _by_epoch(jobs).values():
         group = [jobs[k] for k in indices]
-        for k, outcome in zip(indices, _fit_batch(group, space, config.for_prior(group[0].prior)),
-                              strict=True):  # fmt: skip
+        for k, outcome in zip(indices, _fit_batch(group, space, config), strict=True):
             outcomes[k] = outcome
     return outcomes  # every index is in exactly one group
 
@@ -231,6 +232,11 @@ class _Attempt:
         self.result: FitResult | None = None
         self.start: tuple[NDArray[np.float64], NDArray[np.float64] | None] | None = None
         self.outcome: WindowFitOutcome | None = None
+
+    @property
+    def cr(self) -> float | None:
+        """The C_r of the window's fit: its prior's (``PriorEstimate.cr``; None: configured)."""
+        return None if self.job.prior is None else self.job.prior.cr
 
     def finish(self, status: int, message: str, seconds: float) -> WindowFitOutcome:
         self.outcome = WindowFitOutcome(status, "; ".join([message, *self.notes]), self.epoch,
@@ -308,22 +314,23 @@ def _guarded(attempt: _Attempt, step: Callable[[], bool | None]) -> bool:
         return False
 
 
-def _solve(attempts: list[_Attempt], space: str, epoch: Epoch,
+def _solve(attempts: list[_Attempt], space: str, force: ForceModel, epoch: Epoch,
            config: WindowFitConfig) -> list[FitResult | Exception]:
-    """One lock-step ``fit_batch_many`` of ``attempts`` from their starts.
+    """One lock-step ``fit_batch_many`` of ``attempts`` from their starts, with ``force``.
 
-    If it raises, each window is fitted alone, so one window's fault is not its batch's.
+    Each with its prior's C_r (``PriorEstimate.cr``). If it raises, each window is fitted
+    alone, so one window's fault is not its batch's.
     """
     if not attempts:
         return []
-    problems = [FitProblem(a.observations, a.start[0], a.start[1]) for a in attempts]
+    problems = [FitProblem(a.observations, a.start[0], a.start[1], cr=a.cr) for a in attempts]
     try:
-        return list(fit_batch_many(problems, space, attempts[0].force, epoch,
-                                   config.settings))  # fmt: skip
+        return list(fit_batch_many(problems, space, force, epoch, config.settings))
     except Exception as error:  # noqa: BLE001 - becomes the windows' status
         if len(attempts) == 1:
             return [error]
-        return [answer for a in attempts for answer in _solve([a], space, epoch, config)]
+        return [answer for a in attempts
+                for answer in _solve([a], space, force, epoch, config)]  # fmt: skip
 
 
 def _fit_batch(jobs: list[WindowJob], space: str,
@@ -348,10 +355,11 @@ def _fit_batch(jobs: list[WindowJob], space: str,
             for attempt in live():
                 _fail(attempt, error)
             force = None
-        for attempt in live():
-            attempt.force = force
+        for attempt in live():  # the force model of its prior's C_r (fitted and bridged with)
+            attempt.force = with_cr(force, attempt.cr)
         first = [a for a in live() if _guarded(a, lambda a=a: a.bridge(space, config))]
-        for attempt, answer in zip(first, _solve(first, space, epoch, config), strict=True):
+        for attempt, answer in zip(first, _solve(first, space, force, epoch, config),
+                                   strict=True):  # fmt: skip
             if isinstance(answer, FitResult):
                 attempt.result = answer
                 if answer.converged:
@@ -364,7 +372,8 @@ def _fit_batch(jobs: list[WindowJob], space: str,
             else:
                 _fail(attempt, answer)
         second = [a for a in live() if _guarded(a, a.iod)]
-        for attempt, answer in zip(second, _solve(second, space, epoch, config), strict=True):
+        for attempt, answer in zip(second, _solve(second, space, force, epoch, config),
+                                   strict=True):  # fmt: skip
             if isinstance(answer, FitResult):
                 attempt.result = answer
                 attempt.finish(answer.status, answer.message, math.nan)

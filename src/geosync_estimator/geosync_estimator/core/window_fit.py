@@ -70,6 +70,7 @@ from .batch import (
     FitResult,
     fit_space,
 )
+from .fit_setup import with_cr
 from .stm import SrpScaledForce, map_covariance, propagate_trajectory
 from .tracking import TrackedObservation
 
@@ -282,11 +283,14 @@ def bridge_prior(prior: PriorEstimate, space: str, force: ForceModel, config: Wi
                  ) -> tuple[NDArray[np.float64], NDArray[np.float64] | None]:
     """Carry the prior across the gap to ``force.epoch0`` (module docstring).
 
+    ``force`` with the prior's own C_r (``PriorEstimate.cr``, ``fit_setup.with_cr``; a
+    force model of another C_r can be shared by priors of different C_r).
+
     Returns
     -------
     state : ndarray (6,)
-        GCRF state (m, m/s) at ``force.epoch0``, propagated with ``force`` in hybrid
-        elements (RK5, ``config.gap_step``).
+        GCRF state (m, m/s) at ``force.epoch0``, propagated with ``force`` (of the prior's
+        C_r) in hybrid elements (RK5, ``config.gap_step``).
     apriori_covariance : ndarray (6, 6) or None
         ``apriori_scale Phi P Phi^T + Q + sigma_cr^2 s s^T`` in the coordinates of
         ``batch.fit_space(space, force)`` at ``force.epoch0`` (``s``: the state's
@@ -326,6 +330,7 @@ def bridge_prior_with_cr(prior: PriorEstimate, space: str, force: ForceModel,
     C_r too: the joint covariance of (state, C_r) is ``[[P, sigma^2 s], [sigma^2 s^T,
     sigma^2]]`` (``maneuver_detection.residual_statistic``).
     """
+    force = with_cr(force, prior.cr)
     hybrid = fit_space("hybrid", force)
     t_prior = prior.epoch - force.epoch0
     y_prior = hybrid.from_cartesian(t_prior, prior.cartesian)

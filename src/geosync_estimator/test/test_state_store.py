@@ -179,6 +179,46 @@ def test_an_open_burn_round_trips_exactly_and_is_closed(tmp_path, cr, track):
     assert state.load().open_burns == {}
 
 
+#: m^2/s^2, a dv covariance trace with a full 53-bit mantissa (an inexact round trip shows)
+DV_TRACE = 2.345678901234567e-06
+
+
+@pytest.mark.parametrize(("refine_left", "dv_trace"), [(3, DV_TRACE), (2, math.inf)])
+def test_a_refined_burn_round_trips_its_windows_left_and_dv_trace(tmp_path, refine_left,
+                                                                   dv_trace):
+    """A burn being refined (``burn_refinement``) comes back with its refinement windows
+    left and its latest published dv trace exactly; inf (published without a dv) is stored
+    as JSON null, not as Python's non-standard ``Infinity``."""
+    state, windows = _store_with_pending_windows(tmp_path)
+    test, _ = _detection(_prior(60.0))
+    test = replace(test, revision=2, refine_left=refine_left, dv_trace=dv_trace)
+    state.finish_fit(PendingFit(windows[0], "hybrid"), _prior(60.0), open_burn=test)
+    (got,) = state.load().open_burns.values()
+    assert (got.awaiting, got.revision, got.refine_left, got.dv_trace) == (
+        False, 2, refine_left, dv_trace)
+    with sqlite3.connect(tmp_path / FILE_NAME) as db:
+        ((text,),) = db.execute("SELECT detection FROM open_burns")
+    track = json.loads(text)["track"]
+    assert track[2:] == [refine_left, dv_trace if math.isfinite(dv_trace) else None]
+
+
+def test_an_open_burn_of_an_older_node_is_not_refined(tmp_path):
+    """A row written before ``burn_refinement`` (``track`` of two entries: awaiting, revision)
+    reads as not refined: no refinement window left and no dv trace (0 and inf), its
+    awaiting flag and revision as written; no schema change is involved."""
+    state, windows = _store_with_pending_windows(tmp_path)
+    test, _ = _detection(_prior(60.0))
+    state.finish_fit(PendingFit(windows[0], "hybrid"), _prior(60.0),
+                     open_burn=replace(test, revision=1, refine_left=3, dv_trace=DV_TRACE))
+    with sqlite3.connect(tmp_path / FILE_NAME) as db:
+        ((text,),) = db.execute("SELECT detection FROM open_burns")
+        row = json.loads(text)
+        row["track"] = [True, 1]
+        db.execute("UPDATE open_burns SET detection = ?", (json.dumps(row),))
+    (got,) = state.load().open_burns.values()
+    assert (got.awaiting, got.revision, got.refine_left, got.dv_trace) == (True, 1, 0, math.inf)
+
+
 def test_the_file_is_in_wal_mode(tmp_path):
     StateStore(tmp_path).close()
     with sqlite3.connect(tmp_path / FILE_NAME) as db:

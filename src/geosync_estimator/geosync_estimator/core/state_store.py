@@ -19,7 +19,9 @@ The model is rosbag2's own sqlite3 storage: WAL journal, one transaction per bat
   detection whose burn awaits its re-estimate from the first converged multi-night
   post-burn window (``ManeuverEvent`` revision 1; its night's own fit is not kept), or
   awaits its first post-burn estimate (``NightTest.awaiting``; with the latest revision
-  published, ``NightTest.revision``, in the same JSON row: absent from older rows);
+  published, ``NightTest.revision``, in the same JSON row: absent from older rows), or is
+  refined by later post-burn windows (``NightTest.refine_left``, ``dv_trace``; absent from
+  older rows: 0 and inf, not refined);
 - ``meta``: the tracking store's reference epoch and, in fixed-window mode, the index of
   its latest closed boundary (``closed_boundary``; :mod:`~.tracking`).
 
@@ -184,8 +186,10 @@ def _detection_json(test: NightTest) -> str:
     """``test`` as JSON (exact: epochs as TT two-part JD, floats as JSON numbers).
 
     ``"prior"``: ``[epoch, state, covariance, method, cr, cr_sigma]`` (version 6; the last
-    two absent in older rows); ``"track"``: ``[awaiting, revision]`` (absent in older rows:
-    not awaiting, revision 0).
+    two absent in older rows); ``"track"``: ``[awaiting, revision, refine_left, dv_trace]``
+    (absent in older rows: not awaiting, revision 0; the last two absent in rows written
+    before ``burn_refinement``: 0 and inf). ``dv_trace`` inf (no dv published yet) is stored
+    as null: JSON has no infinity.
     """
     a, p = test.assessment, test.prior
     return json.dumps({
@@ -194,7 +198,8 @@ def _detection_json(test: NightTest) -> str:
                   else np.asarray(p.covariance, float).ravel().tolist(), p.method, p.cr,
                   p.cr_sigma],
         "gap": [_epoch_json(e) for e in (test.last_pre, test.first_post, test.detected_at)],
-        "track": [test.awaiting, test.revision],
+        "track": [test.awaiting, test.revision, test.refine_left,
+                  _finite_or_none(test.dv_trace)],
         "assessment": [a.detected, _epoch_json(a.epoch), a.residual_chi2, a.residual_dof,
                        a.residual_gate, np.asarray(a.element_chi2, float).tolist(),
                        a.element_gate, a.element_group, a.false_alarm_probability,
@@ -212,9 +217,11 @@ def _detection(text: str) -> NightTest:
     assessment = ManeuverAssessment(detected, _from_epoch_json(t_c), chi2_r, dof, gate_r,
                                     np.array(element, float), gate_e, group, p, np.array(x),
                                     np.reshape(pc, (6, 6)), None, message)  # fmt: skip
-    awaiting, revision = d.get("track", (False, 0))
+    awaiting, revision, refine_left, dv_trace = [*d.get("track", (False, 0)), 0, None][:4]
     return NightTest(assessment, prior, *(_from_epoch_json(e) for e in d["gap"]),
-                     awaiting=bool(awaiting), revision=int(revision))  # fmt: skip
+                     awaiting=bool(awaiting), revision=int(revision),
+                     refine_left=int(refine_left),
+                     dv_trace=math.inf if dv_trace is None else float(dv_trace))  # fmt: skip
 
 
 def _prior(epoch: Epoch, state: list[float], covariance: list[float] | None, method: str,
@@ -413,9 +420,9 @@ class StateStore:
             A detected maneuver: the track's cut (first post-burn observation) and the
             detection epoch.
         open_burn : NightTest or None
-            Stored as the object's burn awaiting its revision 1 (replacing one).
+            Stored as the object's open burn, awaiting a revision or refined (replacing one).
         close_burn : bool
-            Delete the object's burn awaiting its revision 1 (re-estimated, or given up).
+            Delete the object's open burn (re-estimated and refined, or given up).
 
         """
         oid = done.window.object_id

@@ -100,6 +100,7 @@
     maneuver_boundary_gap: 300.0  # s, least interval between consecutive observations that is a break between tracklets, > 0 (default 300.0)
     maneuver_min_post_span: 3600.0  # s, least span of the night's observations after a break that is fitted alone (a shorter tail counts its expected chi-square; a located tail awaits the next night), >= 0 (default 3600.0)
     maneuver_min_restart_span: 14400.0  # s, least span of a post-burn test's located post-burn part that restarts the track (a shorter one awaits the next night), >= 0 (default 14400.0)
+    maneuver_refine_windows: 3  # converged post-burn windows after the post-burn test's pass that re-estimate the burn, each published as the next revision only if its dv covariance is tighter; 0 = none, >= 0 (default 3)
     history_span: 5184000.0     # s, converged estimates and detected burns kept per object for its characterisation, [86400, 3.2e9] (default 5184000.0 = 60 days)
     history_max_estimates: 60   # most converged estimates kept per object (the newest), [1, 100000] (default 60)
     max_prior_age: 2592000.0    # s, an older previous estimate is not used as start or a priori; the IOD is (default 2592000.0 = 30 days)

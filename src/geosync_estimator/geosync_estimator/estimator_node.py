@@ -85,7 +85,9 @@ below). ``/diagnostics``:
 ``maneuvers_detected``, ``maneuver_nights_clear``, ``maneuver_assessment_failures``,
 ``maneuver_not_assessed`` (and per reason),
 ``maneuvers_located_in_night``, ``maneuvers_located_in_previous_night``,
-``maneuver_location_failures``.
+``maneuver_location_failures``, ``maneuvers_refined`` and
+``maneuver_refinements_kept_back`` (later post-burn windows' estimates of a burn published
+as revisions, or kept back as not tighter: ``maneuver_refine_windows``).
 
 The object's own C_r (``solve_cr``): a converged estimate keeps the C_r its fit solved and
 its sigma (``PriorEstimate.of_fit``; a fit that solved none, or a non-positive one, keeps its
@@ -167,7 +169,9 @@ Parameters (SI units):
   or chosen by the data among free, no radial and one stationkeeping axis), maneuver_locate
   (bool, true), maneuver_boundary_gap (s, 300.0, > 0), maneuver_min_post_span (s, 3600.0,
   >= 0), maneuver_min_restart_span (s, 14400.0, >= 0: a post-burn test's detection whose
-  located post-burn part spans less awaits the next night), history_span (s, 5184000.0 =
+  located post-burn part spans less awaits the next night), maneuver_refine_windows (int, 3,
+  >= 0: converged post-burn windows after the post-burn test's pass that refine the burn's
+  estimate; 0 = none), history_span (s, 5184000.0 =
   60 days), history_max_estimates (int, 60), state_dir (str, "", memory only), eop_file
   (str, finals2000A path; "" = the table shipped by astropy-iers-data; a bad file refuses
   start-up, exit code 2). A retired parameter still
@@ -217,6 +221,7 @@ from geosync_propagator.ros_common import (
 
 from .core.batch import STATUS_INTERNAL_ERROR, BatchSettings
 from .core.burn_location import LocationConfig
+from .core.burn_refinement import REFINE_WINDOWS
 from .core.characterisation import ElementRecord
 from .core.fit_consistency import residual_consistency
 from .core.fit_workers import FitWorkers
@@ -451,6 +456,10 @@ class EstimatorNode(ManeuverWorker, Node):
                 "shorter one awaits the next night for the burn's estimate)",
                 (0.0, 1e9)))  # fmt: skip
         self._location = location if locate else None
+        self._refine_windows = self._declare_int(
+            "maneuver_refine_windows", REFINE_WINDOWS, "converged post-burn windows that "
+            "refine a burn's estimate after its post-burn test's pass (a revision each when "
+            "its dv covariance is tighter); 0 = none", 0, 1_000_000)
         self._history_span = self._declare(
             "history_span", 60.0 * 86_400.0, "s, converged estimates (and burns) kept per "
             "object for its characterisation", (86_400.0, 3.2e9))
@@ -1003,6 +1012,8 @@ class EstimatorNode(ManeuverWorker, Node):
                 "maneuvers_located_in_night": self._maneuvers["located"],
                 "maneuvers_located_in_previous_night": self._maneuvers["located_previous"],
                 "maneuver_location_failures": self._maneuvers["location_failed"],
+                "maneuvers_refined": self._maneuvers["refined"],
+                "maneuver_refinements_kept_back": self._maneuvers["refinement_kept_back"],
                 **{f"maneuver_not_assessed.{r}": self._maneuvers[r] for r in NOT_ASSESSED},
             }
             message = self._last_message

@@ -30,9 +30,12 @@ the event (revision 0) without a Δv, and the burn stays open, ``awaiting``: the
 next window (the post-burn part and the next night) is fitted from the pre-burn estimate's
 state without a priori and not tested; its first converged fit estimates the burn
 (revision 1), and the window after it gets the post-burn test (passing: revision 2). The
-open burn (``_open_burns``, with its state and latest revision) is durable with the
-window's ``finish_fit`` (``StateStore`` table ``open_burns``), so a node killed in between
-publishes it after its restart. It uses the node's state (its lock,
+post-burn test's pass leaves the burn open for ``maneuver_refine_windows`` converged windows
+(``core.burn_refinement``; 0: closed): each, tested by the ordinary test, not a detection,
+re-estimates it, published as the next revision only if its dv covariance is tighter
+(counted ``refined``, else ``refinement_kept_back``, logged). The open burn (``_open_burns``:
+state, latest revision, windows left, dv trace) is durable with the window's ``finish_fit``
+(``StateStore`` table ``open_burns``), so a node killed in between goes on after its restart. It uses the node's state (its lock,
 previous estimates, histories, counters, parameters, logger and the ``maneuvers``
 publisher), set up by ``EstimatorNode.__init__``; the module only keeps the node's module
 short.
@@ -42,6 +45,7 @@ Time: epochs are :class:`Epoch`; states GCRF (m, m/s).
 
 from __future__ import annotations
 
+import math
 import threading
 from dataclasses import replace
 
@@ -52,9 +56,10 @@ from geosync_propagator.core.timescales import Epoch
 
 from .core.batch import STATUS_INSUFFICIENT_DATA
 from .core.burn_location import LocationConfig
+from .core.burn_refinement import refined, refining
 from .core.fit_workers import FitWorkers
 from .core.maneuver_detection import DetectionConfig
-from .core.maneuver_estimation import estimate_burn
+from .core.maneuver_estimation import BurnEstimate, estimate_burn
 from .core.maneuver_tracking import (
     NOT_ASSESSED,
     NightTest,
@@ -147,6 +152,8 @@ class ManeuverWorker:
     _detection: bool
     _false_alarm: float
     _radial_free: bool | None
+    _refine_windows: int
+    _spaces: tuple[str, ...]
     _location: LocationConfig | None
     _max_prior_age: float
     _history_span: float
@@ -160,7 +167,8 @@ class ManeuverWorker:
         self._histories: dict[str, ObjectHistory] = {}
         self._new_cuts: list[tuple[str, Epoch]] = []  # for the executor: TrackingStore.cut
         self._maneuvers = {"detected": 0, "clear": 0, "failed": 0, "located": 0,
-                           "located_previous": 0, "location_failed": 0,
+                           "located_previous": 0, "location_failed": 0, "refined": 0,
+                           "refinement_kept_back": 0,
                            **dict.fromkeys(NOT_ASSESSED, 0)}  # fmt: skip
         #: per object: the converged estimate before ``_previous``, no burn between them, the
         #: previous night's search (``look_back``); in memory only: none after a restart
@@ -168,7 +176,7 @@ class ManeuverWorker:
         #: per object: its new night's first index in the observations its latest detection
         #: searched, when the previous night was searched too (for the event's log line)
         self._looked_back: dict[str, int] = {}
-        #: per object: the detection whose burn awaits its revision 1 (module docstring)
+        #: per object: the detection whose burn awaits a revision or is refined
         self._open_burns: dict[str, NightTest] = {}
 
     def _keep_before(self, object_id: str, previous: PriorEstimate | None,
@@ -251,9 +259,10 @@ class ManeuverWorker:
                                                   list[PostBurnTest | None]]:  # fmt: skip
         """Test the new night of each window of ``part`` for a maneuver (worker; counted).
 
-        A window of a restarted track that holds every post-burn observation: by
-        ``post_burn_tests`` (all in one call); the others by one ``assess_windows`` call (a
-        fixed boundary's windows in lock-step, over the fit workers when there are).
+        A window of a restarted track that holds every post-burn observation (its open burn
+        not yet refined: ``refine_left`` 0): by ``post_burn_tests`` (all in one call); the
+        others by one ``assess_windows`` call (a fixed boundary's windows in lock-step,
+        over the fit workers when there are).
         Returns per window the detection or clear ordinary test (None: not tested, no
         usable prior: ``assessable``, or the test failed, logged; then the window is
         fitted as without the test) and the passed post-burn test (else None). A
@@ -274,7 +283,8 @@ class ManeuverWorker:
                 opened = self._open_burns.get(w.object_id)
             if opened is not None and opened.awaiting:  # no post-burn estimate to test with
                 continue
-            if (opened is not None and prior is not None
+            # a refined burn passed its post-burn test: its windows get the ordinary one
+            if (opened is not None and prior is not None and not opened.refine_left
                     and holds_post_burn_segment(w, opened.first_post)):
                 j = len(w.observations) - w.night_sizes[-1]
                 after.append((w.observations[:j], sites[:j], w.observations[j:], sites[j:],
@@ -341,14 +351,16 @@ class ManeuverWorker:
                    start: PriorEstimate | None, detection: NightTest | None,
                    passed: PostBurnTest | None, config: WindowFitConfig,
                    awaited: NightTest | None = None) -> dict:
-        """Publish the events of a fitted window (worker): revision 0, 1 or 2 (module docstring).
+        """Publish the events of a fitted window (worker): revision 0, 1, 2 or a refinement.
 
         ``start``: the estimate the fit was started from (its job's prior, for the C_r of
         the post-burn estimate, ``PriorEstimate.of_fit``); ``detection``: the window was
         restarted after it (or not fitted: ``awaiting``); ``passed``: its post-burn test
-        passed, so the open burn of its object is estimated again from this fit;
-        ``awaited``: the open burn awaiting its first post-burn estimate, this fit. Returns
-        the keyword arguments of ``StateStore.finish_fit`` for the open burn.
+        passed, so the open burn of its object is estimated again from this fit and then
+        refined (``refining``); ``awaited``: the open burn awaiting its first post-burn
+        estimate, this fit; none of them: an ordinary window, which refines its object's
+        open burn if it is being refined (:meth:`_refine`). Returns the keyword arguments
+        of ``StateStore.finish_fit`` for the open burn.
         """
         oid = fit.window.object_id
         converged = isinstance(outcome, WindowFitOutcome) and outcome.converged
@@ -362,17 +374,60 @@ class ManeuverWorker:
                 return {}
             opened = replace(awaited, awaiting=False, revision=awaited.revision + 1)
             self._publish_event(fit, outcome, start, awaited, config, opened.revision)
-        else:
-            if passed is None:
-                return {}
+        elif passed is not None:
             with self._lock:
-                opened = self._open_burns.pop(oid, None)
-            if opened is not None and converged:
-                self._publish_event(fit, outcome, start, opened, config, opened.revision + 1)
-            return {"close_burn": True}
+                test = self._open_burns.pop(oid, None)
+            if test is None or not converged:
+                return {"close_burn": True}
+            revision = test.revision + 1
+            burn = self._publish_event(fit, outcome, start, test, config, revision)
+            opened = refining(test, burn, revision, self._refine_windows)
+        else:
+            return self._refine(fit, outcome, start, config) if converged else {}
+        return self._keep_open(oid, opened)
+
+    def _keep_open(self, object_id: str, opened: NightTest | None) -> dict:
+        """Store ``opened`` as the open burn of ``object_id`` (None: close it); worker.
+
+        Returns the keyword arguments of ``StateStore.finish_fit`` that make it durable.
+        """
         with self._lock:
-            self._open_burns[oid] = opened
+            if opened is None:
+                self._open_burns.pop(object_id, None)
+                return {"close_burn": True}
+            self._open_burns[object_id] = opened
         return {"open_burn": opened}
+
+    def _refine(self, fit: PendingFit, outcome: WindowFitOutcome, start: PriorEstimate | None,
+                config: WindowFitConfig) -> dict:
+        """Refine the open burn of an ordinary converged window's object, if it is refined.
+
+        Only the first state space's fit counts (a second one is the same window). The burn
+        estimated from this fit is published as the next revision when ``refined`` says
+        so (counted ``refined``), else kept back (counted ``refinement_kept_back``, logged
+        at info); the open burn is then stored with one window less, or closed. Returns
+        the keyword arguments of ``StateStore.finish_fit`` ({}: no burn refined).
+        """
+        oid = fit.window.object_id
+        with self._lock:
+            test = self._open_burns.get(oid)
+        if test is None or not test.refine_left or fit.space != self._spaces[0]:
+            return {}
+        burn, note = self._estimate(outcome, start, test, config)
+        publish, after = refined(test, burn)
+        with self._lock:
+            self._maneuvers["refined" if publish else "refinement_kept_back"] += 1
+        if publish:
+            self._announce(fit, test, burn, note, test.revision + 1)
+        elif not self._closing:  # dv sigma: the root of the dv covariance's trace
+            sigma = ("none" if burn is None
+                     else f"{1e3 * math.sqrt(np.trace(burn.dv_covariance)):.2f} mm/s")
+            self.get_logger().info(
+                f"{oid}: maneuver refinement kept back in window {fit.window.sequence}: dv "
+                f"sigma {sigma}{note}, not below revision {test.revision}'s "
+                f"{1e3 * math.sqrt(test.dv_trace):.2f} mm/s; "
+                f"{0 if after is None else after.refine_left} refinement window(s) left")
+        return self._keep_open(oid, after)
 
     def _awaiting_outcome(self, fit: PendingFit, test: NightTest) -> WindowFitOutcome:
         """Return the outcome of a window not fitted: its burn ``test`` awaits the next night.
@@ -391,28 +446,44 @@ class ManeuverWorker:
             "whose first fit estimates the burn", fit.window.fit_epoch, None, "", False,
             float("nan"), 0.0, None)  # fmt: skip
 
-    def _publish_event(self, fit: PendingFit, outcome: WindowFitOutcome | str,
-                       start: PriorEstimate | None, test: NightTest, config: WindowFitConfig,
-                       revision: int = 0) -> None:
-        """Estimate the burn ``test`` detected and publish its ManeuverEvent (worker).
+    def _estimate(self, outcome: WindowFitOutcome | str, start: PriorEstimate | None,
+                  test: NightTest, config: WindowFitConfig) -> tuple[BurnEstimate | None, str]:
+        """Estimate the burn ``test`` from the window's fit ``outcome`` (fitted from ``start``).
 
-        ``outcome``: the window's fit, the post-burn estimate (fitted from ``start``);
-        ``revision`` of the event.
+        Returns the estimate (None: the fit did not converge, or the estimate failed) and
+        the note of the event's log line saying which hypothesis, or why there is none.
         """
-        oid = fit.window.object_id
-        burn, note = None, ""
         if isinstance(outcome, WindowFitOutcome) and outcome.converged:
             post = PriorEstimate.of_fit(outcome.result, start)
             try:
                 burn = estimate_burn(test.prior, post, test.last_pre, test.first_post, config,
                                      radial_free=self._radial_free)  # fmt: skip
-                note = f" ({burn.hypothesis})"
             except Exception as error:  # noqa: BLE001 - the event is published without it
-                note = f"; burn not estimated: {type(error).__name__}: {error}"
-        elif test.awaiting:
-            note = "; burn not estimated yet: the track awaits its next night"
-        else:
-            note = "; burn not estimated: the post-burn fit did not converge"
+                return None, f"; burn not estimated: {type(error).__name__}: {error}"
+            return burn, f" ({burn.hypothesis})"
+        if test.awaiting:
+            return None, "; burn not estimated yet: the track awaits its next night"
+        return None, "; burn not estimated: the post-burn fit did not converge"
+
+    def _publish_event(self, fit: PendingFit, outcome: WindowFitOutcome | str,
+                       start: PriorEstimate | None, test: NightTest, config: WindowFitConfig,
+                       revision: int = 0) -> BurnEstimate | None:
+        """Estimate the burn ``test`` detected and publish its ManeuverEvent (worker).
+
+        ``outcome``: the window's fit, the post-burn estimate (fitted from ``start``);
+        ``revision`` of the event. Returns the burn's estimate (None: published without).
+        """
+        burn, note = self._estimate(outcome, start, test, config)
+        self._announce(fit, test, burn, note, revision)
+        return burn
+
+    def _announce(self, fit: PendingFit, test: NightTest, burn: BurnEstimate | None,
+                  note: str, revision: int) -> None:
+        """Publish the ManeuverEvent of the burn ``test`` estimated as ``burn`` and log it.
+
+        ``note``: what :meth:`_estimate` said; ``revision`` of the event.
+        """
+        oid = fit.window.object_id
         event = maneuver_event(oid, test, burn, fit.window.fit_epoch, revision)
         with self._lock:
             new_night = 0 if revision else self._looked_back.pop(oid, 0)

@@ -97,8 +97,9 @@ def test_a_burn_inside_the_night_is_located_at_its_break(north_south):
     stat = dict(zip(found.boundaries, found.statistic, strict=True))
     assert stat[k] == found.statistic.min()
     assert sorted(stat.values())[1] - stat[k] > PLAUSIBLE_S
-    # under its own hypothesis S is chi-square(2N - 6): within its 1e-4 quantile
-    assert found.dof == 2 * len(night) - 6
+    # under its own hypothesis S is chi-square(2N - 6 + 3) (the fits' residuals and the
+    # position continuity at the burn): within its 1e-4 quantile
+    assert found.dof == 2 * len(night) - 6 + 3
     assert stat[k] < chi2.isf(1e-4, found.dof)
 
 
@@ -136,12 +137,25 @@ def test_a_burn_before_the_night_stays_before_it():
     assert found.pre_fit is None
 
 
-def test_a_small_in_track_burn_is_within_the_plausible_interval():
+def test_a_small_in_track_burn_is_located_within_a_tracklet_of_its_break():
     """0.2 m/s in-track moves the object by only ~0.2 m/s x t (360 m, 2 arcsec, after 30
-    min): the break is known to a few tracklets, and the interval holds it."""
+    min), so the residuals alone leave the break uncertain by several tracklets (a free
+    post fit bends through pre-burn tracklets next to it: without the continuity term the
+    plausible interval reached 5 tracklets early). The continuity term joins the post-burn
+    orbit to the pre-burn one at the candidate break: two tracklets (1 h) early, the true
+    orbits are dv/n (4 sin n t - 3 n t) = 686 m apart in-track at the true break
+    (Clohessy-Wiltshire, n t = 0.26 rad), against in-track sigmas of ~200 m (the 4.5 h
+    post-burn arc) and ~70 m (the pre-burn part), so d2 ~ 686^2 / (200^2 + 70^2) = 10.5 >
+    PLAUSIBLE_S (6.6): the interval is the break within one tracklet. At the true break the
+    term is chi-square(3) (here within its 1e-3 quantile: the seeded noise makes the
+    outcome deterministic up to round-off)."""
     _, night, found = _case((0.0, 0.2, 0.0), IN_NIGHT)
     k = _break_after(night, IN_NIGHT)
-    assert 0 < found.earliest <= k <= found.latest
+    per_tracklet = round(TRACK_S / CADENCE_S)
+    assert k - per_tracklet <= found.earliest <= k <= found.latest <= k + per_tracklet
+    continuity = dict(zip(found.boundaries, found.continuity, strict=True))
+    assert continuity[k] < chi2.isf(1e-3, 3)
+    assert continuity[k - 2 * per_tracklet] > PLAUSIBLE_S
 
 
 def test_bad_input_is_an_answer_not_an_exception(north_south):

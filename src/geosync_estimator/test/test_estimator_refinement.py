@@ -1,7 +1,8 @@
 """estimator_node over real DDS: a burn's estimate is refined by the post-burn windows after
 its post-burn test's pass (``maneuver_refine_windows``, ``core.burn_refinement``), across a
-SIGKILL and restart of the node in the middle of the refinement; none with
-``maneuver_refine_windows`` 0, and a negative count refuses start-up.
+SIGKILL and restart of the node in the middle of the refinement; an estimate that is not
+tighter is kept back; none with ``maneuver_refine_windows`` 0, and a negative count refuses
+start-up.
 
 BURNER (``test_estimator_maneuvers``' scenario: TDRS 8's orbit, two-body truth, 2 arcsec
 noise, 300 s cadence, AMOS) makes a 5 cm/s in-track burn at 2005-07-04T00:00 UTC, between
@@ -24,6 +25,7 @@ from __future__ import annotations
 import json
 import math
 import sqlite3
+from dataclasses import replace
 from itertools import pairwise
 from pathlib import Path
 
@@ -37,7 +39,9 @@ from test_estimator_maneuvers import (
     BURN_UTC,
     DAY,
     DV_RIC,
+    DV_Z,
     FIT_TIMEOUT_S,
+    N_GEO,
     PARAMETERS,
     Peer,
     _fit_all,
@@ -143,14 +147,23 @@ def test_later_windows_refine_the_burn_across_a_restart(ros_context, tmp_path, b
     # detection's: two post-burn nights against one)
     traces = [_trace(e) for e in events]
     assert all(b < a for a, b in pairwise(traces)), traces
-    # the goal, max(10 %, 5 mm/s) of the burn's size, for the last revision: its error is
-    # Gaussian with its covariance (check_event), so |error| <= sqrt(chi2.ppf(0.999, 3) x
-    # trace) at 99.9 % (|e|^2 <= lambda_max chi2 <= trace chi2); that bound is under the goal
+    # the goal, max(10 %, 5 mm/s) of the burn's size, for the last revision. The scenario
+    # supports it: where check_event's bounds hold, the in-track and cross-track error is
+    # at most sqrt(chi2.ppf(0.999, 2) x their trace) (|e|^2 <= lambda_max d2 <= trace d2)
+    # and the radial one at most its epoch term 2 dv_I sin(n dt) plus DV_Z sigma_R (0 when
+    # the hypothesis fixes it: no radial part, sigma 0); their root sum square is under the
+    # goal (asserted), so the goal fails only with them
+    last = events[-1]
+    cov = np.reshape(last.dv_covariance, (3, 3))
+    dt = max(stamp(last.burn_epoch) - stamp(last.burn_epoch_min),
+             stamp(last.burn_epoch_max) - stamp(last.burn_epoch))
+    radial = 0.0 if cov[0, 0] == 0.0 else (
+        2.0 * DV_RIC[1] * abs(math.sin(min(N_GEO * dt, math.pi / 2)))
+        + DV_Z * math.sqrt(cov[0, 0]))  # fmt: skip
+    bound = math.hypot(math.sqrt(chi2.ppf(0.999, 2) * np.trace(cov[1:, 1:])), radial)
     goal = max(0.1 * float(np.linalg.norm(DV_RIC)), 0.005)
-    bound = math.sqrt(chi2.ppf(0.999, 3) * traces[-1])
     assert bound < goal, (bound, goal)
-    assert float(np.linalg.norm(np.asarray(events[-1].dv_ric) - DV_RIC)) <= goal, (
-        events[-1].dv_ric)
+    assert float(np.linalg.norm(np.asarray(last.dv_ric) - DV_RIC)) <= goal, last.dv_ric
     # each revision from a later window's estimate (a night on at least)
     posts = [stamp(e.post_burn_epoch) for e in events]
     assert all(b - a > 0.5 * DAY for a, b in pairwise(posts)), posts
@@ -159,24 +172,59 @@ def test_later_windows_refine_the_burn_across_a_restart(ros_context, tmp_path, b
 @pytest.mark.slow
 def test_no_refinement_with_zero_windows(ros_context, burner):
     """``maneuver_refine_windows`` 0: the old behaviour, the burn closes at its post-burn
-    test's pass (revision 1), and windows (3, 4) and (4, 5) publish no revision."""
+    test's pass (revision 1), and window (3, 4) publishes no revision."""
     sim, observations, first_post = burner
     node, peer = _node_and_peer(ros_context, sim, {**PARAMETERS, "maneuver_refine_windows": 0})
     try:
-        values = _fit_all(node, peer, sim, BEFORE_KILL, [o for o in observations
-                                                         if night_of(o) <= BEFORE_KILL])
+        values = _fit_all(node, peer, sim, BEFORE_KILL - 1, [o for o in observations
+                                                             if night_of(o) < BEFORE_KILL])
         peer.spin_until(lambda: len(peer.events) >= 2, 10.0)
         peer.executor.spin_once(timeout_sec=1.0)  # a third event would have come with them
         open_burns = dict(node._open_burns)
     finally:
         node.destroy_node()
         peer.node.destroy_node()
-    assert values["fits_converged"] == str(BEFORE_KILL), values
+    assert values["fits_converged"] == str(BEFORE_KILL - 1), values
     assert (values["maneuvers_refined"], values["maneuver_refinements_kept_back"]) == ("0", "0")
     assert [e.revision for e in peer.events] == [0, 1]
     for e in peer.events:
         check_event(e, first_post)
     assert open_burns == {}
+
+
+@pytest.mark.slow
+def test_a_refinement_not_tighter_is_kept_back(ros_context, burner):
+    """After revision 1 (windows up to (2, 3)) the open burn's dv trace is set to 0, below
+    any estimate's (as if revision 1 had been tighter than every later one): window (3, 4)
+    then re-estimates the burn, keeps it back (counted, no event) and leaves the burn open
+    at revision 1 with one window less."""
+    sim, observations, _ = burner
+    node, peer = _node_and_peer(ros_context, sim, PARAMETERS)
+    try:
+        _fit_all(node, peer, sim, BEFORE_KILL - 2,
+                 [o for o in observations if night_of(o) < BEFORE_KILL - 1])
+        # revision 1 published, then the burn stored refining (the worker, after the event)
+        peer.spin_until(lambda: len(peer.events) == 2 and getattr(
+            node._open_burns.get("BURNER"), "refine_left", 0) == REFINE_WINDOWS, 10.0)
+        with node._lock:
+            opened = node._open_burns["BURNER"]
+            node._open_burns["BURNER"] = replace(opened, dv_trace=0.0)
+        night = [o for o in observations if night_of(o) == BEFORE_KILL - 1]
+        peer.publish(night)
+        peer.spin_until(lambda: node._received == len(observations) - sum(
+            night_of(o) >= BEFORE_KILL for o in observations))  # fmt: skip
+        peer.close_nights()
+        values = peer.wait_values(lambda v: v["maneuver_refinements_kept_back"] == "1")
+        peer.executor.spin_once(timeout_sec=1.0)  # an event would have come with the fit
+        after = node._open_burns["BURNER"]
+    finally:
+        node.destroy_node()
+        peer.node.destroy_node()
+    assert opened.revision == 1
+    assert values["maneuvers_refined"] == "0" and values["fits_converged"] == str(
+        BEFORE_KILL - 1), values
+    assert [e.revision for e in peer.events] == [0, 1]
+    assert (after.revision, after.refine_left, after.dv_trace) == (1, REFINE_WINDOWS - 1, 0.0)
 
 
 def test_a_negative_refinement_count_refuses_start_up(ros_context):

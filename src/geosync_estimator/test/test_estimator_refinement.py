@@ -65,7 +65,6 @@ NIGHTS = 7
 BEFORE_KILL = 5
 
 
-
 @pytest.fixture(scope="module")
 def burner() -> tuple[object, list, Epoch]:
     """The simulation, BURNER's observations over the seven nights, its first post-burn one."""
@@ -96,7 +95,7 @@ def _trace(event: ManeuverEvent) -> float:
 
 
 def _send(peer: Peer, observations: list) -> None:
-    """Publish ``observations`` to the node (once its reader is matched), close the nights."""
+    """Publish ``observations`` to the node (its reader matched), close the nights."""
     peer.publish(observations)
     peer.wait_values(lambda v: v["received"] == str(len(observations)))
     peer.close_nights()

@@ -196,8 +196,10 @@ def test_windows_of_different_fixed_cr_are_one_batch_each_with_its_own(debris):
         sigma = np.sqrt(np.diag(alone.result.covariance_cartesian))
         bound = 2.0 * fixed.settings.step_tol * sigma
         assert np.all(np.abs(a.result.cartesian - alone.result.cartesian) <= bound)
+    # each C_r was honoured: the two fits of the same night are more than one formal sigma
+    # apart somewhere, 500 times the bound above (a shared C_r would put them within it)
     gap = np.abs(together[0].result.cartesian - together[1].result.cartesian)
-    assert np.any(gap > 1e3 * fixed.settings.step_tol * sigma), gap / sigma  # C_r honoured
+    assert np.any(gap > sigma), gap / sigma
 
 
 def test_the_bridge_adds_the_cr_consider_covariance(debris):

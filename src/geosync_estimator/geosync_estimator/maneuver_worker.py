@@ -29,13 +29,14 @@ unfitted (``STATUS_INSUFFICIENT_DATA``, so no short-arc estimate reaches the ass
 the event (revision 0) without a Δv, and the burn stays open, ``awaiting``: the object's
 next window (the post-burn part and the next night) is fitted from the pre-burn estimate's
 state without a priori and not tested; its first converged fit estimates the burn
-(revision 1), and the window after it gets the post-burn test (passing: revision 2). The
-post-burn test's pass leaves the burn open for ``maneuver_refine_windows`` converged windows
-(``core.burn_refinement``; 0: closed): each, tested by the ordinary test, not a detection,
-re-estimates it, published as the next revision only if its dv covariance is tighter
-(counted ``refined``, else ``refinement_kept_back``, logged). The open burn (``_open_burns``:
-state, latest revision, windows left, dv trace) is durable with the window's ``finish_fit``
-(``StateStore`` table ``open_burns``), so a node killed in between goes on after its restart. It uses the node's state (its lock,
+(revision 1). That fit, and the post-burn test's pass after a restart, are the burn's first
+multi-night post-burn estimate: each leaves the burn open for ``maneuver_refine_windows``
+converged windows (``core.burn_refinement``; 0: closed): each, tested by the ordinary test,
+not a detection, re-estimates it, published as the next revision only if its dv covariance
+is tighter (counted ``refined``, else ``refinement_kept_back``, logged). The open burn
+(``_open_burns``: state, latest revision, windows left, dv trace) is durable with the
+window's ``finish_fit`` (``StateStore`` table ``open_burns``), so a node killed in between
+goes on after its restart. It uses the node's state (its lock,
 previous estimates, histories, counters, parameters, logger and the ``maneuvers``
 publisher), set up by ``EstimatorNode.__init__``; the module only keeps the node's module
 short.
@@ -372,8 +373,11 @@ class ManeuverWorker:
         elif awaited is not None:
             if not converged:  # the next window tries again
                 return {}
-            opened = replace(awaited, awaiting=False, revision=awaited.revision + 1)
-            self._publish_event(fit, outcome, start, awaited, config, opened.revision)
+            # the first multi-night post-burn estimate (the post-burn part and a night):
+            # refined from here on, as after a post-burn test's pass
+            revision = awaited.revision + 1
+            burn = self._publish_event(fit, outcome, start, awaited, config, revision)
+            opened = refining(awaited, burn, revision, self._refine_windows)
         elif passed is not None:
             with self._lock:
                 test = self._open_burns.pop(oid, None)

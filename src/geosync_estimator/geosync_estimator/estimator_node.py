@@ -92,8 +92,9 @@ as revisions, or kept back as not tighter: ``maneuver_refine_windows``).
 The object's own C_r (``solve_cr``): a converged estimate keeps the C_r its fit solved and
 its sigma (``PriorEstimate.of_fit``; a fit that solved none, or a non-positive one, keeps its
 start's), durably with the estimate; whatever carries the estimate across a gap models the
-object's SRP with it (``WindowFitConfig.for_prior``): the next window's start and a priori
-(the C_r sigma's consider covariance added to the bridged one), the maneuver tests, the
+object's SRP with it (``fit_setup.with_cr``, ``WindowFitConfig.for_prior``): the next
+window's start and a priori (the C_r sigma's consider covariance added to the bridged one),
+the maneuver tests, the
 burn's location and estimate and the post-burn test. The configured ``cr`` is only the
 first window's (and a C_r a priori's centre, ``cr_sigma``, is the prior's C_r). A latched
 estimate's solved C_r A/m (``srp_cr_area_to_mass_sigma`` > 0) is taken back as C_r for this
@@ -869,7 +870,7 @@ class EstimatorNode(ManeuverWorker, Node):
 
         ``outcome`` is the window's ``fit_windows`` outcome, or the text of an error that
         stopped its batch; ``start`` the estimate the fit was started from (its job's
-        prior: the C_r of the fit's force model, ``WindowFitConfig.for_prior``; the new
+        prior: the C_r of the fit's force model, ``fit_setup.with_cr``; the new
         estimate's C_r when the fit solved none, ``PriorEstimate.of_fit``); ``restart`` the
         detection the window was restarted after;
         ``post_burn``: the window passed the post-burn test (so neither is followed by the
@@ -942,7 +943,7 @@ class EstimatorNode(ManeuverWorker, Node):
         if outcome.result is None or outcome.force is None:
             msg = self._failure(window, space, outcome.status, outcome.message)
         else:
-            # the C_r of the fit's force model: the prior's (WindowFitConfig.for_prior)
+            # the C_r of the fit's force model: the prior's (fit_setup.with_cr)
             msg = estimate_message(window.object_id, window.start, window.end,
                                    outcome.result, outcome.force, outcome.force.cr,
                                    self._area, self._mass)  # fmt: skip

@@ -186,20 +186,7 @@ def with_cr(force, cr: float | None):
     ``cr`` changes nothing: no SRP, or ``force.cr``): a force model of that C_r, to round-off.
     """
     own = _changed_cr(force, cr)
-    return force if own is None else _PicklableSrpScaledForce(force, own)
-
-
-class _PicklableSrpScaledForce(SrpScaledForce):
-    """``stm.SrpScaledForce`` that pickles (a fit worker returns it in its outcomes).
-
-    ``SrpScaledForce`` forwards unknown attributes to its force model, so pickle's default
-    rebuild (``__setstate__`` looked up before ``_force`` is set) recurses without end; this
-    one is rebuilt from its arguments.
-    """
-
-    def __reduce__(self) -> tuple[type, tuple[object, float]]:
-        """Rebuild from the force model and the C_r."""
-        return type(self), (self._force, self.cr)
+    return force if own is None else SrpScaledForce(force, own)
 
 
 def fit_space(space_name: str, force) -> StateSpace:

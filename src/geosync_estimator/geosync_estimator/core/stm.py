@@ -119,6 +119,14 @@ class SrpScaledForce:
     def __getattr__(self, name: str):
         return getattr(self._force, name)
 
+    def __reduce__(self) -> tuple[type, tuple[object, float]]:
+        """Rebuild from the force model and the C_r (a fit worker returns one).
+
+        Pickle's default rebuild looks up ``__setstate__`` before ``_force`` is set, which
+        would recurse through ``__getattr__``.
+        """
+        return type(self), (self._force, self.cr)
+
     def perturbation(self, t: float, r: Vector, v: Vector) -> Vector:
         """``force.perturbation`` with the SRP term scaled to ``cr`` (m/s^2, GCRF)."""
         sun = self._force.environment(float(t)).sun

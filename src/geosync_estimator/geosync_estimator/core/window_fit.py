@@ -31,7 +31,8 @@ elements, ``gap_step``) and then
   (0.5 % of TDRS 8's 2.4e-7 m/s^2 of solar radiation pressure): 15 m after a one-day gap,
   90 m after a week.
 * C_r (with SRP): the gap is bridged with the C_r the prior was fitted with
-  (``PriorEstimate.cr``, ``WindowFitConfig.for_prior``), and its uncertainty is added as
+  (``PriorEstimate.cr``; ``fit_setup.with_cr`` on a batch's shared force model, or
+  ``WindowFitConfig.for_prior`` for a model of its own), and its uncertainty is added as
   a consider covariance ``sigma_cr^2 s s^T`` (``s = dx / dC_r`` at the window epoch;
   :func:`cr_uncertainty`: the prior's ``cr_sigma``, or the fits' C_r a priori sigma for a
   prior whose C_r is unknown).
@@ -112,7 +113,9 @@ class PriorEstimate:
         The SRP coefficient C_r the fit solved with the state (``BatchSettings.solve_cr``:
         with the force model's area and mass fixed it carries the object's area-to-mass
         ratio), dimensionless; None: the configured one (``WindowFitConfig.cr``). Whatever
-        carries this estimate across a gap uses it (:meth:`WindowFitConfig.for_prior`).
+        carries this estimate across a gap uses it (``fit_setup.with_cr``, in
+        :func:`bridge_prior_with_cr` and the batches' ``FitProblem.cr``; or
+        :meth:`WindowFitConfig.for_prior`).
     cr_sigma : float
         1-sigma of ``cr`` (>= 0; 0 with ``cr`` None): its consider covariance is added to
         the bridged prior (:func:`bridge_prior`, :func:`cr_uncertainty`).

@@ -26,9 +26,7 @@ scenario's start, 00:00 UTC, the estimator's fixed windows):
    it is a new burn, located inside that period against the segment's fit (a second burn
    hours after the first), which restarts the track unless its post-burn part is shorter
    than ``LocationConfig.min_restart_span`` (then the track awaits its next period).
-   A track awaiting its next period fits it untested (no a priori): that fit is the
-   burn's first multi-night estimate (revision 1). After either first multi-night estimate
-   the burn is refined
+   After that first multi-night estimate the burn is refined
    (``core.burn_refinement``, ``refine_windows`` periods, as the node's
    ``maneuver_refine_windows``): each later converged update re-estimates it from the new
    estimate, and the estimate replaces the row (the next revision) when its dv covariance
@@ -495,7 +493,8 @@ class CoreRun:
 
         The fit has no a priori (started from the prior's state); converged, it is the
         track's estimate and the burn is estimated from it (revision 1: the detection's row,
-        revision 0, had no dv, as the node's event) and refined by the next updates.
+        revision 0, had no dv, as the node's event), and the next
+        night gets the post-burn test.
         """
         track.segment = (track.segment + [night])[-NIGHTS_PER_WINDOW:]
         track.last_epoch = night[-1].epoch
@@ -511,13 +510,8 @@ class CoreRun:
         self._adopt_cr(object_id, track, outcome.result)
         self._estimate(object_id, outcome.result, window[0].epoch, len(window),
                        POST_BURN_MESSAGE)  # fmt: skip
-        # revision 1: the event (revision 0) was reported at detection, without a dv; the
-        # first multi-night post-burn estimate, so the burn is refined from here on (as the
-        # node: its next nights get the ordinary test)
-        pending, track.pending = track.pending, None
-        est = self._burn(object_id, pending, track.prior, track.config, 1)  # type: ignore
-        opened = refining(pending.test, est, 1, self.refine_windows)  # type: ignore
-        track.refining = None if opened is None else (pending, opened)  # type: ignore
+        # revision 1: the event (revision 0) was reported at detection, without a dv
+        self._burn(object_id, track.pending, track.prior, track.config, 1)  # type: ignore
 
     def _post_burn_night(self, object_id: str, track: _Track,
                          night: list[TrackedObservation], period: int) -> None:

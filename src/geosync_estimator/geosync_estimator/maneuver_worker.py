@@ -29,11 +29,15 @@ unfitted (``STATUS_INSUFFICIENT_DATA``, so no short-arc estimate reaches the ass
 the event (revision 0) without a Δv, and the burn stays open, ``awaiting``: the object's
 next window (the post-burn part and the next night) is fitted from the pre-burn estimate's
 state without a priori and not tested; its first converged fit estimates the burn
-(revision 1). That fit, and the post-burn test's pass after a restart, are the burn's first
-multi-night post-burn estimate: each leaves the burn open for ``maneuver_refine_windows``
-converged windows (``core.burn_refinement``; 0: closed): each, tested by the ordinary test,
-not a detection, re-estimates it, published as the next revision only if its dv covariance
-is tighter (counted ``refined``, else ``refinement_kept_back``, logged). The open burn
+(revision 1), and the window after it gets the post-burn test (passing: revision 2). A
+window after a detection or an awaited burn's first fit that does not hold the whole
+post-burn part (e.g. a burn located in the previous night, with 2-night windows) gets the
+ordinary test instead, and its clear night stands for the post-burn test's pass. The pass
+leaves the burn open for ``maneuver_refine_windows`` converged windows
+(``core.burn_refinement``; 0: closed): each, tested by the ordinary test, not a detection,
+re-estimates it, published as the next revision only if its dv covariance is tighter
+(counted ``refined``, else
+``refinement_kept_back``, logged). The open burn
 (``_open_burns``: state, latest revision, windows left, dv trace) is durable with the
 window's ``finish_fit`` (``StateStore`` table ``open_burns``), so a node killed in between
 goes on after its restart. It uses the node's state (its lock,
@@ -373,11 +377,8 @@ class ManeuverWorker:
         elif awaited is not None:
             if not converged:  # the next window tries again
                 return {}
-            # the first multi-night post-burn estimate (the post-burn part and a night):
-            # refined from here on, as after a post-burn test's pass
-            revision = awaited.revision + 1
-            burn = self._publish_event(fit, outcome, start, awaited, config, revision)
-            opened = refining(awaited, burn, revision, self._refine_windows)
+            opened = replace(awaited, awaiting=False, revision=awaited.revision + 1)
+            self._publish_event(fit, outcome, start, awaited, config, opened.revision)
         elif passed is not None:
             with self._lock:
                 test = self._open_burns.pop(oid, None)
@@ -406,7 +407,10 @@ class ManeuverWorker:
                 config: WindowFitConfig) -> dict:
         """Refine the open burn of an ordinary converged window's object, if it is refined.
 
-        Only the first state space's fit counts (a second one is the same window). The burn
+        An open burn not refined yet (``refine_left`` 0) takes this window as its post-burn
+        test's pass instead (module docstring): the next revision, and the refinement
+        opened. Only the first state space's fit counts (a second one is
+        the same window). The burn
         estimated from this fit is published as the next revision when ``refined`` says
         so (counted ``refined``), else kept back (counted ``refinement_kept_back``, logged
         at info); the open burn is then stored with one window less, or closed. Returns
@@ -415,8 +419,16 @@ class ManeuverWorker:
         oid = fit.window.object_id
         with self._lock:
             test = self._open_burns.get(oid)
-        if test is None or not test.refine_left or fit.space != self._spaces[0]:
+        if test is None or test.awaiting or fit.space != self._spaces[0]:
             return {}
+        if not test.refine_left:
+            # a burn not yet refined whose window does not hold its whole post-burn part
+            # (no post-burn test: e.g. a burn located in the previous night, or an awaited
+            # one's first fit, with 2-night windows): this window, clear by the ordinary
+            # test, stands for the test's pass (the next revision, and the refinement)
+            revision = test.revision + 1
+            burn = self._publish_event(fit, outcome, start, test, config, revision)
+            return self._keep_open(oid, refining(test, burn, revision, self._refine_windows))
         burn, note = self._estimate(outcome, start, test, config)
         publish, after = refined(test, burn)
         with self._lock:

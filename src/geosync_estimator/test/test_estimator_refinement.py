@@ -230,3 +230,52 @@ def test_a_negative_refinement_count_refuses_start_up(ros_context):
     overrides = [Parameter("maneuver_refine_windows", value=-1)]
     with pytest.raises(ValueError, match="maneuver_refine_windows"):
         EstimatorNode(context=ros_context, parameter_overrides=overrides)
+
+
+#: A 3 m/s north-south burn 37 min before night 2's last observation (14:37 UTC): night 2's
+#: window passes (its tail absorbed), night 3's detects it and locates it in night 2.
+LATE_BURN_UTC = "2005-07-04T14:00:00Z"
+LATE_DV = (0.0, 0.0, 3.0)
+
+
+@pytest.mark.slow
+def test_a_burn_without_a_post_burn_test_is_refined_after_its_next_window(ros_context):
+    """The burn is detected in window (2, 3) and located in night 2's last 37 min (revision
+    0, from the restart fit of night 2's tail and night 3). Window (3, 4) no longer holds
+    the whole post-burn part (two-night windows), so no post-burn test comes; its clear
+    ordinary test stands for the pass (revision 1) and opens the refinement, which windows
+    (4, 5) and (5, 6) use (published when tighter). Before this the burn never got a
+    revision after its detection."""
+    sim = simulate(scenario_from_dict(scenario(NIGHTS, LATE_BURN_UTC, dv_ric=LATE_DV)))
+    node, peer = _node_and_peer(ros_context, sim, PARAMETERS)
+    try:
+        _fit_all(node, peer, sim, NIGHTS - 1,
+                 [o for o in sim.observations if o.object_id == "BURNER"])
+        # the last window's refinement is counted after its estimate is published
+        values = peer.wait_values(lambda v: int(v["maneuvers_refined"])
+                                  + int(v["maneuver_refinements_kept_back"]) >= 2)
+        peer.executor.spin_once(timeout_sec=1.0)  # a later event would have come with them
+        opened = node._open_burns.get("BURNER")
+    finally:
+        node.destroy_node()
+        peer.node.destroy_node()
+    assert values["maneuvers_detected"] == "1" and values["fits_converged"] == values[
+        "fits_run"], values
+    assert values["maneuvers_located_in_previous_night"] == "1", values  # the case
+    events = list(peer.events)
+    revisions = [e.revision for e in events]
+    assert revisions == list(range(len(events))) and len(events) >= 2, revisions
+    truth = np.asarray(LATE_DV)
+    goal = max(0.1 * float(np.linalg.norm(truth)), 0.005)
+    for e in events:  # the same burn, its gap the detection's
+        assert (e.last_pre_burn_stamp, e.first_post_burn_stamp) == (
+            events[0].last_pre_burn_stamp, events[0].first_post_burn_stamp)
+        # 3 m/s: the goal is 0.3 m/s, against sigmas of mm/s (one-site nights)
+        assert float(np.linalg.norm(np.asarray(e.dv_ric) - truth)) <= goal, e.dv_ric
+    # the refinement windows: (4, 5) and (5, 6) used, one left; the published ones tighter
+    refined = int(values["maneuvers_refined"])
+    kept = int(values["maneuver_refinements_kept_back"])
+    assert refined + kept == 2 and len(events) == 2 + refined, values
+    traces = [_trace(e) for e in events[1:]]
+    assert all(b < a for a, b in pairwise(traces)), traces
+    assert opened is not None and opened.refine_left == REFINE_WINDOWS - 2

@@ -23,7 +23,9 @@ Measured before building it (session 8, offline, on the 21-night core run's
 ``estimates.csv``): re-estimating each detected burn >= 5 cm/s from the next post-burn
 estimates with this rule put 31 of 38 burns within the dv goal, against 26 of 38 at
 revision 1; publishing every later estimate without the rule put one 82 mm/s burn at 8
-times its goal (its dv sigma 6.8 mm/s against 0.3 mm/s one window before).
+times its goal (its dv sigma 6.8 mm/s against 0.3 mm/s one window before). Built, on the
+same run through the core loop (``bench/bench_operations.py --mode core``): 26 of 41 burns
+within the goal at revision 1, 32 of 41 refined (median ratio to the goal 0.35 -> 0.16).
 
 Time: epochs are :class:`Epoch`; dv RIC m/s.
 """

@@ -36,14 +36,12 @@ ordinary test instead, and its clear night stands for the post-burn test's pass.
 leaves the burn open for ``maneuver_refine_windows`` converged windows
 (``core.burn_refinement``; 0: closed): each, tested by the ordinary test, not a detection,
 re-estimates it, published as the next revision only if its dv covariance is tighter
-(counted ``refined``, else
-``refinement_kept_back``, logged). The open burn
+(counted ``refined``, else ``refinement_kept_back``, logged). The open burn
 (``_open_burns``: state, latest revision, windows left, dv trace) is durable with the
 window's ``finish_fit`` (``StateStore`` table ``open_burns``), so a node killed in between
-goes on after its restart. It uses the node's state (its lock,
-previous estimates, histories, counters, parameters, logger and the ``maneuvers``
-publisher), set up by ``EstimatorNode.__init__``; the module only keeps the node's module
-short.
+goes on after its restart. It uses the node's state (its lock, previous estimates,
+histories, counters, parameters, logger and the ``maneuvers`` publisher), set up by
+``EstimatorNode.__init__``; the module only keeps the node's module short.
 
 Time: epochs are :class:`Epoch`; states GCRF (m, m/s).
 """
@@ -384,12 +382,22 @@ class ManeuverWorker:
                 test = self._open_burns.pop(oid, None)
             if test is None or not converged:
                 return {"close_burn": True}
-            revision = test.revision + 1
-            burn = self._publish_event(fit, outcome, start, test, config, revision)
-            opened = refining(test, burn, revision, self._refine_windows)
+            return self._pass(fit, outcome, start, test, config)
         else:
             return self._refine(fit, outcome, start, config) if converged else {}
         return self._keep_open(oid, opened)
+
+    def _pass(self, fit: PendingFit, outcome: WindowFitOutcome, start: PriorEstimate | None,
+              test: NightTest, config: WindowFitConfig) -> dict:
+        """Publish the burn ``test`` again from its post-burn test's passing window; refine it.
+
+        Also the window that stands for the pass (:meth:`_refine`); ``refining`` opens the
+        refinement. Returns the keyword arguments of ``StateStore.finish_fit`` for the open burn.
+        """
+        revision = test.revision + 1
+        burn = self._publish_event(fit, outcome, start, test, config, revision)
+        return self._keep_open(fit.window.object_id,
+                               refining(test, burn, revision, self._refine_windows))
 
     def _keep_open(self, object_id: str, opened: NightTest | None) -> dict:
         """Store ``opened`` as the open burn of ``object_id`` (None: close it); worker.
@@ -408,13 +416,12 @@ class ManeuverWorker:
         """Refine the open burn of an ordinary converged window's object, if it is refined.
 
         An open burn not refined yet (``refine_left`` 0) takes this window as its post-burn
-        test's pass instead (module docstring): the next revision, and the refinement
-        opened. Only the first state space's fit counts (a second one is
-        the same window). The burn
-        estimated from this fit is published as the next revision when ``refined`` says
-        so (counted ``refined``), else kept back (counted ``refinement_kept_back``, logged
-        at info); the open burn is then stored with one window less, or closed. Returns
-        the keyword arguments of ``StateStore.finish_fit`` ({}: no burn refined).
+        test's pass instead (module docstring, :meth:`_pass`). Only the first state space's
+        fit counts (a second one is the same window). The burn estimated from this fit is
+        published as the next revision when ``refined`` says so (counted ``refined``), else
+        kept back (counted ``refinement_kept_back``, logged at info); the open burn is then
+        stored with one window less, or closed. Returns the keyword arguments of
+        ``StateStore.finish_fit`` ({}: no burn refined).
         """
         oid = fit.window.object_id
         with self._lock:
@@ -426,9 +433,7 @@ class ManeuverWorker:
             # (no post-burn test: e.g. a burn located in the previous night, or an awaited
             # one's first fit, with 2-night windows): this window, clear by the ordinary
             # test, stands for the test's pass (the next revision, and the refinement)
-            revision = test.revision + 1
-            burn = self._publish_event(fit, outcome, start, test, config, revision)
-            return self._keep_open(oid, refining(test, burn, revision, self._refine_windows))
+            return self._pass(fit, outcome, start, test, config)
         burn, note = self._estimate(outcome, start, test, config)
         publish, after = refined(test, burn)
         with self._lock:

@@ -131,16 +131,32 @@ ASSESSMENT_COLUMNS = ["object_id", "period", "epoch_utc", "detected", "residual_
 
 @dataclass
 class _Pending:
-    """A detected burn: its pre-burn estimate, gap and detection (``maneuvers.csv``)."""
+    """A detected burn: its detection and what ``maneuvers.csv`` says of it.
 
-    pre: PriorEstimate
-    last_pre: Epoch
-    first_post: Epoch
+    ``test`` holds the pre-burn estimate, the gap and the refinement state
+    (``core.burn_refinement``).
+    """
+
+    test: NightTest
     statistic: float  # the detecting test's statistic and gate (residual chi2, else LR)
     gate: float
     group: str
     detected: Epoch  # t_c of the detecting night
-    test: NightTest  # the detection (its refinement state, ``core.burn_refinement``)
+
+    @property
+    def pre(self) -> PriorEstimate:
+        """The pre-burn estimate."""
+        return self.test.prior
+
+    @property
+    def last_pre(self) -> Epoch:
+        """The last pre-burn observation."""
+        return self.test.last_pre
+
+    @property
+    def first_post(self) -> Epoch:
+        """The first post-burn observation."""
+        return self.test.first_post
 
 
 @dataclass
@@ -456,9 +472,8 @@ class CoreRun:
         if test.location is not None and test.location.earliest:
             self.counts["located"] += 1
         self._restart(object_id, track, searched[test.location.latest if test.location else 0:],
-                      post, _Pending(test.prior, test.last_pre, test.first_post,
-                                     a.residual_chi2, a.residual_gate, a.element_group,
-                                     a.epoch, test))  # fmt: skip
+                      post, _Pending(test, a.residual_chi2, a.residual_gate, a.element_group,
+                                     a.epoch))  # fmt: skip
 
     def _untested(self, object_id: str, period: int, night: list[TrackedObservation],
                   err: Exception) -> None:
@@ -572,8 +587,7 @@ class CoreRun:
         self.counts["located"] += test.location is not None and test.location.earliest > 0
         post = None if awaits_next_night(test, self.location) else test.assessment.post_fit
         self._restart(object_id, track, night[k:], post,
-                      _Pending(test.prior, test.last_pre, test.first_post, t.statistic,
-                               t.gate, "", test.detected_at, test))  # fmt: skip
+                      _Pending(test, t.statistic, t.gate, "", test.detected_at))  # fmt: skip
 
     def _update(self, object_id: str, track: _Track, night: list[TrackedObservation]) -> None:
         """Refit the object's window with ``night`` from its latest estimate."""
